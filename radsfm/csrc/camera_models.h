@@ -1,0 +1,83 @@
+// COLMAP camera models, matching COLMAP 4.x (src/colmap/sensor/models.h) exactly.
+//
+// Conventions (as COLMAP):
+//   * a camera-frame point p = (x, y, z); its normalised coordinates uv = (x/z, y/z);
+//   * image (pixel) coordinates with the centre of the top-left pixel at (0.5, 0.5);
+//   * params in COLMAP's order for the model (e.g. OPENCV: fx, fy, cx, cy, k1, k2, p1, p2).
+//
+// Two levels:
+//   img_from_cam_uv / cam_from_img_uv  work on normalised coordinates uv (perspective + distortion);
+//                                       for the fisheye models uv is still (x/z, y/z), as COLMAP.
+//   img_from_cam                        projects a 3D camera-frame point, rejects z <= kMinDepth.
+// Jacobians are exact (analytic or forward-mode automatic differentiation), never finite differences.
+#pragma once
+
+#include <Eigen/Core>
+#include <array>
+#include <string>
+
+namespace radsfm {
+
+// COLMAP's model ids (CameraModelId in COLMAP 4.2).
+enum class CameraModelId : int {
+  kInvalid = -1,
+  kSimplePinhole = 0,
+  kPinhole = 1,
+  kSimpleRadial = 2,
+  kRadial = 3,
+  kOpenCV = 4,
+  kOpenCVFisheye = 5,
+  kFullOpenCV = 6,
+  kFOV = 7,
+  kSimpleRadialFisheye = 8,
+  kRadialFisheye = 9,
+  kThinPrismFisheye = 10,
+  kRadTanThinPrismFisheye = 11,
+  kSimpleDivision = 12,
+  kDivision = 13,
+  kSimpleFisheye = 14,
+  kFisheye = 15,
+};
+
+constexpr int kMaxCameraParams = 16;
+constexpr double kMinDepth = 1e-12;  // COLMAP's cheirality threshold (z > eps)
+
+struct Camera {
+  CameraModelId model_id = CameraModelId::kInvalid;
+  int width = 0;
+  int height = 0;
+  std::array<double, kMaxCameraParams> params{};  // first num_camera_params(model_id) used
+};
+
+// True for every model implemented here (the list above); false for EUCM, EQUIRECTANGULAR, ...
+bool camera_model_supported(int model_id);
+// Number of parameters of a model (COLMAP's), -1 if unsupported.
+int num_camera_params(CameraModelId model_id);
+// COLMAP's model name ("OPENCV", ...), "UNKNOWN" if unsupported.
+std::string camera_model_name(CameraModelId model_id);
+// Focal lengths (fx, fy) and principal point (cx, cy) of a camera (fx == fy for single-focal models).
+Eigen::Vector2d focal_lengths(const Camera& cam);
+Eigen::Vector2d principal_point(const Camera& cam);
+
+// Normalised coordinates -> pixel. J (optional) = d pixel / d uv.  Always succeeds for finite input
+// (returns false only for non-finite results).
+bool img_from_cam_uv(const Camera& cam, const Eigen::Vector2d& uv, Eigen::Vector2d* px,
+                     Eigen::Matrix2d* J = nullptr);
+
+// Pixel -> normalised coordinates uv (COLMAP's CamFromImg: closed form where there is one, else the
+// same iterative undistortion as COLMAP, to convergence). J (optional) = d uv / d pixel, the inverse
+// of the forward Jacobian at the solution. Returns false if the undistortion fails (no convergence,
+// outside the model's domain, non-finite).
+bool cam_from_img_uv(const Camera& cam, const Eigen::Vector2d& px, Eigen::Vector2d* uv,
+                     Eigen::Matrix2d* J = nullptr);
+
+// Camera-frame 3D point -> pixel; false if z <= kMinDepth. J (optional) = d pixel / d p.
+bool img_from_cam(const Camera& cam, const Eigen::Vector3d& p, Eigen::Vector2d* px,
+                  Eigen::Matrix<double, 2, 3>* J = nullptr);
+
+// d pixel / d params at normalised point uv (2 x num_camera_params, row-major into J_params, which
+// must hold 2 * kMaxCameraParams doubles). For the localisation and bundle-adjustment code.
+bool img_from_cam_uv_params_jacobian(const Camera& cam, const Eigen::Vector2d& uv,
+                                     Eigen::Vector2d* px, double* J_params);
+
+}  // namespace radsfm
