@@ -1,0 +1,290 @@
+#include "triangulation/track_triangulator.h"
+
+#include <algorithm>
+#include <atomic>
+#include <cmath>
+#include <limits>
+#include <mutex>
+#include <stdexcept>
+#include <thread>
+
+#include "misc/random.h"
+#include "triangulation/lindstrom.h"
+#include "triangulation/linear.h"
+
+namespace radsfm {
+
+void TrackTriangulationOptions::check() const {
+  itd.check();
+  if (!(max_error_px > 0.0) || !std::isfinite(max_error_px))
+    throw std::invalid_argument("max_error must be a positive number of pixels");
+  if (!(min_tri_angle_deg >= 0.0) || !(min_tri_angle_deg < 90.0))
+    throw std::invalid_argument("min_tri_angle must be in [0, 90) degrees");
+  if (max_pairs < 1) throw std::invalid_argument("max_pairs must be >= 1");
+  if (num_threads < 0) throw std::invalid_argument("threads must be >= 0 (0 = all cores)");
+}
+
+void parallel_for(int64_t n, int num_threads, int64_t chunk,
+                  const std::function<void(int64_t, int64_t)>& fn) {
+  if (n <= 0) return;
+  int nt = num_threads > 0 ? num_threads : static_cast<int>(std::thread::hardware_concurrency());
+  nt = static_cast<int>(std::max<int64_t>(1, std::min<int64_t>(nt, (n + chunk - 1) / chunk)));
+  if (nt == 1) {
+    fn(0, n);
+    return;
+  }
+  std::atomic<int64_t> next{0};
+  std::vector<std::thread> workers;
+  std::exception_ptr error;
+  std::mutex error_mutex;
+  for (int w = 0; w < nt; ++w) {
+    workers.emplace_back([&]() {
+      try {
+        for (;;) {
+          const int64_t b = next.fetch_add(chunk);
+          if (b >= n) break;
+          fn(b, std::min(n, b + chunk));
+        }
+      } catch (...) {
+        std::lock_guard<std::mutex> lock(error_mutex);
+        if (!error) error = std::current_exception();
+      }
+    });
+  }
+  for (auto& w : workers) w.join();
+  if (error) std::rethrow_exception(error);
+}
+
+namespace {
+
+constexpr double kInf = std::numeric_limits<double>::infinity();
+
+double angle_deg(const Eigen::Vector3d& X, const Eigen::Vector3d& C1, const Eigen::Vector3d& C2) {
+  const Eigen::Vector3d a = X - C1, b = X - C2;
+  const double c = a.dot(b) / (a.norm() * b.norm());
+  return std::acos(std::clamp(c, -1.0, 1.0)) * 180.0 / M_PI;
+}
+
+bool in_front(const ViewSet& views, int image, const Eigen::Vector3d& X) {
+  return (views.R[image] * X + views.t[image])(2) > kMinDepth;
+}
+
+// Worker state: scratch buffers reused across tracks, and per-thread statistics.
+struct Worker {
+  const ViewSet& views;
+  const TrackTriangulationOptions& opt;
+  TrackTriangulationStats stats;
+  std::vector<std::pair<int, int>> pairs;
+  std::vector<double> err, best_err;
+  std::vector<int> in_image;
+  std::vector<Eigen::Vector2d> in_xy;
+
+  Worker(const ViewSet& v, const TrackTriangulationOptions& o) : views(v), opt(o) {
+    stats.itd_iteration_histogram.assign(o.itd.max_iterations + 1, 0);
+  }
+
+  // Two-view hypothesis from observations (i, j); false if the solver fails.
+  bool hypothesis(int im1, const Eigen::Vector2d& x1, int im2, const Eigen::Vector2d& x2,
+                  Eigen::Vector3d* X) {
+    const Camera& c1 = views.camera(im1);
+    const Camera& c2 = views.camera(im2);
+    RayView v1{views.R[im1], views.t[im1], Eigen::Vector3d::Zero()};
+    RayView v2{views.R[im2], views.t[im2], Eigen::Vector3d::Zero()};
+    switch (opt.method) {
+      case TriangulationMethod::kITD: {
+        const ITDResult r =
+            itd_cameras(c1, c2, views.essential(im1, im2), x1, x2, opt.itd, opt.force_generic_itd);
+        ++stats.itd_calls;
+        if (r.status == ITDStatus::kFailed) {
+          ++stats.itd_failed;
+          return false;
+        }
+        if (r.status == ITDStatus::kMaxIterations) ++stats.itd_not_converged;
+        ++stats.itd_iteration_histogram[std::min<int>(r.iterations, opt.itd.max_iterations)];
+        v1.ray = r.ray1;
+        v2.ray = r.ray2;
+        return triangulate_two_rays(v1, v2, X);
+      }
+      case TriangulationMethod::kLindstrom:
+        if (!lindstrom_cameras(c1, c2, views.essential(im1, im2), x1, x2, &v1.ray, &v2.ray))
+          return false;
+        return triangulate_two_rays(v1, v2, X);
+      case TriangulationMethod::kDLT: {
+        Eigen::Vector2d uv1, uv2;
+        if (!cam_from_img_uv(c1, x1, &uv1) || !cam_from_img_uv(c2, x2, &uv2)) return false;
+        v1.ray << uv1, 1.0;
+        v2.ray << uv2, 1.0;
+        const RayView vs[2] = {v1, v2};
+        return triangulate_dlt(vs, 2, X);
+      }
+    }
+    return false;
+  }
+
+  void pick_pairs(int n, uint64_t track_seed) {
+    pairs.clear();
+    const int64_t all = static_cast<int64_t>(n) * (n - 1) / 2;
+    if (all <= opt.max_pairs) {
+      for (int i = 0; i < n; ++i)
+        for (int j = i + 1; j < n; ++j) pairs.emplace_back(i, j);
+      return;
+    }
+    SplitMix64 rng(track_seed);
+    // Distinct pairs by rejection (max_pairs << all here, so few rejections).
+    while (static_cast<int>(pairs.size()) < opt.max_pairs) {
+      int i = static_cast<int>(rng.uniform_int(n));
+      int j = static_cast<int>(rng.uniform_int(n - 1));
+      if (j >= i) ++j;
+      if (i > j) std::swap(i, j);
+      if (std::find(pairs.begin(), pairs.end(), std::make_pair(i, j)) == pairs.end())
+        pairs.emplace_back(i, j);
+    }
+  }
+
+  void errors(const int32_t* img, const Eigen::Vector2d* xy, int n, const Eigen::Vector3d& X,
+              std::vector<double>* e) {
+    e->resize(n);
+    for (int i = 0; i < n; ++i) (*e)[i] = views.reprojection_error(img[i], X, xy[i]);
+  }
+
+  // Max pairwise triangulation angle among the inliers.
+  double max_angle(const int32_t* img, int n, const std::vector<double>& e,
+                   const Eigen::Vector3d& X) {
+    double best = 0.0;
+    const double thr = opt.max_error_px;
+    for (int i = 0; i < n; ++i) {
+      if (!(e[i] < thr)) continue;
+      for (int j = i + 1; j < n; ++j) {
+        if (!(e[j] < thr) || img[i] == img[j]) continue;
+        best = std::max(best, angle_deg(X, views.center(img[i]), views.center(img[j])));
+      }
+    }
+    return best;
+  }
+
+  TrackStatus run(int64_t track, const int32_t* img, const Eigen::Vector2d* xy, int n,
+                  Eigen::Vector3d* X_out, uint8_t* inlier, double* error_out) {
+    const double thr = opt.max_error_px, thr2 = thr * thr;
+    for (int i = 0; i < n; ++i) inlier[i] = 0, error_out[i] = kInf;
+    *X_out = Eigen::Vector3d::Constant(std::numeric_limits<double>::quiet_NaN());
+    if (n < 2) return TrackStatus::kTooShort;
+    pick_pairs(n, mix_seed(opt.seed, static_cast<uint64_t>(track)));
+    double best_score = kInf;
+    Eigen::Vector3d best_X;
+    bool any = false;
+    for (const auto& [i, j] : pairs) {
+      if (img[i] == img[j]) continue;
+      Eigen::Vector3d X;
+      ++stats.hypotheses;
+      if (!hypothesis(img[i], xy[i], img[j], xy[j], &X)) continue;
+      if (!in_front(views, img[i], X) || !in_front(views, img[j], X)) {
+        ++stats.rejected_cheirality;
+        continue;
+      }
+      if (angle_deg(X, views.center(img[i]), views.center(img[j])) < opt.min_tri_angle_deg) {
+        ++stats.rejected_angle;
+        continue;
+      }
+      errors(img, xy, n, X, &err);
+      double score = 0.0;
+      for (int k = 0; k < n; ++k) score += std::min(err[k] * err[k], thr2);  // MSAC
+      if (score < best_score) {
+        best_score = score;
+        best_X = X;
+        best_err = err;
+        any = true;
+      }
+    }
+    if (!any) return TrackStatus::kNoValidPair;
+    Eigen::Vector3d X = best_X;
+    std::vector<double>& e = best_err;
+    auto count_inliers = [&](const std::vector<double>& ev) {
+      int c = 0;
+      for (int k = 0; k < n; ++k) c += ev[k] < thr;
+      return c;
+    };
+    if (count_inliers(e) < 2) return TrackStatus::kTooFewInliers;
+    if (opt.refine) {
+      for (int round = 0; round < 3; ++round) {
+        in_image.clear();
+        in_xy.clear();
+        for (int k = 0; k < n; ++k)
+          if (e[k] < thr) in_image.push_back(img[k]), in_xy.push_back(xy[k]);
+        Eigen::Vector3d Xr = X;
+        if (!refine_point(views, in_image.data(), in_xy.data(), static_cast<int>(in_image.size()),
+                          opt.refinement, &Xr))
+          return TrackStatus::kRefineFailed;
+        errors(img, xy, n, Xr, &err);
+        bool same = true;
+        for (int k = 0; k < n; ++k) same &= (err[k] < thr) == (e[k] < thr);
+        X = Xr;
+        e = err;
+        if (same) break;
+      }
+      if (count_inliers(e) < 2) return TrackStatus::kTooFewInliers;
+    }
+    if (max_angle(img, n, e, X) < opt.min_tri_angle_deg) return TrackStatus::kSmallAngle;
+    *X_out = X;
+    for (int k = 0; k < n; ++k) {
+      inlier[k] = e[k] < thr;
+      error_out[k] = e[k];
+    }
+    return TrackStatus::kOk;
+  }
+};
+
+void merge(TrackTriangulationStats* into, const TrackTriangulationStats& s) {
+  if (into->itd_iteration_histogram.size() < s.itd_iteration_histogram.size())
+    into->itd_iteration_histogram.resize(s.itd_iteration_histogram.size(), 0);
+  for (size_t k = 0; k < s.itd_iteration_histogram.size(); ++k)
+    into->itd_iteration_histogram[k] += s.itd_iteration_histogram[k];
+  into->itd_calls += s.itd_calls;
+  into->itd_not_converged += s.itd_not_converged;
+  into->itd_failed += s.itd_failed;
+  into->hypotheses += s.hypotheses;
+  into->rejected_cheirality += s.rejected_cheirality;
+  into->rejected_angle += s.rejected_angle;
+}
+
+}  // namespace
+
+TrackTriangulationStats triangulate_tracks(const ViewSet& views, const TrackSet& tracks,
+                                           int64_t begin, int64_t end,
+                                           const TrackTriangulationOptions& options,
+                                           const TrackTriangulationOutput& out) {
+  options.check();
+  TrackTriangulationStats total;
+  total.itd_iteration_histogram.assign(options.itd.max_iterations + 1, 0);
+  std::mutex mutex;
+  const auto* xy_all = reinterpret_cast<const Eigen::Vector2d*>(tracks.obs_xy);
+  parallel_for(end - begin, options.num_threads, 256, [&](int64_t b, int64_t e) {
+    Worker w(views, options);
+    for (int64_t k = begin + b; k < begin + e; ++k) {
+      const int64_t o0 = tracks.offsets[k], o1 = tracks.offsets[k + 1];
+      Eigen::Vector3d X;
+      const TrackStatus st = w.run(k, tracks.obs_image + o0, xy_all + o0,
+                                   static_cast<int>(o1 - o0), &X, out.inlier + o0, out.error + o0);
+      out.status[k] = static_cast<int8_t>(st);
+      for (int c = 0; c < 3; ++c) out.xyz[3 * k + c] = X(c);
+    }
+    std::lock_guard<std::mutex> lock(mutex);
+    merge(&total, w.stats);
+  });
+  return total;
+}
+
+void track_reprojection_errors(const ViewSet& views, const TrackSet& tracks, const double* xyz,
+                               int num_threads, double* errors) {
+  const auto* xy_all = reinterpret_cast<const Eigen::Vector2d*>(tracks.obs_xy);
+  parallel_for(tracks.num_tracks, num_threads, 1024, [&](int64_t b, int64_t e) {
+    for (int64_t k = b; k < e; ++k) {
+      const Eigen::Vector3d X(xyz[3 * k], xyz[3 * k + 1], xyz[3 * k + 2]);
+      for (int64_t o = tracks.offsets[k]; o < tracks.offsets[k + 1]; ++o)
+        errors[o] = X.allFinite()
+                        ? views.reprojection_error(tracks.obs_image[o], X, xy_all[o])
+                        : std::numeric_limits<double>::quiet_NaN();
+    }
+  });
+}
+
+}  // namespace radsfm

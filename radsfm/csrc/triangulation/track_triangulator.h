@@ -1,0 +1,94 @@
+// Multi-view re-triangulation of COLMAP tracks, robust and distortion-aware.
+//
+// Per track (observations x_i in images i, poses and cameras known):
+//  1. two-view hypotheses over pairs of views (all pairs when n(n-1)/2 <= max_pairs, otherwise
+//     max_pairs distinct pairs drawn with a per-track RNG seeded from (seed, track index), so the
+//     result does not depend on the thread count): ITD (paper 000), Lindstrom's niter2 on undistorted
+//     points, or DLT; each must be in front of both cameras with a triangulation angle >=
+//     min_tri_angle_deg;
+//  2. MSAC score of each hypothesis on all the track's observations, by the distorted reprojection
+//     error in pixels: sum_i min(e_i^2, max_error^2);
+//  3. the best hypothesis' inliers (e_i < max_error, in front) refined by Levenberg-Marquardt on the
+//     distorted reprojection error; inliers are re-selected and the point re-refined until the set
+//     is stable (at most 3 rounds);
+//  4. a track is kept when >= 2 inliers remain with a triangulation angle >= min_tri_angle_deg among
+//     them; the other observations are outliers (to detach). Failed tracks carry a status.
+#pragma once
+
+#include <Eigen/Core>
+#include <cstdint>
+#include <functional>
+#include <vector>
+
+#include "optim/point_refinement.h"
+#include "triangulation/itd.h"
+#include "triangulation/views.h"
+
+namespace radsfm {
+
+enum class TriangulationMethod : int { kITD = 0, kLindstrom = 1, kDLT = 2 };
+
+enum class TrackStatus : int8_t {
+  kOk = 0,
+  kTooShort = 1,       // fewer than 2 observations (in distinct images)
+  kNoValidPair = 2,    // no pair gave a point in front of both views with enough angle
+  kTooFewInliers = 3,  // fewer than 2 observations within max_error
+  kSmallAngle = 4,     // refined inliers do not span min_tri_angle_deg
+  kRefineFailed = 5,   // the refined point left the domain of a camera
+};
+
+struct TrackTriangulationOptions {
+  TriangulationMethod method = TriangulationMethod::kITD;
+  ITDOptions itd;
+  double max_error_px = 4.0;       // MSAC threshold and inlier test (px, distorted image)
+  double min_tri_angle_deg = 1.5;  // minimum triangulation angle (degrees)
+  bool refine = true;              // multi-view LM refinement of the inliers
+  int max_pairs = 30;              // pair hypotheses per track (all pairs below this)
+  bool force_generic_itd = false;  // use generic ITD even for division/pinhole cameras (tests)
+  uint64_t seed = 0;
+  int num_threads = 0;             // 0 = all hardware threads
+  PointRefinementOptions refinement;
+  void check() const;              // throws std::invalid_argument naming the option
+};
+
+struct TrackTriangulationStats {
+  std::vector<int64_t> itd_iteration_histogram;  // [k] = number of ITD calls that took k iterations
+  int64_t itd_calls = 0;
+  int64_t itd_not_converged = 0;  // hit max_iterations
+  int64_t itd_failed = 0;         // solver failure (degenerate geometry)
+  int64_t hypotheses = 0;         // pair hypotheses evaluated
+  int64_t rejected_cheirality = 0;
+  int64_t rejected_angle = 0;
+};
+
+// Tracks in CSR form: observations of track k are [offsets[k], offsets[k+1]).
+struct TrackSet {
+  const int64_t* offsets = nullptr;
+  int64_t num_tracks = 0;
+  const int32_t* obs_image = nullptr;  // image index per observation
+  const double* obs_xy = nullptr;      // 2 doubles per observation (pixels)
+};
+
+struct TrackTriangulationOutput {
+  double* xyz = nullptr;        // 3 per track (NaN for failed tracks)
+  int8_t* status = nullptr;     // 1 per track
+  uint8_t* inlier = nullptr;    // 1 per observation
+  double* error = nullptr;      // 1 per observation: reprojection error of the new point (px)
+};
+
+// Triangulates tracks [begin, end) of `tracks`; multi-threaded over tracks.
+TrackTriangulationStats triangulate_tracks(const ViewSet& views, const TrackSet& tracks,
+                                           int64_t begin, int64_t end,
+                                           const TrackTriangulationOptions& options,
+                                           const TrackTriangulationOutput& out);
+
+// Reprojection error (px) of given points for every observation of every track (+inf where a point
+// cannot be projected, NaN for a non-finite point). Multi-threaded.
+void track_reprojection_errors(const ViewSet& views, const TrackSet& tracks, const double* xyz,
+                               int num_threads, double* errors);
+
+// Runs fn(begin, end) over [0, n) in chunks on num_threads threads (0 = all).
+void parallel_for(int64_t n, int num_threads, int64_t chunk,
+                  const std::function<void(int64_t, int64_t)>& fn);
+
+}  // namespace radsfm
