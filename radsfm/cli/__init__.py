@@ -1,0 +1,63 @@
+"""The ``radsfm`` command line: a click group with one module per subcommand.
+
+Subcommands only parse, load the config, call the library, and render; errors in the input become a
+one-line message and a non-zero exit, never a traceback (set RADSFM_DEBUG=1 to see one).
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+
+import click
+
+from radsfm import __version__
+
+
+def _core_version() -> str:
+    try:
+        from radsfm import _core
+
+        return f"radsfm {__version__} (C++ core {_core.__version__} loaded)"
+    except ImportError as e:  # pragma: no cover - a broken install
+        return f"radsfm {__version__} (C++ core FAILED to load: {e})"
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 100})
+@click.version_option(__version__, message=_core_version())
+def cli() -> None:
+    """radsfm: refine COLMAP sparse models taken with wide-angle, fisheye and phone cameras.
+
+    \b
+    Commands:
+      retriangulate  re-triangulate every track with ITD, optimal in the distorted image
+      demo           synthesise a GoPro-like model and re-triangulate it
+      bench          benchmarks against the papers' figures and COLMAP
+    """
+
+
+def _register() -> None:
+    from radsfm.cli import bench, demo, retriangulate
+
+    cli.add_command(retriangulate.command)
+    cli.add_command(demo.command)
+    cli.add_command(bench.command)
+
+
+_register()
+
+
+def main() -> None:
+    try:
+        cli.main(standalone_mode=True)
+    except SystemExit:
+        raise
+    except KeyboardInterrupt:
+        click.echo("Interrupted; nothing was written.", err=True)
+        sys.exit(130)
+    except Exception as e:  # an internal error: one line unless debugging
+        if os.environ.get("RADSFM_DEBUG"):
+            raise
+        click.echo(f"Error: internal error ({type(e).__name__}: {e}); "
+                   "set RADSFM_DEBUG=1 for the traceback", err=True)
+        sys.exit(70)

@@ -1,0 +1,214 @@
+"""Typed configuration of every command: frozen dataclasses with documented defaults.
+
+Resolution order (later wins): the defaults below < ``--config FILE`` (YAML, ``yaml.safe_load``) <
+``--set key=value`` (repeatable; ``key`` is ``section.option`` or, inside a command, just ``option``
+of that command's section; values are parsed as YAML scalars). ``configs/default.yaml`` is generated
+from these dataclasses (``python -m radsfm.config``) and a test keeps the two equal.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+
+class ConfigError(ValueError):
+    """An invalid configuration file, key or value (the message names it)."""
+
+
+def _opt(default: Any, help: str, **kw: Any) -> Any:
+    if isinstance(default, (list, dict)) or dataclasses.is_dataclass(default):
+        return field(default_factory=lambda: default, metadata={"help": help}, **kw)
+    return field(default=default, metadata={"help": help}, **kw)
+
+
+@dataclass(frozen=True)
+class ITDConfig:
+    lambda_solver: str = _opt("newton", "root of (15): 'newton' (from lambda = 0) or 'quartic' "
+                                        "(closed form, smallest |lambda|, eq. 18)")
+    eps1: float = _opt(1e-10, "stop when the relative change of the cost is below this (Alg. 1)")
+    eps2: float = _opt(1e-18, "stop when the cost (squared px) is below this (Alg. 1)")
+    max_iterations: int = _opt(10, "Alg. 1 maxiter")
+
+    def check(self) -> None:
+        if self.lambda_solver not in ("newton", "quartic"):
+            raise ConfigError("itd.lambda_solver must be 'newton' or 'quartic'")
+        if not self.eps1 > 0 or not self.eps2 >= 0:
+            raise ConfigError("itd.eps1 must be > 0 and itd.eps2 >= 0")
+        if self.max_iterations < 1:
+            raise ConfigError("itd.max_iterations must be >= 1")
+
+
+@dataclass(frozen=True)
+class RetriangulateConfig:
+    method: str = _opt("itd", "two-view hypotheses: itd (optimal in the distorted image), "
+                              "lindstrom (optimal in the undistorted image), dlt (linear)")
+    max_error: float = _opt(4.0, "MSAC threshold and inlier test, distorted reprojection error (px)")
+    min_tri_angle: float = _opt(1.5, "minimum triangulation angle (degrees)")
+    refine: bool = _opt(True, "multi-view Levenberg-Marquardt on the inliers' distorted error")
+    max_pairs: int = _opt(30, "two-view hypotheses per track (all pairs when fewer)")
+    refine_max_iterations: int = _opt(20, "Levenberg-Marquardt iterations per point")
+    drop_short_tracks: bool = _opt(False, "delete points with fewer than 2 observations instead "
+                                          "of refusing the model")
+    threads: int = _opt(0, "worker threads (0 = all cores)")
+    seed: int = _opt(0, "seed of the pair sampling of long tracks (per track, thread-independent)")
+    plots: bool = _opt(True, "write plots/*.png")
+    ply: bool = _opt(True, "write points.ply coloured by reprojection error")
+    itd: ITDConfig = _opt(ITDConfig(), "ITD solver (paper 000, Algorithm 1)")
+
+    def check(self) -> None:
+        if self.method not in ("itd", "lindstrom", "dlt"):
+            raise ConfigError("retriangulate.method must be one of itd, lindstrom, dlt")
+        if not self.max_error > 0:
+            raise ConfigError("retriangulate.max_error must be > 0 px")
+        if not 0 <= self.min_tri_angle < 90:
+            raise ConfigError("retriangulate.min_tri_angle must be in [0, 90) degrees")
+        if self.max_pairs < 1:
+            raise ConfigError("retriangulate.max_pairs must be >= 1")
+        if self.refine_max_iterations < 1:
+            raise ConfigError("retriangulate.refine_max_iterations must be >= 1")
+        if self.threads < 0:
+            raise ConfigError("retriangulate.threads must be >= 0")
+        if self.seed < 0:
+            raise ConfigError("retriangulate.seed must be >= 0")
+        self.itd.check()
+
+
+@dataclass(frozen=True)
+class DemoConfig:
+    camera_model: str = _opt("SIMPLE_DIVISION", "COLMAP model of the synthetic GoPro-like camera")
+    num_images: int = _opt(10, "synthetic images")
+    num_points: int = _opt(5000, "synthetic 3D points")
+    noise_px: float = _opt(1.0, "Gaussian pixel noise (px)")
+    distortion_error: float = _opt(0.05, "relative error on the distortion written in the model")
+    point_init_noise: float = _opt(0.05, "noise on the input points' positions (scene units)")
+    outlier_ratio: float = _opt(0.02, "fraction of observations replaced by random pixels")
+    seed: int = _opt(0, "seed of the synthetic scene")
+
+    def check(self) -> None:
+        if self.num_images < 2 or self.num_points < 1:
+            raise ConfigError("demo needs num_images >= 2 and num_points >= 1")
+
+
+@dataclass(frozen=True)
+class Config:
+    retriangulate: RetriangulateConfig = _opt(RetriangulateConfig(), "radsfm retriangulate")
+    demo: DemoConfig = _opt(DemoConfig(), "radsfm demo (synthetic example)")
+
+    def check(self) -> None:
+        self.retriangulate.check()
+        self.demo.check()
+
+
+def to_dict(obj: Any) -> dict[str, Any]:
+    return dataclasses.asdict(obj)
+
+
+def _merge(obj: Any, updates: dict[str, Any], where: str) -> Any:
+    if not isinstance(updates, dict):
+        raise ConfigError(f"{where or 'config'} must be a mapping")
+    known = {f.name: f for f in fields(obj)}
+    changes: dict[str, Any] = {}
+    for key, value in updates.items():
+        name = f"{where}.{key}" if where else str(key)
+        if key not in known:
+            raise ConfigError(f"unknown config key '{name}' (known: {', '.join(known)})")
+        current = getattr(obj, key)
+        if dataclasses.is_dataclass(current):
+            changes[key] = _merge(current, value, name)
+        else:
+            changes[key] = _coerce(value, current, name)
+    return dataclasses.replace(obj, **changes)
+
+
+def _coerce(value: Any, current: Any, name: str) -> Any:
+    kind = type(current)
+    if kind is bool:
+        if isinstance(value, bool):
+            return value
+        raise ConfigError(f"{name} must be true or false, got {value!r}")
+    if kind is int:
+        if isinstance(value, int) and not isinstance(value, bool):
+            return value
+        raise ConfigError(f"{name} must be an integer, got {value!r}")
+    if kind is float:
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            return float(value)
+        raise ConfigError(f"{name} must be a number, got {value!r}")
+    if kind is str:
+        if isinstance(value, str):
+            return value
+        raise ConfigError(f"{name} must be a string, got {value!r}")
+    return value
+
+
+def load_config(config_file: str | Path | None = None, overrides: list[str] | tuple[str, ...] = (),
+                section: str | None = None) -> Config:
+    """Defaults < YAML file < ``key=value`` overrides; ``section`` resolves bare keys."""
+    cfg = Config()
+    if config_file is not None:
+        path = Path(config_file)
+        try:
+            data = yaml.safe_load(path.read_text())
+        except OSError as e:
+            raise ConfigError(f"cannot read config file {path}: {e.strerror}") from None
+        except yaml.YAMLError as e:
+            raise ConfigError(f"config file {path} is not valid YAML: {e}") from None
+        cfg = _merge(cfg, data or {}, "")
+    for item in overrides:
+        if "=" not in item:
+            raise ConfigError(f"--set expects key=value, got '{item}'")
+        key, raw = item.split("=", 1)
+        key = key.strip()
+        try:
+            value = yaml.safe_load(raw) if raw.strip() else ""
+        except yaml.YAMLError:
+            value = raw
+        parts = key.split(".")
+        if section is not None and parts[0] not in {f.name for f in fields(Config)}:
+            parts = [section, *parts]
+        nested: Any = value
+        for p in reversed(parts):
+            nested = {p: nested}
+        cfg = _merge(cfg, nested, "")
+    cfg.check()
+    return cfg
+
+
+def default_yaml() -> str:
+    """configs/default.yaml: every option with its default and a comment."""
+    lines = ["# radsfm: every option of every command with its default.",
+             "# Override with --config FILE (same layout, only what you change) and",
+             "# --set section.option=value. Generated by `python -m radsfm.config`.", ""]
+
+    def emit(obj: Any, indent: int) -> None:
+        for f in fields(obj):
+            value = getattr(obj, f.name)
+            pad = "  " * indent
+            lines.append(f"{pad}# {f.metadata.get('help', '')}")
+            if dataclasses.is_dataclass(value):
+                lines.append(f"{pad}{f.name}:")
+                emit(value, indent + 1)
+            else:
+                dumped = yaml.safe_dump(value, default_flow_style=True).strip()
+                dumped = dumped.removesuffix("\n...").removesuffix("...").strip()
+                lines.append(f"{pad}{f.name}: {dumped}")
+        if indent == 0:
+            return
+
+    cfg = Config()
+    for f in fields(cfg):
+        lines.append(f"# {f.metadata['help']}")
+        lines.append(f"{f.name}:")
+        emit(getattr(cfg, f.name), 1)
+        lines.append("")
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    sys.stdout.write(default_yaml())

@@ -1,0 +1,297 @@
+"""COLMAP sparse models in and out: the only module that touches pycolmap's model I/O.
+
+Reading goes through pycolmap (binary or text, COLMAP 3.x models without rigs/frames too). The bulk
+path to the C++ core does not loop over observations in Python: the model's binary files (the
+input's own, or a binary copy written by pycolmap for text input) are parsed by the core into flat
+arrays, and tracks are gathered with numpy. Output is written to a temporary folder beside the
+target and renamed into place, so a failed run leaves nothing half-written and the input is never
+touched.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import shutil
+import tempfile
+import uuid
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pycolmap
+
+from radsfm import _core
+from radsfm.cameras import InvalidCameraError, UnsupportedCameraModelError, check_camera
+
+MODEL_FILES = ("cameras", "images", "points3D")
+MAX_CAMERA_PARAMS = 16
+
+
+class ModelError(ValueError):
+    """The input is not a usable COLMAP model (the message names the problem)."""
+
+
+@dataclass
+class Model:
+    """A model in memory; ``path`` is the folder it was read from (None if built in memory)."""
+
+    reconstruction: pycolmap.Reconstruction
+    path: Path | None = None
+    format: str = "bin"  # "bin" or "txt": the format of the files at ``path`` (and of the output)
+
+    @classmethod
+    def from_reconstruction(cls, rec: pycolmap.Reconstruction) -> Model:
+        return cls(rec, None, "bin")
+
+
+@dataclass
+class ViewArrays:
+    """Registered images and their cameras, densely indexed for the core."""
+
+    image_ids: np.ndarray  # (I,) COLMAP image ids, sorted
+    camera_ids: np.ndarray  # (C,)
+    model_ids: np.ndarray  # (C,) int32
+    widths: np.ndarray  # (C,) int32
+    heights: np.ndarray  # (C,) int32
+    params: np.ndarray  # (C, 16) zero padded
+    image_camera: np.ndarray  # (I,) int32 index into the cameras
+    R: np.ndarray  # (I, 3, 3) cam_from_world
+    t: np.ndarray  # (I, 3)
+
+    def core(self) -> _core.ViewSet:
+        return _core.ViewSet(self.model_ids, self.widths, self.heights, self.params,
+                             self.image_camera, self.R, self.t)
+
+
+@dataclass
+class TrackArrays:
+    """Every point3D's track in CSR form (observations of point k: offsets[k]:offsets[k+1])."""
+
+    point3D_ids: np.ndarray  # (T,) int64
+    xyz: np.ndarray  # (T, 3)
+    offsets: np.ndarray  # (T + 1,) int64
+    obs_image_ids: np.ndarray  # (M,) COLMAP image id
+    obs_point2D_idxs: np.ndarray  # (M,)
+    obs_image_index: np.ndarray  # (M,) int32 dense index into ViewArrays
+    obs_xy: np.ndarray  # (M, 2) pixels
+
+    @property
+    def num_tracks(self) -> int:
+        return len(self.point3D_ids)
+
+    @property
+    def track_lengths(self) -> np.ndarray:
+        return np.diff(self.offsets)
+
+
+def detect_format(path: Path) -> str:
+    if not path.exists():
+        raise ModelError(f"input model folder {path} does not exist")
+    if not path.is_dir():
+        raise ModelError(f"input {path} is not a folder (expected a COLMAP sparse model folder)")
+    for ext in ("bin", "txt"):
+        present = [(path / f"{n}.{ext}").is_file() for n in MODEL_FILES]
+        if all(present):
+            return ext
+        if any(present):
+            missing = [f"{n}.{ext}" for n, p in zip(MODEL_FILES, present, strict=True) if not p]
+            raise ModelError(f"{path} is an incomplete COLMAP model: missing {', '.join(missing)}")
+    raise ModelError(f"{path} is not a COLMAP model folder (no cameras/images/points3D .bin or .txt)")
+
+
+def _validate_binary(path: Path) -> None:
+    """Bounds-checked parse of the big binary files, for clear messages on truncation."""
+    for name, reader in (("images.bin", _core.read_images_bin),
+                         ("points3D.bin", _core.read_points3D_bin)):
+        try:
+            reader(str(path / name))
+        except RuntimeError as e:
+            raise ModelError(str(e)) from None
+
+
+def read_model(path: str | Path) -> Model:
+    """Read a COLMAP model folder; raises ModelError with a one-line message on bad input."""
+    path = Path(path)
+    fmt = detect_format(path)
+    if fmt == "bin":
+        _validate_binary(path)
+    try:
+        rec = pycolmap.Reconstruction()
+        if fmt == "bin":
+            rec.read_binary(str(path))
+        else:
+            rec.read_text(str(path))
+    except (RuntimeError, ValueError, IndexError, KeyError, MemoryError, OSError) as e:
+        msg = str(e).strip().splitlines()[-1] if str(e).strip() else type(e).__name__
+        raise ModelError(f"cannot read the COLMAP model in {path}: {msg} (corrupt or truncated?)"
+                         ) from None
+    return Model(rec, path, fmt)
+
+
+def check_model(rec: pycolmap.Reconstruction, drop_short_tracks: bool = False) -> list[str]:
+    """Checks a model for the core; raises ModelError, returns warnings for what it tolerates."""
+    warnings: list[str] = []
+    if rec.num_points3D() == 0:
+        raise ModelError("the model has no 3D points to re-triangulate")
+    for cam_id, cam in rec.cameras.items():
+        try:
+            check_camera(cam)
+        except (UnsupportedCameraModelError, InvalidCameraError) as e:
+            raise ModelError(str(e)) from None
+    registered = [i for i, im in rec.images.items() if im.has_pose]
+    if not registered:
+        raise ModelError("the model has no registered images (no image has a pose)")
+    for image_id in registered:
+        pose = rec.images[image_id].cam_from_world()
+        m = pose.matrix()
+        if not np.all(np.isfinite(m)):
+            raise ModelError(f"image {image_id} ({rec.images[image_id].name}) has a non-finite pose")
+    return warnings
+
+
+def extract_arrays(model: Model, tmp_dir: str | Path | None = None) -> tuple[ViewArrays, TrackArrays]:
+    """Views and tracks as flat arrays, without a per-observation Python loop."""
+    rec = model.reconstruction
+    with contextlib.ExitStack() as stack:
+        if model.format == "bin" and model.path is not None:
+            src = model.path
+        else:
+            src = Path(stack.enter_context(tempfile.TemporaryDirectory(dir=tmp_dir)))
+            rec.write_binary(str(src))
+        images = _core.read_images_bin(str(src / "images.bin"))
+        points = _core.read_points3D_bin(str(src / "points3D.bin"))
+
+    # Cameras and poses: one Python step per camera / image (few), never per observation.
+    cam_ids = np.array(sorted(rec.cameras.keys()), dtype=np.int64)
+    cam_index = {int(c): k for k, c in enumerate(cam_ids)}
+    params = np.zeros((len(cam_ids), MAX_CAMERA_PARAMS))
+    model_ids = np.zeros(len(cam_ids), np.int32)
+    widths = np.zeros(len(cam_ids), np.int32)
+    heights = np.zeros(len(cam_ids), np.int32)
+    for k, c in enumerate(cam_ids):
+        cam = rec.cameras[int(c)]
+        p = np.asarray(cam.params, dtype=float)
+        params[k, : len(p)] = p
+        model_ids[k] = int(cam.model)
+        widths[k], heights[k] = cam.width, cam.height
+    reg_ids = np.array(sorted(i for i, im in rec.images.items() if im.has_pose), dtype=np.int64)
+    R = np.zeros((len(reg_ids), 3, 3))
+    t = np.zeros((len(reg_ids), 3))
+    image_camera = np.zeros(len(reg_ids), np.int32)
+    for k, i in enumerate(reg_ids):
+        im = rec.images[int(i)]
+        m = im.cam_from_world().matrix()
+        R[k], t[k] = m[:, :3], m[:, 3]
+        image_camera[k] = cam_index[int(im.camera_id)]
+    views = ViewArrays(reg_ids, cam_ids, model_ids, widths, heights, params, image_camera, R, t)
+
+    # Tracks: map (image_id, point2D_idx) -> dense image index and pixel with numpy gathers.
+    obs_img = points["track_image_ids"].astype(np.int64)
+    obs_p2d = points["track_point2D_idxs"].astype(np.int64)
+    file_ids = images["image_ids"].astype(np.int64)
+    order = np.argsort(file_ids)
+    pos = np.searchsorted(file_ids, obs_img, sorter=order)
+    pos = np.clip(pos, 0, max(len(file_ids) - 1, 0))
+    file_row = order[pos] if len(file_ids) else pos
+    known = len(file_ids) > 0 and np.all(file_ids[file_row] == obs_img)
+    if not known:
+        bad = obs_img[file_ids[file_row] != obs_img][0] if len(file_ids) else obs_img[0]
+        raise ModelError(f"a track refers to image {bad}, which is not in the model")
+    offs2d = images["points2D_offsets"]
+    counts = offs2d[1:] - offs2d[:-1]
+    if np.any(obs_p2d >= counts[file_row]):
+        k = int(np.argmax(obs_p2d >= counts[file_row]))
+        raise ModelError(f"a track refers to point2D {obs_p2d[k]} of image {obs_img[k]}, which has "
+                         f"only {counts[file_row][k]} points2D")
+    obs_xy = images["xy"][offs2d[file_row] + obs_p2d]
+    dense = np.searchsorted(reg_ids, obs_img)
+    dense = np.clip(dense, 0, max(len(reg_ids) - 1, 0))
+    registered = reg_ids[dense] == obs_img
+    if not np.all(registered):
+        bad = int(obs_img[~registered][0])
+        raise ModelError(f"3D points are observed in image {bad} "
+                         f"({rec.images[bad].name}), which has no pose")
+    if not np.all(np.isfinite(obs_xy)):
+        raise ModelError("the model has non-finite 2D observations")
+    tracks = TrackArrays(
+        point3D_ids=points["point3D_ids"], xyz=points["xyz"], offsets=points["track_offsets"],
+        obs_image_ids=obs_img, obs_point2D_idxs=obs_p2d,
+        obs_image_index=np.ascontiguousarray(dense, dtype=np.int32),
+        obs_xy=np.ascontiguousarray(obs_xy))
+    return views, tracks
+
+
+def apply_points(rec: pycolmap.Reconstruction, tracks: TrackArrays, xyz: np.ndarray,
+                 keep_point: np.ndarray, keep_obs: np.ndarray) -> None:
+    """Write new positions into ``rec``; delete failed points and detach outlier observations.
+
+    One Python step per point (positions) and per removed observation; never per kept observation.
+    """
+    ids = tracks.point3D_ids
+    for k in np.flatnonzero(~keep_point):
+        rec.delete_point3D(int(ids[k]))
+    owner = np.repeat(np.arange(tracks.num_tracks), tracks.track_lengths)
+    drop = np.flatnonzero(~keep_obs & keep_point[owner])
+    for o in drop:
+        rec.delete_observation(int(tracks.obs_image_ids[o]), int(tracks.obs_point2D_idxs[o]))
+    pts = rec.points3D
+    for k in np.flatnonzero(keep_point):
+        pts[int(ids[k])].xyz = xyz[k]
+    rec.update_point_3d_errors()
+
+
+def write_model(rec: pycolmap.Reconstruction, path: Path, fmt: str) -> None:
+    path.mkdir(parents=True, exist_ok=True)
+    if fmt == "txt":
+        rec.write_text(str(path))
+    else:
+        rec.write_binary(str(path))
+
+
+def same_path(a: Path, b: Path) -> bool:
+    try:
+        return a.resolve() == b.resolve() or (b.exists() and a.exists() and os.path.samefile(a, b))
+    except OSError:
+        return False
+
+
+def check_output(input_path: Path, output: Path, overwrite: bool) -> None:
+    if same_path(input_path, output):
+        raise ModelError("OUTPUT must differ from INPUT: radsfm never overwrites its input model")
+    inp = input_path.resolve()
+    out = output.resolve()
+    if inp in out.parents:
+        raise ModelError("OUTPUT must not be inside the INPUT model folder")
+    if out in inp.parents:
+        raise ModelError("OUTPUT must not contain the INPUT model folder")
+    if output.exists() and not overwrite:
+        raise ModelError(f"OUTPUT {output} exists; pass --overwrite to replace it")
+    if output.exists() and not output.is_dir():
+        raise ModelError(f"OUTPUT {output} exists and is not a folder")
+
+
+@contextlib.contextmanager
+def atomic_output_dir(output: str | Path, overwrite: bool = False) -> Iterator[Path]:
+    """Yields a temporary folder beside ``output``; on success it replaces ``output`` by rename."""
+    output = Path(output)
+    parent = output.resolve().parent
+    parent.mkdir(parents=True, exist_ok=True)
+    tmp = parent / f".{output.name}.radsfm-tmp-{uuid.uuid4().hex[:8]}"
+    tmp.mkdir()
+    try:
+        yield tmp
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    if output.exists():
+        if not overwrite:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise ModelError(f"OUTPUT {output} appeared while running; not replaced")
+        old = parent / f".{output.name}.radsfm-old-{uuid.uuid4().hex[:8]}"
+        os.replace(output, old)
+        os.replace(tmp, output)
+        shutil.rmtree(old, ignore_errors=True)
+    else:
+        os.replace(tmp, output)

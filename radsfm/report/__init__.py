@@ -1,0 +1,1 @@
+"""Reports: report.json, statistics, plots (matplotlib, imported lazily) and PLY point clouds."""

@@ -1,0 +1,261 @@
+"""Re-triangulation of every track of a COLMAP model with ITD (paper 000), in the distorted image.
+
+``retriangulate(model, config)`` is the library entry point (the CLI only parses, loads, writes and
+renders). Per track the C++ core draws two-view hypotheses (ITD, or Lindstrom / DLT for
+comparison), scores them by MSAC on the distorted reprojection error, refines the inliers by
+Levenberg-Marquardt in the distorted image and reports which observations are outliers; see
+``radsfm/csrc/triangulation/track_triangulator.h``. Failed tracks are deleted and counted by reason,
+outlier observations are detached from their point.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import pycolmap
+
+from radsfm import _core
+from radsfm.config import RetriangulateConfig
+from radsfm.io.colmap import Model, ModelError, TrackArrays, ViewArrays, apply_points, \
+    check_model, extract_arrays
+from radsfm.report.stats import error_stats, error_vs_radius
+
+TRACK_STATUS = {
+    0: "ok",
+    1: "too_short",
+    2: "no_valid_pair",
+    3: "too_few_inliers",
+    4: "small_angle",
+    5: "refine_failed",
+}
+CHUNK_TRACKS = 20_000
+
+
+@dataclass
+class RetriangulationResult:
+    reconstruction: pycolmap.Reconstruction  # the updated model (a copy; the input is untouched)
+    stats: dict[str, Any]  # JSON-able summary (also the core of report.json)
+    views: ViewArrays
+    tracks: TrackArrays
+    xyz: np.ndarray  # (T, 3) new positions (NaN for failed tracks)
+    status: np.ndarray  # (T,) TRACK_STATUS codes
+    keep_obs: np.ndarray  # (M,) observation kept on its point
+    errors_before: np.ndarray  # (M,) px, input points
+    errors_after: np.ndarray  # (M,) px, new points (NaN where not kept)
+    radius: np.ndarray  # (M,) distance from the principal point / half image diagonal
+    timings: dict[str, float] = field(default_factory=dict)
+
+
+def core_options(cfg: RetriangulateConfig) -> _core.TrackTriangulationOptions:
+    o = _core.TrackTriangulationOptions()
+    o.method = cfg.method
+    o.max_error_px = cfg.max_error
+    o.min_tri_angle_deg = cfg.min_tri_angle
+    o.refine = cfg.refine
+    o.max_pairs = cfg.max_pairs
+    o.refine_max_iterations = cfg.refine_max_iterations
+    o.seed = cfg.seed
+    o.num_threads = cfg.threads
+    itd = _core.ITDOptions()
+    itd.lambda_solver = cfg.itd.lambda_solver
+    itd.eps1, itd.eps2 = cfg.itd.eps1, cfg.itd.eps2
+    itd.max_iterations = cfg.itd.max_iterations
+    o.itd = itd
+    o.check()
+    return o
+
+
+def observation_radius(views: ViewArrays, tracks: TrackArrays,
+                       rec: pycolmap.Reconstruction) -> np.ndarray:
+    """Distance of each observation from its camera's principal point, over the half diagonal."""
+    pp = np.zeros((len(views.camera_ids), 2))
+    half_diag = np.zeros(len(views.camera_ids))
+    for k, c in enumerate(views.camera_ids):
+        cam = rec.cameras[int(c)]
+        pp[k] = [cam.principal_point_x, cam.principal_point_y]
+        half_diag[k] = 0.5 * np.hypot(cam.width, cam.height)
+    cam_of_obs = views.image_camera[tracks.obs_image_index]
+    return np.linalg.norm(tracks.obs_xy - pp[cam_of_obs], axis=1) / half_diag[cam_of_obs]
+
+
+def retriangulate(model: Model, config: RetriangulateConfig = RetriangulateConfig(),  # noqa: B008
+                  progress: Callable[[int, int], None] | None = None) -> RetriangulationResult:
+    """Re-triangulates every track of ``model``; returns the new model and statistics.
+
+    ``progress(done, total)`` is called as tracks complete. Raises ModelError on unusable input.
+    """
+    config.check()
+    timings: dict[str, float] = {}
+    t0 = time.perf_counter()
+    warnings = check_model(model.reconstruction)
+    views, tracks = extract_arrays(model)
+    timings["extract_s"] = time.perf_counter() - t0
+
+    lengths = tracks.track_lengths
+    short = np.flatnonzero(lengths < 2)
+    if len(short) and not config.drop_short_tracks:
+        raise ModelError(
+            f"{len(short)} 3D point(s) have fewer than 2 observations (e.g. point3D "
+            f"{int(tracks.point3D_ids[short[0]])}) and cannot be triangulated; pass "
+            "--set drop_short_tracks=true to delete them")
+    if len(short):
+        warnings.append(f"deleted {len(short)} point(s) with fewer than 2 observations")
+
+    opts = core_options(config)
+    core_views = views.core()
+    t1 = time.perf_counter()
+    errors_before = core_views.reprojection_errors(tracks.offsets, tracks.obs_image_index,
+                                                   tracks.obs_xy, np.ascontiguousarray(tracks.xyz),
+                                                   config.threads)
+    timings["errors_before_s"] = time.perf_counter() - t1
+
+    T, M = tracks.num_tracks, len(tracks.obs_xy)
+    xyz = np.full((T, 3), np.nan)
+    status = np.zeros(T, np.int8)
+    inlier = np.zeros(M, bool)
+    errors_new = np.full(M, np.nan)
+    hist = np.zeros(config.itd.max_iterations + 1, np.int64)
+    counters = {k: 0 for k in ("itd_calls", "itd_not_converged", "itd_failed", "hypotheses",
+                               "rejected_cheirality", "rejected_angle")}
+    t2 = time.perf_counter()
+    if progress:
+        progress(0, T)
+    for b in range(0, T, CHUNK_TRACKS):
+        e = min(T, b + CHUNK_TRACKS)
+        out = core_views.triangulate_tracks(tracks.offsets, tracks.obs_image_index, tracks.obs_xy,
+                                            b, e, opts)
+        o0, o1 = tracks.offsets[b], tracks.offsets[e]
+        xyz[b:e] = out["xyz"]
+        status[b:e] = out["status"]
+        inlier[o0:o1] = out["inlier"].astype(bool)
+        errors_new[o0:o1] = out["error"]
+        hist += np.asarray(out["itd_iteration_histogram"], np.int64)
+        for k in counters:
+            counters[k] += int(out[k])
+        if progress:
+            progress(e, T)
+    timings["triangulate_s"] = time.perf_counter() - t2
+
+    keep_point = status == 0
+    owner = np.repeat(np.arange(T), lengths)
+    keep_obs = inlier & keep_point[owner]
+    errors_after = np.where(keep_obs, errors_new, np.nan)
+
+    t3 = time.perf_counter()
+    rec = pycolmap.Reconstruction(model.reconstruction)
+    apply_points(rec, tracks, xyz, keep_point, keep_obs)
+    timings["apply_s"] = time.perf_counter() - t3
+
+    radius = observation_radius(views, tracks, model.reconstruction)
+    failed = {name: int(np.sum(status == code)) for code, name in TRACK_STATUS.items() if code}
+    stats: dict[str, Any] = {
+        "tracks_in": int(T),
+        "points_out": int(keep_point.sum()),
+        "tracks_failed": int(T - keep_point.sum()),
+        "tracks_failed_by_reason": failed,
+        "observations_in": int(M),
+        "observations_kept": int(keep_obs.sum()),
+        "observations_detached": int(np.sum(~keep_obs & keep_point[owner])),
+        "observations_removed_with_failed_tracks": int(np.sum(~keep_point[owner])),
+        "images_registered": int(len(views.image_ids)),
+        "cameras": {int(c): model.reconstruction.cameras[int(c)].model_name
+                    for c in views.camera_ids},
+        "reprojection_error_before_px": error_stats(errors_before),
+        "reprojection_error_before_kept_px": error_stats(errors_before[keep_obs]),
+        "reprojection_error_after_px": error_stats(errors_after[keep_obs]),
+        "error_vs_radius": error_vs_radius(radius, errors_before, errors_after, keep_obs),
+        "itd": {
+            "iteration_histogram": {int(k): int(v) for k, v in enumerate(hist) if v},
+            "calls": counters["itd_calls"],
+            "not_converged": counters["itd_not_converged"],
+            "failed": counters["itd_failed"],
+        },
+        "hypotheses": counters["hypotheses"],
+        "hypotheses_rejected_cheirality": counters["rejected_cheirality"],
+        "hypotheses_rejected_angle": counters["rejected_angle"],
+        "warnings": warnings,
+    }
+    return RetriangulationResult(rec, stats, views, tracks, xyz, status, keep_obs, errors_before,
+                                 errors_after, radius, timings)
+
+
+def write_outputs(out_dir, result: RetriangulationResult, model_format: str,
+                  config: RetriangulateConfig, report: dict[str, Any]) -> None:
+    """Model files + report.json + plots/*.png + points.ply into ``out_dir``."""
+    from pathlib import Path
+
+    from radsfm.io.colmap import write_model
+    from radsfm.report.json_report import write_report
+    from radsfm.report.ply import error_colors, write_ply
+
+    out_dir = Path(out_dir)
+    t = time.perf_counter()
+    write_model(result.reconstruction, out_dir, model_format)
+    result.timings["write_model_s"] = time.perf_counter() - t
+    if config.ply:
+        t = time.perf_counter()
+        keep = result.status == 0
+        lengths = result.tracks.track_lengths
+        owner = np.repeat(np.arange(result.tracks.num_tracks), lengths)
+        err = np.where(result.keep_obs, result.errors_after, 0.0)
+        sums = np.bincount(owner, weights=err, minlength=result.tracks.num_tracks)
+        cnt = np.bincount(owner, weights=result.keep_obs.astype(float),
+                          minlength=result.tracks.num_tracks)
+        mean_err = sums / np.maximum(cnt, 1)
+        write_ply(out_dir / "points.ply", result.xyz[keep],
+                  error_colors(mean_err[keep], config.max_error))
+        result.timings["write_ply_s"] = time.perf_counter() - t
+    if config.plots:
+        from radsfm.report import plots
+
+        t = time.perf_counter()
+        (out_dir / "plots").mkdir(exist_ok=True)
+        plots.plot_error_histograms(out_dir / "plots" / "error_histogram.png",
+                                    result.errors_before, result.errors_after[result.keep_obs],
+                                    config.max_error)
+        plots.plot_error_vs_radius(out_dir / "plots" / "error_vs_radius.png",
+                                   result.stats["error_vs_radius"])
+        if result.stats["itd"]["iteration_histogram"]:
+            plots.plot_iteration_histogram(out_dir / "plots" / "itd_iterations.png",
+                                           result.stats["itd"]["iteration_histogram"])
+        result.timings["plots_s"] = time.perf_counter() - t
+    report["timings_s"] = dict(result.timings)
+    write_report(out_dir / "report.json", report)
+
+
+def main(input_path, output_path, config: RetriangulateConfig = RetriangulateConfig(),  # noqa: B008
+         overwrite: bool = False, progress: Callable[[int, int], None] | None = None,
+         full_config: dict[str, Any] | None = None) -> tuple[RetriangulationResult, dict[str, Any]]:
+    """Folder in, folder out (hloc style): reads INPUT, writes OUTPUT atomically, returns the
+    result and the report. Raises ModelError/ConfigError on bad input; never touches INPUT."""
+    from pathlib import Path
+
+    from radsfm.config import to_dict
+    from radsfm.io.colmap import atomic_output_dir, check_output, read_model
+    from radsfm.report.json_report import build_report
+
+    input_path, output_path = Path(input_path), Path(output_path)
+    config.check()
+    check_output(input_path, output_path, overwrite)
+    t0 = time.perf_counter()
+    model = read_model(input_path)
+    t_read = time.perf_counter() - t0
+    result = retriangulate(model, config, progress=progress)
+    result.timings = {"read_model_s": t_read, **result.timings}
+    report = build_report(
+        "retriangulate", full_config if full_config is not None else
+        {"retriangulate": to_dict(config)}, config.seed, result.stats, result.timings,
+        extra={"input": str(input_path), "output": str(output_path),
+               "input_format": model.format})
+    with atomic_output_dir(output_path, overwrite) as tmp:
+        write_outputs(tmp, result, model.format, config, report)
+        result.timings["total_s"] = time.perf_counter() - t0
+        report["timings_s"] = dict(result.timings)
+        from radsfm.report.json_report import write_report
+
+        write_report(tmp / "report.json", report)
+    return result, report
