@@ -14,6 +14,7 @@
 
 #include <Eigen/Core>
 #include <array>
+#include <cstddef>
 #include <string>
 
 namespace radsfm {
@@ -79,5 +80,29 @@ bool img_from_cam(const Camera& cam, const Eigen::Vector3d& p, Eigen::Vector2d* 
 // must hold 2 * kMaxCameraParams doubles). For the localisation and bundle-adjustment code.
 bool img_from_cam_uv_params_jacobian(const Camera& cam, const Eigen::Vector2d& uv,
                                      Eigen::Vector2d* px, double* J_params);
+
+// (J_params layout: dense row-major 2 x P, i.e. J_params[r * P + c] with P = num_camera_params.)
+//
+// Where this differs from COLMAP 4.2.1 (everything else matches pycolmap to rounding):
+//   * img_from_cam_uv also fails outside the division models' domain (1 - 4 k |uv|^2 < 0, where
+//     COLMAP fails too); img_from_cam rejects z <= kMinDepth for every model (COLMAP: z < 2.2e-16,
+//     and no check at all for the division models);
+//   * cam_from_img_uv fails instead of returning COLMAP's meaningless values for fisheye angles
+//     >= pi/2, division-model pixels whose ray points backwards (k < 0, 1 + k rd^2 <= 0) or that
+//     no point projects to (k > 0, k rd^2 > 1), FOV pixels beyond the field of view
+//     (rd |omega| >= pi/2), and undistortion roots beyond a fold (det of the distortion Jacobian
+//     <= 0);
+//   * FOV: cam_from_img_uv is the exact inverse of img_from_cam_uv also in COLMAP's Taylor branches
+//     (COLMAP's small-omega expansions of projection and unprojection are not mutually inverse).
+
+// Batched value-only versions for n points (row-major arrays: points n x 3, uv / pixels n x 2).
+// The model is dispatched once per call. Rows that fail are set to NaN with valid[i] = false
+// (valid may be null). Semantics per point are those of the single-point functions above.
+void img_from_cam_batch(const Camera& cam, const double* points, std::size_t n, double* pixels,
+                        bool* valid);
+void img_from_cam_uv_batch(const Camera& cam, const double* uv, std::size_t n, double* pixels,
+                           bool* valid);
+void cam_from_img_uv_batch(const Camera& cam, const double* pixels, std::size_t n, double* uv,
+                           bool* valid);
 
 }  // namespace radsfm
