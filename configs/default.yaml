@@ -14,6 +14,10 @@ retriangulate:
   refine: true
   # two-view hypotheses per track (all pairs when fewer)
   max_pairs: 30
+  # best MSAC hypotheses refined and re-scored per track (local optimisation, LO-RANSAC)
+  lo_candidates: 10
+  # pick among refined candidates by 'inliers' (count, then MSAC; COLMAP's support measure) or by 'msac' score alone
+  select: inliers
   # Levenberg-Marquardt iterations per point
   refine_max_iterations: 20
   # delete points with fewer than 2 observations instead of refusing the model

@@ -52,6 +52,10 @@ class RetriangulateConfig:
     min_tri_angle: float = _opt(1.5, "minimum triangulation angle (degrees)")
     refine: bool = _opt(True, "multi-view Levenberg-Marquardt on the inliers' distorted error")
     max_pairs: int = _opt(30, "two-view hypotheses per track (all pairs when fewer)")
+    lo_candidates: int = _opt(10, "best MSAC hypotheses refined and re-scored per track (local "
+                                  "optimisation, LO-RANSAC)")
+    select: str = _opt("inliers", "pick among refined candidates by 'inliers' (count, then MSAC; "
+                                  "COLMAP's support measure) or by 'msac' score alone")
     refine_max_iterations: int = _opt(20, "Levenberg-Marquardt iterations per point")
     drop_short_tracks: bool = _opt(False, "delete points with fewer than 2 observations instead "
                                           "of refusing the model")
@@ -70,6 +74,10 @@ class RetriangulateConfig:
             raise ConfigError("retriangulate.min_tri_angle must be in [0, 90) degrees")
         if self.max_pairs < 1:
             raise ConfigError("retriangulate.max_pairs must be >= 1")
+        if self.select not in ("inliers", "msac"):
+            raise ConfigError("retriangulate.select must be 'inliers' or 'msac'")
+        if self.lo_candidates < 1:
+            raise ConfigError("retriangulate.lo_candidates must be >= 1")
         if self.refine_max_iterations < 1:
             raise ConfigError("retriangulate.refine_max_iterations must be >= 1")
         if self.threads < 0:
@@ -139,6 +147,11 @@ def _coerce(value: Any, current: Any, name: str) -> Any:
     if kind is float:
         if isinstance(value, (int, float)) and not isinstance(value, bool):
             return float(value)
+        if isinstance(value, str):  # YAML 1.1 reads 1e-12 (no dot), nan and inf as strings
+            try:
+                return float(value)
+            except ValueError:
+                pass
         raise ConfigError(f"{name} must be a number, got {value!r}")
     if kind is str:
         if isinstance(value, str):
@@ -157,8 +170,13 @@ def load_config(config_file: str | Path | None = None, overrides: list[str] | tu
             data = yaml.safe_load(path.read_text())
         except OSError as e:
             raise ConfigError(f"cannot read config file {path}: {e.strerror}") from None
+        except UnicodeDecodeError:
+            raise ConfigError(f"config file {path} is not a text (UTF-8) YAML file") from None
         except yaml.YAMLError as e:
-            raise ConfigError(f"config file {path} is not valid YAML: {e}") from None
+            mark = getattr(e, "problem_mark", None)
+            where = f" (line {mark.line + 1}, column {mark.column + 1})" if mark else ""
+            problem = getattr(e, "problem", None) or str(e).splitlines()[0]
+            raise ConfigError(f"config file {path} is not valid YAML: {problem}{where}") from None
         cfg = _merge(cfg, data or {}, "")
     for item in overrides:
         if "=" not in item:

@@ -57,6 +57,8 @@ def core_options(cfg: RetriangulateConfig) -> _core.TrackTriangulationOptions:
     o.min_tri_angle_deg = cfg.min_tri_angle
     o.refine = cfg.refine
     o.max_pairs = cfg.max_pairs
+    o.lo_candidates = cfg.lo_candidates
+    o.prefer_inliers = cfg.select == "inliers"
     o.refine_max_iterations = cfg.refine_max_iterations
     o.seed = cfg.seed
     o.num_threads = cfg.threads

@@ -53,23 +53,12 @@ def essential_from_pose(R: np.ndarray, t: np.ndarray) -> np.ndarray:
 def default_camera(model: str = "SIMPLE_DIVISION", width: int = 3000, height: int = 3000,
                    focal: float = 1300.0) -> pycolmap.Camera:
     """GoPro-Wide-like camera of the paper (f = 1300, 3000 x 3000, k = -0.3 normalised) or the
-    closest strong-distortion counterpart in another COLMAP model."""
+    strong-distortion counterpart in another COLMAP model (radsfm.synthetic's defaults, one-to-one
+    out to the image corners)."""
     cam = pycolmap.Camera.create_from_model_name(1, model, focal, width, height)
-    extra = {
-        "SIMPLE_DIVISION": [-0.3],
-        "DIVISION": [-0.3],
-        "SIMPLE_RADIAL": [-0.12],
-        "RADIAL": [-0.15, 0.02],
-        "OPENCV": [-0.15, 0.02, 1e-4, -2e-4],
-        "FULL_OPENCV": [-0.15, 0.02, 1e-4, -2e-4, 0.0, 0.01, 0.0, 0.0],
-        "OPENCV_FISHEYE": [0.05, -0.01, 0.002, -0.0005],
-        "SIMPLE_RADIAL_FISHEYE": [0.05],
-        "RADIAL_FISHEYE": [0.05, -0.01],
-        "THIN_PRISM_FISHEYE": [0.05, -0.01, 1e-4, -1e-4, 0.002, -0.0005, 1e-4, -1e-4],
-        "RAD_TAN_THIN_PRISM_FISHEYE": [0.05, -0.01, 0.002, -0.0005, 0.0, 0.0, 1e-4, -1e-4,
-                                       1e-4, -1e-4, 1e-4, -1e-4],
-        "FOV": [0.9],
-    }.get(model, [])
+    from radsfm.synthetic import default_distortion
+
+    extra = list(default_distortion(model))
     if extra:
         p = np.array(cam.params, dtype=float)
         p[-len(extra):] = extra
@@ -104,6 +93,11 @@ def make_two_view(n: int = 2000, camera: pycolmap.Camera | None = None, noise_px
         px = np.column_stack([rng.uniform(0, w, m), rng.uniform(0, h, m)])
         uv = cam.cam_from_img(px)
         ok = np.all(np.isfinite(uv), axis=1)
+        # Keep pixels that really are images of a ray in front (beyond a fold or past 90 degrees
+        # pycolmap returns values that do not map back to the pixel).
+        back = cam.img_from_cam(np.column_stack([np.nan_to_num(uv), np.ones(len(uv))]))
+        ok &= np.all(np.isfinite(back), axis=1)
+        ok[ok] &= np.linalg.norm(back[ok] - px[ok], axis=1) < 1e-6
         px, uv = px[ok], uv[ok]
         d = rng.uniform(*depth_range, size=len(uv))
         X = np.column_stack([uv * d[:, None], d])

@@ -6,6 +6,7 @@
 #include <chrono>
 
 #include "bindings/common.h"
+#include "misc/univariate.h"
 #include "triangulation/itd.h"
 #include "triangulation/lindstrom.h"
 #include "triangulation/linear.h"
@@ -144,6 +145,8 @@ void register_triangulation(nb::module_& m) {
       .def_rw("min_tri_angle_deg", &TrackTriangulationOptions::min_tri_angle_deg)
       .def_rw("refine", &TrackTriangulationOptions::refine)
       .def_rw("max_pairs", &TrackTriangulationOptions::max_pairs)
+      .def_rw("lo_candidates", &TrackTriangulationOptions::lo_candidates)
+      .def_rw("prefer_inliers", &TrackTriangulationOptions::prefer_inliers)
       .def_rw("force_generic_itd", &TrackTriangulationOptions::force_generic_itd)
       .def_rw("seed", &TrackTriangulationOptions::seed)
       .def_rw("num_threads", &TrackTriangulationOptions::num_threads)
@@ -152,6 +155,15 @@ void register_triangulation(nb::module_& m) {
           [](const TrackTriangulationOptions& o) { return o.refinement.max_iterations; },
           [](TrackTriangulationOptions& o, int v) { o.refinement.max_iterations = v; })
       .def("check", &TrackTriangulationOptions::check);
+
+  m.def(
+      "solve_quartic_real",
+      [](double a, double b, double c, double d, double e) {
+        double r[4];
+        const int n = solve_quartic_real(a, b, c, d, e, r);
+        return std::vector<double>(r, r + n);
+      },
+      "Real roots of a x^4 + b x^3 + c x^2 + d x + e (closed form, Newton-polished).");
 
   m.def(
       "itd_division",

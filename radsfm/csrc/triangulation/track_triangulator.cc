@@ -21,6 +21,7 @@ void TrackTriangulationOptions::check() const {
   if (!(min_tri_angle_deg >= 0.0) || !(min_tri_angle_deg < 90.0))
     throw std::invalid_argument("min_tri_angle must be in [0, 90) degrees");
   if (max_pairs < 1) throw std::invalid_argument("max_pairs must be >= 1");
+  if (lo_candidates < 1) throw std::invalid_argument("lo_candidates must be >= 1");
   if (num_threads < 0) throw std::invalid_argument("threads must be >= 0 (0 = all cores)");
 }
 
@@ -75,7 +76,12 @@ struct Worker {
   const TrackTriangulationOptions& opt;
   TrackTriangulationStats stats;
   std::vector<std::pair<int, int>> pairs;
-  std::vector<double> err, best_err;
+  struct Hypothesis {
+    double score;
+    Eigen::Vector3d X;
+  };
+  std::vector<Hypothesis> hyps;
+  std::vector<double> err, best_err, cand_err;
   std::vector<int> in_image;
   std::vector<Eigen::Vector2d> in_xy;
 
@@ -169,9 +175,17 @@ struct Worker {
     *X_out = Eigen::Vector3d::Constant(std::numeric_limits<double>::quiet_NaN());
     if (n < 2) return TrackStatus::kTooShort;
     pick_pairs(n, mix_seed(opt.seed, static_cast<uint64_t>(track)));
-    double best_score = kInf;
-    Eigen::Vector3d best_X;
-    bool any = false;
+    auto msac = [&](const std::vector<double>& ev) {
+      double score = 0.0;
+      for (int k = 0; k < n; ++k) score += std::min(ev[k] * ev[k], thr2);
+      return score;
+    };
+    auto count_inliers = [&](const std::vector<double>& ev) {
+      int c = 0;
+      for (int k = 0; k < n; ++k) c += ev[k] < thr;
+      return c;
+    };
+    hyps.clear();
     for (const auto& [i, j] : pairs) {
       if (img[i] == img[j]) continue;
       Eigen::Vector3d X;
@@ -186,43 +200,63 @@ struct Worker {
         continue;
       }
       errors(img, xy, n, X, &err);
-      double score = 0.0;
-      for (int k = 0; k < n; ++k) score += std::min(err[k] * err[k], thr2);  // MSAC
-      if (score < best_score) {
+      hyps.push_back({msac(err), X});
+    }
+    if (hyps.empty()) return TrackStatus::kNoValidPair;
+    // Local optimisation (LO-RANSAC): the best few hypotheses are refined on their inliers and
+    // re-scored, since a two-view point's errors on the other views are not yet representative.
+    const int n_lo = opt.refine ? std::min<int>(opt.lo_candidates, hyps.size()) : 1;
+    std::partial_sort(hyps.begin(), hyps.begin() + n_lo, hyps.end(),
+                      [](const Hypothesis& a, const Hypothesis& b) { return a.score < b.score; });
+    double best_score = kInf;
+    int best_inliers = 0;
+    Eigen::Vector3d X;
+    std::vector<double>& e = best_err;
+    bool any = false, refine_failed = false;
+    for (int h = 0; h < n_lo; ++h) {
+      Eigen::Vector3d Xh = hyps[h].X;
+      errors(img, xy, n, Xh, &cand_err);
+      if (count_inliers(cand_err) < 2) continue;
+      if (opt.refine) {
+        bool ok = true;
+        for (int round = 0; round < 3; ++round) {
+          in_image.clear();
+          in_xy.clear();
+          for (int k = 0; k < n; ++k)
+            if (cand_err[k] < thr) in_image.push_back(img[k]), in_xy.push_back(xy[k]);
+          Eigen::Vector3d Xr = Xh;
+          if (!refine_point(views, in_image.data(), in_xy.data(),
+                            static_cast<int>(in_image.size()), opt.refinement, &Xr)) {
+            ok = false;
+            break;
+          }
+          errors(img, xy, n, Xr, &err);
+          bool same = true;
+          for (int k = 0; k < n; ++k) same &= (err[k] < thr) == (cand_err[k] < thr);
+          Xh = Xr;
+          cand_err.swap(err);
+          if (same) break;
+        }
+        if (!ok) {
+          refine_failed = true;
+          continue;
+        }
+      }
+      const int inl = count_inliers(cand_err);
+      if (inl < 2) continue;
+      const double score = msac(cand_err);
+      const bool better = opt.prefer_inliers
+                              ? (inl > best_inliers || (inl == best_inliers && score < best_score))
+                              : (score < best_score || (score == best_score && inl > best_inliers));
+      if (better) {
         best_score = score;
-        best_X = X;
-        best_err = err;
+        best_inliers = inl;
+        X = Xh;
+        e = cand_err;
         any = true;
       }
     }
-    if (!any) return TrackStatus::kNoValidPair;
-    Eigen::Vector3d X = best_X;
-    std::vector<double>& e = best_err;
-    auto count_inliers = [&](const std::vector<double>& ev) {
-      int c = 0;
-      for (int k = 0; k < n; ++k) c += ev[k] < thr;
-      return c;
-    };
-    if (count_inliers(e) < 2) return TrackStatus::kTooFewInliers;
-    if (opt.refine) {
-      for (int round = 0; round < 3; ++round) {
-        in_image.clear();
-        in_xy.clear();
-        for (int k = 0; k < n; ++k)
-          if (e[k] < thr) in_image.push_back(img[k]), in_xy.push_back(xy[k]);
-        Eigen::Vector3d Xr = X;
-        if (!refine_point(views, in_image.data(), in_xy.data(), static_cast<int>(in_image.size()),
-                          opt.refinement, &Xr))
-          return TrackStatus::kRefineFailed;
-        errors(img, xy, n, Xr, &err);
-        bool same = true;
-        for (int k = 0; k < n; ++k) same &= (err[k] < thr) == (e[k] < thr);
-        X = Xr;
-        e = err;
-        if (same) break;
-      }
-      if (count_inliers(e) < 2) return TrackStatus::kTooFewInliers;
-    }
+    if (!any) return refine_failed ? TrackStatus::kRefineFailed : TrackStatus::kTooFewInliers;
     if (max_angle(img, n, e, X) < opt.min_tri_angle_deg) return TrackStatus::kSmallAngle;
     *X_out = X;
     for (int k = 0; k < n; ++k) {

@@ -8,9 +8,12 @@
 //     min_tri_angle_deg;
 //  2. MSAC score of each hypothesis on all the track's observations, by the distorted reprojection
 //     error in pixels: sum_i min(e_i^2, max_error^2);
-//  3. the best hypothesis' inliers (e_i < max_error, in front) refined by Levenberg-Marquardt on the
-//     distorted reprojection error; inliers are re-selected and the point re-refined until the set
-//     is stable (at most 3 rounds);
+//  3. local optimisation: the lo_candidates best hypotheses have their inliers (e_i < max_error, in
+//     front) refined by Levenberg-Marquardt on the distorted reprojection error, inliers re-selected
+//     and the point re-refined until the set is stable (at most 3 rounds), then re-scored by MSAC;
+//     the best refined point wins: most inliers, then lowest MSAC score (prefer_inliers, COLMAP's
+//     support measure; it keeps more observations per point and measured a lower 3D error than
+//     ranking by MSAC alone when the distortion is slightly wrong), or lowest MSAC score;
 //  4. a track is kept when >= 2 inliers remain with a triangulation angle >= min_tri_angle_deg among
 //     them; the other observations are outliers (to detach). Failed tracks carry a status.
 #pragma once
@@ -44,6 +47,8 @@ struct TrackTriangulationOptions {
   double min_tri_angle_deg = 1.5;  // minimum triangulation angle (degrees)
   bool refine = true;              // multi-view LM refinement of the inliers
   int max_pairs = 30;              // pair hypotheses per track (all pairs below this)
+  bool prefer_inliers = true;      // rank refined candidates by inlier count, then MSAC
+  int lo_candidates = 10;          // best hypotheses refined and re-scored (local optimisation)
   bool force_generic_itd = false;  // use generic ITD even for division/pinhole cameras (tests)
   uint64_t seed = 0;
   int num_threads = 0;             // 0 = all hardware threads

@@ -1,0 +1,169 @@
+"""The multi-view track triangulator and `retriangulate` on synthetic models with ground truth,
+against COLMAP's way (estimate_triangulation + point-only Ceres BA) on the same input."""
+
+from pathlib import Path
+
+import numpy as np
+import pycolmap
+import pytest
+
+from radsfm.baselines.colmap_triangulation import colmap_retriangulate
+from radsfm.config import RetriangulateConfig
+from radsfm.io.colmap import Model, extract_arrays, read_model
+from radsfm.retriangulate import retriangulate
+from radsfm.synthetic import SyntheticOptions, make_synthetic_model
+from tests.helpers import intersect_rays
+
+SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "data"
+
+
+def _errors(rec, gt, ids):
+    return np.array([np.linalg.norm(rec.points3D[p].xyz - gt[p]) for p in ids])
+
+
+def _common(*recs):
+    ids = set(recs[0].points3D.keys())
+    for r in recs[1:]:
+        ids &= set(r.points3D.keys())
+    return sorted(ids)
+
+
+@pytest.mark.parametrize("camera_model,distortion_error", [
+    ("SIMPLE_DIVISION", 0.05), ("SIMPLE_DIVISION", 0.0), ("OPENCV", 0.05),
+    ("OPENCV_FISHEYE", 0.05)])
+def test_3d_error_no_worse_than_colmap(camera_model, distortion_error):
+    """GoPro-like protocol of paper 000 Sec. 3 (3000 x 3000, f = 1300, strong distortion, depths
+    2-20, 1 px noise, 5% error on the distortion)."""
+    s = make_synthetic_model(SyntheticOptions(
+        num_images=8, num_points=1500, camera_model=camera_model, noise_px=1.0,
+        distortion_error=distortion_error, point_init_noise=0.2, seed=3))
+    ours = retriangulate(Model.from_reconstruction(s.reconstruction), RetriangulateConfig())
+    colmap, _ = colmap_retriangulate(s.reconstruction, max_error_px=4.0, min_tri_angle_deg=1.5)
+    ids = _common(ours.reconstruction, colmap)
+    assert len(ids) > 0.9 * min(ours.reconstruction.num_points3D(), colmap.num_points3D())
+    e_ours = _errors(ours.reconstruction, s.points3D_true, ids)
+    e_colmap = _errors(colmap, s.points3D_true, ids)
+    assert np.median(e_ours) <= 1.02 * np.median(e_colmap)
+    assert np.mean(e_ours) <= 1.05 * np.mean(e_colmap)
+    # And we keep about as many points.
+    assert ours.reconstruction.num_points3D() >= 0.97 * colmap.num_points3D()
+    # The input poses and cameras are untouched.
+    for i, im in s.reconstruction.images.items():
+        np.testing.assert_array_equal(ours.reconstruction.images[i].cam_from_world().matrix(),
+                                      im.cam_from_world().matrix())
+    st = ours.stats
+    assert st["itd"]["calls"] > 0 and st["itd"]["not_converged"] <= 0.001 * st["itd"]["calls"]
+
+
+def test_outliers_are_detached():
+    s = make_synthetic_model(SyntheticOptions(num_images=8, num_points=1000, noise_px=0.5,
+                                              distortion_error=0.0, outlier_ratio=0.1, seed=5))
+    res = retriangulate(Model.from_reconstruction(s.reconstruction), RetriangulateConfig())
+    tr = res.tracks
+    pairs = set(zip(tr.obs_image_ids.tolist(), tr.obs_point2D_idxs.tolist(), strict=True))
+    is_outlier = np.array([p in s.outlier_observations for p in pairs_list(tr)])
+    assert is_outlier.sum() > 0.05 * len(is_outlier)
+    owner = np.repeat(np.arange(tr.num_tracks), tr.track_lengths)
+    kept_track = res.status[owner] == 0
+    detached = ~res.keep_obs & kept_track
+    # Outliers on kept tracks are detached (recall) and few inliers are (precision).
+    recall = np.sum(detached & is_outlier) / np.sum(is_outlier & kept_track)
+    precision = np.sum(detached & is_outlier) / max(np.sum(detached), 1)
+    assert recall > 0.97 and precision > 0.95, (recall, precision)
+    assert res.stats["observations_detached"] == int(detached.sum())
+    # Removing them from the model: no kept observation is an outlier of more than max_error.
+    assert np.nanmax(res.errors_after[res.keep_obs]) < 4.0
+    assert len(pairs) == len(tr.obs_image_ids)
+
+
+def pairs_list(tr):
+    return list(zip(tr.obs_image_ids.tolist(), tr.obs_point2D_idxs.tolist(), strict=True))
+
+
+def test_threads_and_seed_give_identical_results():
+    s = make_synthetic_model(SyntheticOptions(num_images=12, num_points=600, seed=2,
+                                              outlier_ratio=0.05))
+    model = Model.from_reconstruction(s.reconstruction)
+    # max_pairs small so that long tracks are sampled (seeded per track).
+    a = retriangulate(model, RetriangulateConfig(threads=1, max_pairs=5, seed=7))
+    b = retriangulate(model, RetriangulateConfig(threads=2, max_pairs=5, seed=7))
+    np.testing.assert_array_equal(a.xyz, b.xyz)
+    np.testing.assert_array_equal(a.keep_obs, b.keep_obs)
+
+
+def test_no_refine_two_view_tracks_are_exactly_itd():
+    """With two images every track has two views: --no-refine returns ITD's two-view optimum."""
+    from radsfm import _core
+
+    s = make_synthetic_model(SyntheticOptions(num_images=2, num_points=400, noise_px=1.0,
+                                              distortion_error=0.05, seed=4))
+    model = Model.from_reconstruction(s.reconstruction)
+    res = retriangulate(model, RetriangulateConfig(refine=False, max_error=50.0,
+                                                   min_tri_angle=0.0))
+    views, tr = extract_arrays(model)
+    assert np.all(tr.track_lengths == 2)
+    i0, i1 = tr.obs_image_index[0::2], tr.obs_image_index[1::2]
+    assert np.all(i0 != i1)
+    ok = res.status == 0
+    assert ok.mean() > 0.99
+    # Recompute ITD independently of the track code for pairs in the order (image 0, image 1).
+    cam = s.reconstruction.cameras[1]
+    p = np.asarray(cam.params, float)
+    R0, t0, R1, t1 = views.R[0], views.t[0], views.R[1], views.t[1]
+    Rr = R1 @ R0.T
+    tr_ = t1 - Rr @ t0
+    skew = np.array([[0, -tr_[2], tr_[1]], [tr_[2], 0, -tr_[0]], [-tr_[1], tr_[0], 0]])
+    E = (skew @ Rr).T
+    first = np.where(i0 == 0, 0, 1)
+    xy = tr.obs_xy.reshape(-1, 2, 2)
+    a = xy[np.arange(len(xy)), first]
+    b = xy[np.arange(len(xy)), 1 - first]
+    r = _core.itd_cameras(int(cam.model), cam.width, cam.height, p, int(cam.model), cam.width,
+                          cam.height, p, E, a, b, _core.ITDOptions())
+    X_cam0 = intersect_rays(Rr, tr_, r["ray1"], r["ray2"])
+    X = (X_cam0 - t0) @ R0  # world = R0^T (X_cam0 - t0)
+    np.testing.assert_allclose(res.xyz[ok], X[ok], rtol=1e-9, atol=1e-9)
+
+
+def test_degenerate_geometry_is_counted_not_lost():
+    """Zero baseline (two images at one centre), and tracks whose points are behind the cameras."""
+    s = make_synthetic_model(SyntheticOptions(num_images=3, num_points=200, seed=6))
+    rec = s.reconstruction
+    ids = sorted(rec.images.keys())
+    # Put image 2 at image 1's centre with the same orientation: pairs (1, 2) have zero angle.
+    pose = rec.images[ids[0]].cam_from_world()
+    rec.frames[rec.images[ids[1]].frame_id].rig_from_world = pose
+    res = retriangulate(Model.from_reconstruction(rec), RetriangulateConfig(min_tri_angle=1.0))
+    st = res.stats
+    assert st["hypotheses_rejected_angle"] > 0
+    assert st["tracks_in"] == st["points_out"] + st["tracks_failed"]
+    assert sum(st["tracks_failed_by_reason"].values()) == st["tracks_failed"]
+    # Points observed only in the two coincident images cannot be triangulated.
+    tr = res.tracks
+    img_sets = [set(tr.obs_image_ids[tr.offsets[k]:tr.offsets[k + 1]].tolist())
+                for k in range(tr.num_tracks)]
+    only_coincident = np.array([s_ <= {ids[0], ids[1]} for s_ in img_sets])
+    if only_coincident.any():
+        assert np.all(res.status[only_coincident] != 0)
+
+
+@pytest.mark.skipif(not (SHARED / "hloc-sacre-coeur" / "colmap_sfm").is_dir(),
+                    reason="../shared/data/hloc-sacre-coeur is not available")
+def test_real_model_sacre_coeur():
+    model = read_model(SHARED / "hloc-sacre-coeur" / "colmap_sfm")
+    res = retriangulate(model, RetriangulateConfig())
+    st = res.stats
+    before = st["reprojection_error_before_kept_px"]
+    after = st["reprojection_error_after_px"]
+    # COLMAP's own model is bundle adjusted: with poses and cameras fixed, re-triangulating each
+    # point at its distorted-image optimum cannot increase its error.
+    assert st["points_out"] >= 0.95 * st["tracks_in"]
+    assert after["mean"] <= before["mean"] * 1.001
+    assert after["median"] <= before["median"] * 1.001
+    # Points barely move (the input points are already optimal up to COLMAP's BA tolerance).
+    kept = res.status == 0
+    moved = np.linalg.norm(res.xyz[kept] - res.tracks.xyz[kept], axis=1)
+    scale = np.median(np.linalg.norm(res.tracks.xyz[kept] - res.tracks.xyz[kept].mean(0), axis=1))
+    assert np.median(moved) < 1e-3 * scale
+    out = pycolmap.Reconstruction(res.reconstruction)
+    assert out.num_points3D() == st["points_out"]
