@@ -99,8 +99,18 @@ class DemoConfig:
     seed: int = _opt(0, "seed of the synthetic scene")
 
     def check(self) -> None:
+        from radsfm.synthetic import DEFAULT_DISTORTION
+
         if self.num_images < 2 or self.num_points < 1:
             raise ConfigError("demo needs num_images >= 2 and num_points >= 1")
+        if self.camera_model not in DEFAULT_DISTORTION:
+            raise ConfigError(f"demo.camera_model must be a COLMAP camera model name, got "
+                              f"{self.camera_model!r} (one of {', '.join(DEFAULT_DISTORTION)})")
+        for name in ("noise_px", "distortion_error", "point_init_noise"):
+            if not 0 <= getattr(self, name) < float("inf"):
+                raise ConfigError(f"demo.{name} must be a finite number >= 0")
+        if not 0 <= self.outlier_ratio <= 1:
+            raise ConfigError("demo.outlier_ratio must be in [0, 1]")
 
 
 @dataclass(frozen=True)

@@ -115,6 +115,11 @@ def make_two_view(n: int = 2000, camera: pycolmap.Camera | None = None, noise_px
         q = cam.img_from_cam(Xc2)
         inside = (np.all(np.isfinite(q), axis=1) & (Xc2[:, 2] > 0) & (q[:, 0] >= 0)
                   & (q[:, 0] < w) & (q[:, 1] >= 0) & (q[:, 1] < h))
+        # Only where the lens is one-to-one: the pixel must undistort back to the same ray (a
+        # polynomial model beyond its fold maps rays onto pixels that belong to other rays).
+        back2 = cam.cam_from_img(np.nan_to_num(q))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            inside &= np.linalg.norm(back2 - Xc2[:, :2] / Xc2[:, 2:3], axis=1) < 1e-6
         Xs.append(X[inside])
         p1s.append(px[inside])
         p2s.append(q[inside])

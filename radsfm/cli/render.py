@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from contextlib import contextmanager
+from contextlib import ExitStack, contextmanager
 from typing import Any
 
 from rich.console import Console
@@ -14,13 +14,21 @@ console = Console(stderr=True)
 
 @contextmanager
 def progress_bar(description: str):
-    """Yields a progress(done, total) callback drawing a rich bar on stderr."""
-    with Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
-                  TimeElapsedColumn(), console=console, transient=False) as p:
-        task = p.add_task(description, total=None)
+    """Yields a progress(done, total) callback drawing a rich bar on stderr.
+
+    The bar starts at the first call, so an error in the input (raised before any work) prints
+    only its one-line message, without an empty bar above it.
+    """
+    with ExitStack() as stack:
+        state: dict[str, Any] = {}
 
         def update(done: int, total: int) -> None:
-            p.update(task, completed=done, total=total)
+            if not state:
+                p = stack.enter_context(Progress(
+                    TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
+                    TimeElapsedColumn(), console=console, transient=False))
+                state["p"], state["task"] = p, p.add_task(description, total=None)
+            state["p"].update(state["task"], completed=done, total=total)
 
         yield update
 

@@ -13,6 +13,7 @@ from __future__ import annotations
 import contextlib
 import os
 import shutil
+import struct
 import tempfile
 import uuid
 from collections.abc import Iterator
@@ -101,8 +102,49 @@ def detect_format(path: Path) -> str:
     raise ModelError(f"{path} is not a COLMAP model folder (no cameras/images/points3D .bin or .txt)")
 
 
+def _check_rigs_frames(path: Path, fmt: str) -> None:
+    """COLMAP 4.x models have both rigs and frames, COLMAP 3.x models neither."""
+    rigs, frames = (path / f"rigs.{fmt}").is_file(), (path / f"frames.{fmt}").is_file()
+    if rigs != frames:
+        missing = f"frames.{fmt}" if rigs else f"rigs.{fmt}"
+        raise ModelError(f"{path} is an incomplete COLMAP model: missing {missing} (COLMAP "
+                         f"4.x models have rigs.{fmt} and frames.{fmt}, 3.x models neither)")
+
+
+def _camera_num_params(model_id: int) -> int | None:
+    try:
+        cam = pycolmap.Camera.create_from_model_id(0, pycolmap.CameraModelId(model_id), 1.0, 1, 1)
+    except (ValueError, RuntimeError, TypeError):
+        return None
+    return len(cam.params)
+
+
+def _validate_cameras_bin(file: Path) -> None:
+    """cameras.bin: uint64 count, then per camera uint32 id, int32 model, uint64 w, h, params."""
+    data = file.read_bytes()
+    if len(data) < 8:
+        raise ModelError(f"{file} is truncated or corrupt (no camera count)")
+    (count,) = struct.unpack_from("<Q", data, 0)
+    pos = 8
+    for k in range(count):
+        if pos + 24 > len(data):
+            raise ModelError(f"{file} is truncated or corrupt (camera {k + 1} of {count} is "
+                             "beyond the end of the file)")
+        cam_id, model_id, width, height = struct.unpack_from("<IiQQ", data, pos)
+        n = _camera_num_params(model_id)
+        if n is None:
+            raise ModelError(f"{file} is corrupt: camera {cam_id} has unknown camera model id "
+                             f"{model_id}")
+        pos += 24 + 8 * n
+        if pos > len(data):
+            raise ModelError(f"{file} is truncated or corrupt (params of camera {cam_id})")
+    if pos != len(data):
+        raise ModelError(f"{file} is corrupt ({len(data) - pos} bytes after the {count} cameras)")
+
+
 def _validate_binary(path: Path) -> None:
-    """Bounds-checked parse of the big binary files, for clear messages on truncation."""
+    """Bounds-checked parse of the binary files, for clear messages on truncation."""
+    _validate_cameras_bin(path / "cameras.bin")
     for name, reader in (("images.bin", _core.read_images_bin),
                          ("points3D.bin", _core.read_points3D_bin)):
         try:
@@ -115,6 +157,7 @@ def read_model(path: str | Path) -> Model:
     """Read a COLMAP model folder; raises ModelError with a one-line message on bad input."""
     path = Path(path)
     fmt = detect_format(path)
+    _check_rigs_frames(path, fmt)
     if fmt == "bin":
         _validate_binary(path)
     try:
@@ -125,6 +168,8 @@ def read_model(path: str | Path) -> Model:
             rec.read_text(str(path))
     except (RuntimeError, ValueError, IndexError, KeyError, MemoryError, OSError) as e:
         msg = str(e).strip().splitlines()[-1] if str(e).strip() else type(e).__name__
+        if msg.endswith("map::at"):  # std::unordered_map::at from a dangling id
+            msg = "an id referenced in the model (camera, rig, frame or image) does not exist"
         raise ModelError(f"cannot read the COLMAP model in {path}: {msg} (corrupt or truncated?)"
                          ) from None
     return Model(rec, path, fmt)
@@ -196,6 +241,12 @@ def extract_arrays(model: Model, tmp_dir: str | Path | None = None) -> tuple[Vie
     pos = np.clip(pos, 0, max(len(file_ids) - 1, 0))
     file_row = order[pos] if len(file_ids) else pos
     known = len(file_ids) > 0 and np.all(file_ids[file_row] == obs_img)
+    unposed = [i for i in np.unique(obs_img[~np.isin(obs_img, reg_ids)]).tolist()
+               if i in rec.images]
+    if unposed:  # in memory only: pycolmap does not write images without pose
+        bad = int(unposed[0])
+        raise ModelError(f"3D points are observed in image {bad} "
+                         f"({rec.images[bad].name}), which has no pose")
     if not known:
         bad = obs_img[file_ids[file_row] != obs_img][0] if len(file_ids) else obs_img[0]
         raise ModelError(f"a track refers to image {bad}, which is not in the model")
@@ -292,6 +343,9 @@ def atomic_output_dir(output: str | Path, overwrite: bool = False) -> Iterator[P
         old = parent / f".{output.name}.radsfm-old-{uuid.uuid4().hex[:8]}"
         os.replace(output, old)
         os.replace(tmp, output)
-        shutil.rmtree(old, ignore_errors=True)
+        if old.is_symlink():  # OUTPUT was a symlink: rmtree refuses links (and would leave it)
+            old.unlink()
+        else:
+            shutil.rmtree(old, ignore_errors=True)
     else:
         os.replace(tmp, output)

@@ -20,24 +20,6 @@ namespace {
 
 using Mat23 = Eigen::Matrix<double, 2, 3>;
 
-// Division model u(x) = [x, y, 1 + a x^2 + b y^2] (7), with its gradient D (8).
-struct DivisionU {
-  double a, b;
-  bool eval(const Eigen::Vector2d& x, Eigen::Vector3d* u, Mat23* D) const {
-    *u << x(0), x(1), 1.0 + a * x(0) * x(0) + b * x(1) * x(1);
-    *D << 1.0, 0.0, 2.0 * a * x(0), 0.0, 1.0, 2.0 * b * x(1);
-    return true;
-  }
-  // Coefficients (ascending powers of lambda) of the three components of u(x - lambda n).
-  void poly(const Eigen::Vector2d& x, const Eigen::Vector2d& n, double c[3][3]) const {
-    c[0][0] = x(0), c[0][1] = -n(0), c[0][2] = 0.0;
-    c[1][0] = x(1), c[1][1] = -n(1), c[1][2] = 0.0;
-    c[2][0] = 1.0 + a * x(0) * x(0) + b * x(1) * x(1);
-    c[2][1] = -2.0 * (a * x(0) * n(0) + b * x(1) * n(1));
-    c[2][2] = a * n(0) * n(0) + b * n(1) * n(1);
-  }
-};
-
 // Any COLMAP camera: u(x) = [cam_from_img(x), 1], D from the inverse of the projection Jacobian.
 struct CameraU {
   const Camera* cam;
@@ -51,93 +33,66 @@ struct CameraU {
   }
 };
 
-// (15) for the division model: g(lambda) = U1(lambda)^T F U2(lambda), a quartic.
-bool solve_lambda_division(const DivisionU& m1, const DivisionU& m2, const Eigen::Matrix3d& F,
-                           const Eigen::Vector2d& x1, const Eigen::Vector2d& n1,
-                           const Eigen::Vector2d& x2, const Eigen::Vector2d& n2,
-                           LambdaSolver solver, int max_newton, double* lambda) {
-  double U1[3][3], U2[3][3];
-  m1.poly(x1, n1, U1);
-  m2.poly(x2, n2, U2);
-  double g[5] = {0, 0, 0, 0, 0};  // ascending
-  for (int i = 0; i < 3; ++i) {
-    double v[3] = {0, 0, 0};  // (F U2)_i, ascending quadratic
-    for (int j = 0; j < 3; ++j)
-      for (int p = 0; p < 3; ++p) v[p] += F(i, j) * U2[j][p];
-    for (int p = 0; p < 3; ++p)
-      for (int q = 0; q < 3; ++q) g[p + q] += U1[i][p] * v[q];
-  }
-  const double desc[5] = {g[4], g[3], g[2], g[1], g[0]};
-  if (solver == LambdaSolver::kQuartic) {
-    double roots[4];
-    const int n = solve_quartic_real(desc[0], desc[1], desc[2], desc[3], desc[4], roots);
-    if (n == 0) return false;
-    // (18): the cost is lambda^2 (|n1|^2 + |n2|^2), so the smallest |lambda| root minimises it.
-    double best = roots[0];
-    for (int i = 1; i < n; ++i)
-      if (std::abs(roots[i]) < std::abs(best)) best = roots[i];
-    *lambda = best;
-    return std::isfinite(best);
-  }
-  // Newton from lambda = 0 on the quartic (root refinement, Sec. 2.3).
-  double lam = 0.0;
-  for (int it = 0; it < max_newton; ++it) {
-    double p, dp;
-    poly_eval(desc, 4, lam, &p, &dp);
-    if (dp == 0.0 || !std::isfinite(dp)) {
-      *lambda = lam;
-      return p == 0.0;
-    }
-    const double step = p / dp;
-    lam -= step;
-    if (std::abs(step) <= 1e-15 * std::abs(lam) || step == 0.0) break;
-  }
-  *lambda = lam;
-  return std::isfinite(lam);
-}
-
 // (15) for any model: Newton on g(lambda) = u(x1 - lambda n1)^T F u(x2 - lambda n2) with
-// g'(lambda) = -(D1^T n1)^T F u2 - u1^T F (D2^T n2).
+// g'(lambda) = -(D1^T n1)^T F u2 - u1^T F (D2^T n2). Unlike the division quartic, g can be far from
+// polynomial near a lens' border, so the Newton step is backtracked (halved) until |g| decreases:
+// this keeps the iteration on the root nearest its start (the smallest-|lambda| root of (18)).
 bool solve_lambda_generic(const CameraU& m1, const CameraU& m2, const Eigen::Matrix3d& F,
                           const Eigen::Vector2d& x1, const Eigen::Vector2d& n1,
                           const Eigen::Vector2d& x2, const Eigen::Vector2d& n2, double lam0,
                           int max_newton, double* lambda) {
-  double lam = lam0;
+  const double nn = std::sqrt(n1.squaredNorm() + n2.squaredNorm());
   Eigen::Vector3d u1, u2;
   Mat23 D1, D2;
-  for (int it = 0; it < max_newton; ++it) {
-    if (!m1.eval(x1 - lam * n1, &u1, &D1) || !m2.eval(x2 - lam * n2, &u2, &D2)) {
-      if (lam == lam0) return false;
-      // Overshoot outside the model's domain: halve the last step and retry.
-      lam = 0.5 * (lam + lam0);
-      continue;
-    }
+  auto eval = [&](double lam, double* g, double* dg) {
+    if (!m1.eval(x1 - lam * n1, &u1, &D1) || !m2.eval(x2 - lam * n2, &u2, &D2)) return false;
     const Eigen::Vector3d Fu2 = F * u2;
-    const double g = u1.dot(Fu2);
-    const double dg = -(D1.transpose() * n1).dot(Fu2) - (F.transpose() * u1).dot(D2.transpose() * n2);
-    if (dg == 0.0 || !std::isfinite(dg)) {
-      *lambda = lam;
-      return g == 0.0;
+    *g = u1.dot(Fu2);
+    *dg = -(D1.transpose() * n1).dot(Fu2) - (F.transpose() * u1).dot(D2.transpose() * n2);
+    return std::isfinite(*g) && std::isfinite(*dg);
+  };
+  double lam = lam0, g, dg;
+  if (!eval(lam, &g, &dg)) {
+    lam = 0.0;
+    if (!eval(lam, &g, &dg)) return false;
+  }
+  for (int it = 0; it < max_newton; ++it) {
+    if (g == 0.0) break;
+    if (dg == 0.0) return false;
+    double step = g / dg, gt = 0.0, dgt = 0.0;
+    bool accepted = false;
+    for (int half = 0; half < 30; ++half, step *= 0.5) {
+      if (eval(lam - step, &gt, &dgt) && std::abs(gt) < std::abs(g)) {
+        accepted = true;
+        break;
+      }
     }
-    const double step = g / dg;
-    lam0 = lam;
+    if (!accepted) break;  // |g| cannot decrease: lam is a root to working precision
     lam -= step;
-    if (std::abs(step) <= 1e-14 * std::abs(lam) || step == 0.0) break;
+    g = gt, dg = dgt;
+    // Quadratic convergence: stop once a step moves the points by < 1e-10 px.
+    if (std::abs(step) * nn <= 1e-10 || std::abs(step) <= 1e-12 * std::abs(lam)) break;
   }
   *lambda = lam;
   return std::isfinite(lam);
 }
 
-// Algorithm 1 over a pair of undistortion models.
+// Algorithm 1 for any undistortion model, with a safeguard beyond the paper: every iterate is
+// feasible (lambda solves (15) exactly for x - lambda n), so the best cost so far is kept, and when
+// an iteration increases the cost (strongly non-linear u near a lens' fold or border) the next
+// linearisation point is moved halfway back towards the best iterate instead of following it.
 template <typename U1, typename U2, typename LambdaFn>
 ITDResult run_itd(const U1& m1, const U2& m2, const Eigen::Matrix3d& F, const Eigen::Vector2d& x1,
                   const Eigen::Vector2d& x2, const ITDOptions& opt, LambdaFn&& solve_lambda) {
   ITDResult res;
-  Eigen::Vector2d xk1 = x1, xk2 = x2;  // x^{k-1}
+  Eigen::Vector2d xk1 = x1, xk2 = x2;  // linearisation point x^{k-1}
   Eigen::Vector3d u1, u2;
   Mat23 D1, D2;
   if (!m1.eval(xk1, &u1, &D1) || !m2.eval(xk2, &u2, &D2)) return res;
   double err_prev = std::numeric_limits<double>::infinity();
+  double best = std::numeric_limits<double>::infinity();
+  Eigen::Vector2d best1 = x1, best2 = x2;
+  Eigen::Vector3d bu1 = u1, bu2 = u2;
   double lam = 0.0;
   bool found = false;
   int k = 1;
@@ -145,26 +100,37 @@ ITDResult run_itd(const U1& m1, const U2& m2, const Eigen::Matrix3d& F, const Ei
     const Eigen::Vector2d n1 = D1 * (F * u2);                // (16)
     const Eigen::Vector2d n2 = D2 * (F.transpose() * u1);    // (17)
     const double nn = n1.squaredNorm() + n2.squaredNorm();
-    if (!(nn > 0.0) || !std::isfinite(nn)) return res;       // F = 0 or degenerate gradients
+    if (!(nn > 0.0) || !std::isfinite(nn)) break;            // F = 0 or degenerate gradients
     double lam_k;
-    if (!solve_lambda(x1, n1, x2, n2, lam, &lam_k)) return res;
+    if (!solve_lambda(x1, n1, x2, n2, lam, &lam_k)) break;
     const double err = lam_k * lam_k * nn;                   // (18) = (14)
-    Eigen::Vector2d xn1 = x1 - lam_k * n1, xn2 = x2 - lam_k * n2;
+    const Eigen::Vector2d xn1 = x1 - lam_k * n1, xn2 = x2 - lam_k * n2;
     Eigen::Vector3d un1, un2;
     Mat23 Dn1, Dn2;
-    if (!m1.eval(xn1, &un1, &Dn1) || !m2.eval(xn2, &un2, &Dn2)) return res;
-    xk1 = xn1, xk2 = xn2, u1 = un1, u2 = un2, D1 = Dn1, D2 = Dn2, lam = lam_k;
-    res.cost = err;
-    if ((k > 1 && std::abs(err - err_prev) <= opt.eps1 * err) || err < opt.eps2) {
+    if (!m1.eval(xn1, &un1, &Dn1) || !m2.eval(xn2, &un2, &Dn2)) break;
+    const bool converged =
+        (k > 1 && std::abs(err - err_prev) <= opt.eps1 * err) || err < opt.eps2;
+    if (err <= best) {
+      best = err, best1 = xn1, best2 = xn2, bu1 = un1, bu2 = un2;
+      xk1 = xn1, xk2 = xn2, u1 = un1, u2 = un2, D1 = Dn1, D2 = Dn2, lam = lam_k;
+    } else if (!converged) {
+      // Damped: linearise halfway between the best iterate and this one.
+      xk1 = 0.5 * (best1 + xn1), xk2 = 0.5 * (best2 + xn2);
+      if (!m1.eval(xk1, &u1, &D1) || !m2.eval(xk2, &u2, &D2)) break;
+      lam = 0.0;
+    }
+    if (converged) {
       found = true;
       break;
     }
     err_prev = err;
   }
-  res.x1 = xk1;
-  res.x2 = xk2;
-  res.ray1 = u1;
-  res.ray2 = u2;
+  if (!std::isfinite(best)) return res;  // no feasible iterate: kFailed
+  res.x1 = best1;
+  res.x2 = best2;
+  res.ray1 = bu1;
+  res.ray2 = bu2;
+  res.cost = best;
   res.iterations = found ? k : opt.max_iterations;
   res.status = found ? ITDStatus::kConverged : ITDStatus::kMaxIterations;
   return res;
@@ -200,17 +166,104 @@ bool itd_division_applies(const Camera& cam) {
   return division_params(cam, &fx, &fy, &cx, &cy, &k);
 }
 
+// Hand-specialised Algorithm 1 for the division model (the hot path of `radsfm retriangulate`).
+// With u(x) = [x, y, 1 + a x^2 + b y^2] and x(lambda) = x_meas - lambda n:
+//   u(x(lambda)) = u0 + lambda A + lambda^2 B,  u0 = u(x_meas),
+//   A = [-n_x, -n_y, -2 (a x n_x + b y n_y)],  B = [0, 0, a n_x^2 + b n_y^2],
+// so (15), g(lambda) = U1^T F U2, has coefficients
+//   c0 = u0_1^T F u0_2                     (constant over the iterations)
+//   c1 = A1^T F u0_2 + u0_1^T F A2
+//   c2 = B1z (F u0_2)_z + A1^T F A2 + (F^T u0_1)_z B2z
+//   c3 = B1z (F A2)_z + (A1^T F e_z) B2z
+//   c4 = B1z F_zz B2z.
+// Newton (Sec. 2.3) is replaced by Halley's iteration on the same quartic (same root, cubic
+// convergence, one division per step): from lambda = 0 in the first ITD iteration and from the
+// previous lambda afterwards; a step of relative size e leaves an error of order e^3.
 ITDResult itd_division(const Eigen::Matrix3d& F, const Eigen::Vector2d& x1,
                        const Eigen::Vector2d& x2, double a1, double b1, double a2, double b2,
                        const ITDOptions& options) {
-  const DivisionU m1{a1, b1}, m2{a2, b2};
-  return run_itd(m1, m2, F, x1, x2, options,
-                 [&](const Eigen::Vector2d& y1, const Eigen::Vector2d& n1,
-                     const Eigen::Vector2d& y2, const Eigen::Vector2d& n2, double /*lam0*/,
-                     double* lam) {
-                   return solve_lambda_division(m1, m2, F, y1, n1, y2, n2, options.lambda_solver,
-                                                options.max_newton_iterations, lam);
-                 });
+  ITDResult res;
+  const Eigen::Vector3d u01(x1(0), x1(1), 1.0 + a1 * x1(0) * x1(0) + b1 * x1(1) * x1(1));
+  const Eigen::Vector3d u02(x2(0), x2(1), 1.0 + a2 * x2(0) * x2(0) + b2 * x2(1) * x2(1));
+  const Eigen::Vector3d Fu02 = F * u02;
+  const Eigen::Vector3d Ftu01 = F.transpose() * u01;
+  const double c0 = u01.dot(Fu02);
+  const Eigen::Vector3d Fz = F.col(2);
+  const double Fzz = F(2, 2);
+  Eigen::Vector3d u1 = u01, Fu2 = Fu02, Ftu1 = Ftu01;  // at the current estimates
+  Eigen::Vector2d xk1 = x1, xk2 = x2;
+  double err_prev = std::numeric_limits<double>::infinity(), lam = 0.0;
+  const bool quartic = options.lambda_solver == LambdaSolver::kQuartic;
+  int k = 1;
+  bool found = false;
+  for (; k <= options.max_iterations; ++k) {
+    // (16), (17): n = D(x^{k-1}) F u(x^{k-1}_other) with D = [[1, 0, 2 a x], [0, 1, 2 b y]].
+    const Eigen::Vector2d n1(Fu2(0) + 2.0 * a1 * xk1(0) * Fu2(2), Fu2(1) + 2.0 * b1 * xk1(1) * Fu2(2));
+    const Eigen::Vector2d n2(Ftu1(0) + 2.0 * a2 * xk2(0) * Ftu1(2),
+                             Ftu1(1) + 2.0 * b2 * xk2(1) * Ftu1(2));
+    const double nn = n1.squaredNorm() + n2.squaredNorm();
+    if (!(nn > 0.0) || !std::isfinite(nn)) return res;  // F = 0 (zero baseline) or degenerate
+    const Eigen::Vector3d A1(-n1(0), -n1(1), -2.0 * (a1 * x1(0) * n1(0) + b1 * x1(1) * n1(1)));
+    const Eigen::Vector3d A2(-n2(0), -n2(1), -2.0 * (a2 * x2(0) * n2(0) + b2 * x2(1) * n2(1)));
+    const double B1 = a1 * n1(0) * n1(0) + b1 * n1(1) * n1(1);
+    const double B2 = a2 * n2(0) * n2(0) + b2 * n2(1) * n2(1);
+    const Eigen::Vector3d FA2 = F * A2;
+    const double c1 = A1.dot(Fu02) + Ftu01.dot(A2);
+    const double c2 = B1 * Fu02(2) + A1.dot(FA2) + Ftu01(2) * B2;
+    const double c3 = B1 * FA2(2) + A1.dot(Fz) * B2;
+    const double c4 = B1 * Fzz * B2;
+    if (quartic) {
+      double roots[4];
+      const int nr = solve_quartic_real(c4, c3, c2, c1, c0, roots);
+      if (nr == 0) return res;
+      double best = roots[0];  // (18): the smallest |lambda| minimises the cost
+      for (int i = 1; i < nr; ++i)
+        if (std::abs(roots[i]) < std::abs(best)) best = roots[i];
+      lam = best;
+    } else {
+      // |step| * sqrt(nn) is how far the step moves the corrected points (solver units).
+      const double tol_abs2 = 1e-20;
+      // From a warm start (k > 1) one cubic step from a relative distance e leaves ~e^3: accept it
+      // when e < 1e-2 (the ITD iterations that follow shrink e further, so the final lambda, whose
+      // change is tiny, solves (15) to round-off).
+      const double rel_tol = k == 1 ? 1e-5 : 1e-2;
+      for (int it = 0; it < options.max_newton_iterations; ++it) {
+        const double p = (((c4 * lam + c3) * lam + c2) * lam + c1) * lam + c0;
+        const double dp = ((4.0 * c4 * lam + 3.0 * c3) * lam + 2.0 * c2) * lam + c1;
+        const double ddp = (12.0 * c4 * lam + 6.0 * c3) * lam + 2.0 * c2;
+        const double den = 2.0 * dp * dp - p * ddp;
+        if (den == 0.0 || !std::isfinite(den)) {
+          if (p == 0.0) break;
+          return res;
+        }
+        const double step = 2.0 * p * dp / den;
+        lam -= step;
+        if (std::abs(step) <= rel_tol * std::abs(lam) || step * step * nn <= tol_abs2) break;
+      }
+    }
+    if (!std::isfinite(lam)) return res;
+    const double err = lam * lam * nn;  // (18) = (14)
+    xk1 = x1 - lam * n1;
+    xk2 = x2 - lam * n2;
+    u1 << xk1(0), xk1(1), 1.0 + a1 * xk1(0) * xk1(0) + b1 * xk1(1) * xk1(1);
+    const Eigen::Vector3d u2(xk2(0), xk2(1), 1.0 + a2 * xk2(0) * xk2(0) + b2 * xk2(1) * xk2(1));
+    res.cost = err;
+    if ((k > 1 && std::abs(err - err_prev) <= options.eps1 * err) || err < options.eps2) {
+      found = true;
+      res.ray2 = u2;
+      break;
+    }
+    Fu2 = F * u2;
+    Ftu1 = F.transpose() * u1;
+    res.ray2 = u2;
+    err_prev = err;
+  }
+  res.x1 = xk1;
+  res.x2 = xk2;
+  res.ray1 = u1;
+  res.iterations = found ? k : options.max_iterations;
+  res.status = found ? ITDStatus::kConverged : ITDStatus::kMaxIterations;
+  return res;
 }
 
 ITDResult itd_cameras(const Camera& cam1, const Camera& cam2, const Eigen::Matrix3d& E12,
@@ -222,25 +275,25 @@ ITDResult itd_cameras(const Camera& cam1, const Camera& cam2, const Eigen::Matri
     // Centre on the principal points and scale both views by a common s ~ 1/f. With
     // x' = s (x - c): uv_norm = M u_s(x'), M = diag(1/(s fx), 1/(s fy), 1) and the division
     // coefficients become a = k / (s fx)^2, b = k / (s fy)^2.
-    const double s = 4.0 / (fx1 + fy1 + fx2 + fy2);
-    const Eigen::Vector3d m1(1.0 / (s * fx1), 1.0 / (s * fy1), 1.0);
-    const Eigen::Vector3d m2(1.0 / (s * fx2), 1.0 / (s * fy2), 1.0);
+    const double s = 4.0 / (fx1 + fy1 + fx2 + fy2), inv_s = 0.25 * (fx1 + fy1 + fx2 + fy2);
+    const Eigen::Vector3d m1(inv_s / fx1, inv_s / fy1, 1.0);
+    const Eigen::Vector3d m2(inv_s / fx2, inv_s / fy2, 1.0);
     const Eigen::Matrix3d F = m1.asDiagonal() * E12 * m2.asDiagonal();
     const Eigen::Vector2d y1(s * (px1(0) - cx1), s * (px1(1) - cy1));
     const Eigen::Vector2d y2(s * (px2(0) - cx2), s * (px2(1) - cy2));
     ITDResult r = itd_division(F, y1, y2, k1 * m1(0) * m1(0), k1 * m1(1) * m1(1),
                                k2 * m2(0) * m2(0), k2 * m2(1) * m2(1), options);
     if (r.status == ITDStatus::kFailed) return r;
-    r.x1 = Eigen::Vector2d(r.x1(0) / s + cx1, r.x1(1) / s + cy1);
-    r.x2 = Eigen::Vector2d(r.x2(0) / s + cx2, r.x2(1) / s + cy2);
-    r.cost /= s * s;
+    r.x1 = Eigen::Vector2d(r.x1(0) * inv_s + cx1, r.x1(1) * inv_s + cy1);
+    r.x2 = Eigen::Vector2d(r.x2(0) * inv_s + cx2, r.x2(1) * inv_s + cy2);
+    r.cost *= inv_s * inv_s;
     const Eigen::Vector3d ray1 = m1.asDiagonal() * r.ray1, ray2 = m2.asDiagonal() * r.ray2;
     if (ray1(2) == 0.0 || ray2(2) == 0.0) {
       r.status = ITDStatus::kFailed;
       return r;
     }
-    r.ray1 = ray1 / ray1(2);
-    r.ray2 = ray2 / ray2(2);
+    r.ray1 = ray1 * (1.0 / ray1(2));
+    r.ray2 = ray2 * (1.0 / ray2(2));
     return r;
   }
   const CameraU m1{&cam1}, m2{&cam2};

@@ -1,0 +1,246 @@
+"""`radsfm bench retriangulate`: ITD against its peers on the same seeded data.
+
+1. Two-view solver cost, single thread, timed inside C++ (paper 000 Table 1): ITD with Newton and
+   with the closed-form quartic for lambda, the generic-model ITD, Lindstrom's niter2 (IT) and DLT.
+2. Optimality: fraction of points whose distorted two-view cost is within 1e-6 (relative) of an
+   independent reference optimum (LM from the ground truth and from DLT, pycolmap projection).
+3. Paper 000 Fig. 2: ratio of 3D errors IT / ITD, all points and the 20% nearest the border
+   (GoPro Wide: f = 1300, 3000 x 3000 px, k = -0.3, 1 px noise, 5% error on k).
+4. End to end: the `radsfm retriangulate` CLI (read, solve, write, report) on a ~1M-observation
+   synthetic model against COLMAP's way on the same input (estimate_triangulation on every track +
+   Ceres point-only BA), both scored against the ground truth.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from radsfm import _core
+from radsfm.bench.reference import reference_optimum, two_view_cost
+from radsfm.bench.two_view_data import default_camera, make_two_view
+
+PAPER_NS = {"itd_quartic": 1190, "itd_newton": 141, "lindstrom": 52}
+
+
+def _rays_to_points(data, res) -> np.ndarray:
+    C2 = -data.R.T @ data.t
+    d1, d2 = res["ray1"], res["ray2"] @ data.R
+    a, b, c = np.sum(d1 * d1, 1), np.sum(d1 * d2, 1), np.sum(d2 * d2, 1)
+    w = -C2
+    d, e = d1 @ w, d2 @ w
+    den = a * c - b * b
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s1, s2 = (b * e - c * d) / den, (a * e - b * d) / den
+    return 0.5 * (s1[:, None] * d1 + C2 + s2[:, None] * d2)
+
+
+def _solve(data, method: str, solver: str = "newton", generic: bool = False):
+    cam = data.camera
+    p = np.asarray(cam.params, float)
+    opt = _core.ITDOptions()
+    opt.lambda_solver = solver
+    return _core.itd_cameras(int(cam.model), cam.width, cam.height, p, int(cam.model), cam.width,
+                             cam.height, p, data.E12, data.px1, data.px2, opt, generic, method)
+
+
+def _dlt_points(data) -> np.ndarray:
+    """Linear triangulation of the measured points (an LM start independent of ITD)."""
+    uv1 = data.camera.cam_from_img(data.px1)
+    uv2 = data.camera.cam_from_img(data.px2)
+    Rs, ts = np.stack([np.eye(3), data.R]), np.stack([np.zeros(3), data.t])
+    out = data.X.copy()
+    for i in range(len(uv1)):
+        X = _core.triangulate_dlt(Rs, ts, np.array([[*uv1[i], 1.0], [*uv2[i], 1.0]]))
+        if X is not None:
+            out[i] = X
+    return out
+
+
+def solver_timings(seed: int, quick: bool) -> dict[str, Any]:
+    data = make_two_view(2000, default_camera("SIMPLE_DIVISION"), noise_px=1.0, seed=seed)
+    reps = 10 if quick else 50
+    px1 = np.ascontiguousarray(np.tile(data.px1, (reps, 1)))
+    px2 = np.ascontiguousarray(np.tile(data.px2, (reps, 1)))
+    cam = data.camera
+    p = np.asarray(cam.params, float)
+    out: dict[str, Any] = {}
+    for method in ("itd_newton", "itd_quartic", "itd_generic", "lindstrom", "dlt"):
+        ns = _core.bench_two_view(method, int(cam.model), cam.width, cam.height, p, data.E12,
+                                  px1, px2, _core.ITDOptions(), 5, False)
+        ns_pt = _core.bench_two_view(method, int(cam.model), cam.width, cam.height, p, data.E12,
+                                     px1, px2, _core.ITDOptions(), 5, True)
+        out[method] = {"ns_per_point": ns, "ns_per_point_with_3d": ns_pt,
+                       "paper_ns": PAPER_NS.get(method)}
+    return out
+
+
+def optimality(seed: int, quick: bool) -> dict[str, Any]:
+    out = {}
+    for model in ("SIMPLE_DIVISION", "OPENCV", "OPENCV_FISHEYE"):
+        for noise in (1.0, 20.0):
+            data = make_two_view(500 if quick else 2000, default_camera(model), noise_px=noise,
+                                 seed=seed + int(noise))
+            generic = model != "SIMPLE_DIVISION"
+            res = _solve(data, "itd", "newton", generic)
+            X = _rays_to_points(data, res)
+            c = two_view_cost(data.camera, data.R, data.t, X, data.px1, data.px2)
+            dlt = _dlt_points(data)
+            _, c_ref = reference_optimum(data.camera, data.R, data.t, [data.X.copy(), dlt],
+                                         data.px1, data.px2)
+            front = np.isfinite(c) & np.isfinite(c_ref)
+            excess = (c[front] - c_ref[front]) / np.maximum(c_ref[front], 1e-12)
+            it = res["iterations"][res["status"] == 0]
+            out[f"{model} noise {noise:g}px"] = {
+                "points": int(len(c)),
+                "behind_cameras": int(np.sum(~np.isfinite(c))),
+                "within_1e-6": float(np.mean(excess <= 1e-6)),
+                "better_than_reference": float(np.mean(excess < -1e-9)),
+                "mean_iterations": float(it.mean()) if it.size else None,
+                "max_iterations": int(it.max()) if it.size else None,
+            }
+    return out
+
+
+def border_ratio(seed: int, quick: bool) -> dict[str, Any]:
+    scenes = 20 if quick else 200
+    ratios_all, ratios_border, wins_all, wins_border = [], [], [], []
+    for s in range(scenes):
+        data = make_two_view(2000, default_camera("SIMPLE_DIVISION"), noise_px=1.0,
+                             distortion_error=0.05, seed=seed * 1000 + s)
+        e_itd = np.linalg.norm(_rays_to_points(data, _solve(data, "itd")) - data.X, axis=1)
+        e_it = np.linalg.norm(_rays_to_points(data, _solve(data, "lindstrom")) - data.X, axis=1)
+        ok = np.isfinite(e_itd) & np.isfinite(e_it) & (e_itd > 0)
+        r1 = np.linalg.norm(data.px1 - [data.camera.principal_point_x,
+                                        data.camera.principal_point_y], axis=1)
+        r2 = np.linalg.norm(data.px2 - [data.camera.principal_point_x,
+                                        data.camera.principal_point_y], axis=1)
+        dist = np.maximum(r1, r2)
+        border = ok & (dist >= np.quantile(dist[ok], 0.8))
+        ratios_all.append(np.median(e_it[ok] / e_itd[ok]))
+        ratios_border.append(np.median(e_it[border] / e_itd[border]))
+        wins_all.append(np.mean(e_itd[ok] < e_it[ok]))
+        wins_border.append(np.mean(e_itd[border] < e_it[border]))
+    return {"scenes": scenes,
+            "median_ratio_IT_over_ITD_all": float(np.median(ratios_all)),
+            "median_ratio_IT_over_ITD_border20": float(np.median(ratios_border)),
+            "fraction_ITD_better_all": float(np.mean(wins_all)),
+            "fraction_ITD_better_border20": float(np.mean(wins_border))}
+
+
+def end_to_end(seed: int, quick: bool) -> dict[str, Any]:
+    import pycolmap
+
+    from radsfm.baselines.colmap_triangulation import colmap_retriangulate
+    from radsfm.synthetic import SyntheticOptions, make_synthetic_model
+
+    npts = 6000 if quick else 60000
+    synth = make_synthetic_model(SyntheticOptions(
+        num_images=20, num_points=npts, noise_px=1.0, distortion_error=0.05,
+        point_init_noise=0.05, outlier_ratio=0.02, seed=seed))
+    gt = synth.points3D_true
+    out: dict[str, Any] = {"observations": synth.reconstruction.compute_num_observations(),
+                           "points": synth.reconstruction.num_points3D()}
+    with tempfile.TemporaryDirectory() as tmp:
+        inp = Path(tmp) / "input"
+        inp.mkdir()
+        synth.reconstruction.write_binary(str(inp))
+        del synth
+        t = time.perf_counter()
+        cmd = [sys.executable, "-m", "radsfm.cli", "retriangulate", str(inp), str(Path(tmp) / "ours"),
+               "--quiet"]
+        subprocess.run(cmd, check=True)
+        t_ours = time.perf_counter() - t
+        t = time.perf_counter()
+        rec = pycolmap.Reconstruction(str(inp))
+        colmap, stats = colmap_retriangulate(rec)
+        (Path(tmp) / "colmap").mkdir()
+        colmap.write_binary(str(Path(tmp) / "colmap"))
+        t_colmap = time.perf_counter() - t
+        ours = pycolmap.Reconstruction(str(Path(tmp) / "ours"))
+    common = sorted(set(ours.points3D.keys()) & set(colmap.points3D.keys()))
+
+    def err(r, ids):
+        return np.array([np.linalg.norm(r.points3D[p].xyz - gt[p]) for p in ids])
+
+    e_o, e_c = err(ours, common), err(colmap, common)
+    e_o_all = err(ours, list(ours.points3D.keys()))
+    e_c_all = err(colmap, list(colmap.points3D.keys()))
+    out.update({
+        "radsfm_cli_s": t_ours, "colmap_way_s": t_colmap, "speedup": t_colmap / t_ours,
+        "colmap_stage_s": {k: v for k, v in stats.items() if k.endswith("_s")} if isinstance(
+            stats, dict) else None,
+        "radsfm_points": ours.num_points3D(), "colmap_points": colmap.num_points3D(),
+        "radsfm_observations": ours.compute_num_observations(),
+        "colmap_observations": colmap.compute_num_observations(),
+        "common_points": len(common),
+        "median_3d_error_common": {"radsfm": float(np.median(e_o)), "colmap": float(np.median(e_c))},
+        "mean_3d_error_common": {"radsfm": float(np.mean(e_o)), "colmap": float(np.mean(e_c))},
+        "median_3d_error_own_points": {"radsfm": float(np.median(e_o_all)),
+                                       "colmap": float(np.median(e_c_all))},
+        "mean_reprojection_px": {"radsfm": ours.compute_mean_reprojection_error(),
+                                 "colmap": colmap.compute_mean_reprojection_error()},
+    })
+    return out
+
+
+def run(quick: bool = False, seed: int = 0, console=None) -> dict[str, Any]:
+    from rich.table import Table
+
+    def show(t):
+        if console is not None:
+            console.print(t)
+
+    figures: dict[str, Any] = {"seed": seed, "quick": quick}
+    figures["solvers"] = solver_timings(seed, quick)
+    t = Table(title="two-view solvers, single thread (GoPro Wide, 1 px noise)")
+    for c in ("method", "ns/point", "ns/point incl. 3D point", "paper (ns)"):
+        t.add_column(c, justify="right")
+    for k, v in figures["solvers"].items():
+        t.add_row(k, f"{v['ns_per_point']:.0f}", f"{v['ns_per_point_with_3d']:.0f}",
+                  "-" if v["paper_ns"] is None else str(v["paper_ns"]))
+    show(t)
+
+    figures["optimality"] = optimality(seed, quick)
+    t = Table(title="ITD vs independent two-view optimum (LM from truth and DLT)")
+    for c in ("data", "points", "within 1e-6", "behind cameras", "mean / max iterations"):
+        t.add_column(c, justify="right")
+    for k, v in figures["optimality"].items():
+        t.add_row(k, str(v["points"]), f"{100 * v['within_1e-6']:.2f}%", str(v["behind_cameras"]),
+                  f"{v['mean_iterations']:.2f} / {v['max_iterations']}")
+    show(t)
+
+    figures["border"] = border_ratio(seed, quick)
+    b = figures["border"]
+    t = Table(title=f"paper 000 Fig. 2: 3D error IT / ITD ({b['scenes']} scenes, k = -0.3, "
+                    "5% error on k, 1 px)")
+    for c in ("points", "median ratio IT/ITD", "ITD better"):
+        t.add_column(c, justify="right")
+    t.add_row("all", f"{b['median_ratio_IT_over_ITD_all']:.4f}",
+              f"{100 * b['fraction_ITD_better_all']:.1f}%")
+    t.add_row("20% nearest the border", f"{b['median_ratio_IT_over_ITD_border20']:.4f}",
+              f"{100 * b['fraction_ITD_better_border20']:.1f}%")
+    show(t)
+
+    figures["end_to_end"] = e = end_to_end(seed, quick)
+    t = Table(title=f"end to end on {e['observations']:,} observations / {e['points']:,} points")
+    for c in ("", "radsfm CLI", "COLMAP's way"):
+        t.add_column(c, justify="right")
+    t.add_row("wall time (s)", f"{e['radsfm_cli_s']:.2f}", f"{e['colmap_way_s']:.2f}")
+    t.add_row("speed-up", f"{e['speedup']:.1f}x", "")
+    t.add_row("points / observations", f"{e['radsfm_points']} / {e['radsfm_observations']}",
+              f"{e['colmap_points']} / {e['colmap_observations']}")
+    t.add_row("median 3D error (common points)", f"{e['median_3d_error_common']['radsfm']:.5f}",
+              f"{e['median_3d_error_common']['colmap']:.5f}")
+    t.add_row("mean 3D error (common points)", f"{e['mean_3d_error_common']['radsfm']:.5f}",
+              f"{e['mean_3d_error_common']['colmap']:.5f}")
+    t.add_row("mean reprojection error (px)", f"{e['mean_reprojection_px']['radsfm']:.3f}",
+              f"{e['mean_reprojection_px']['colmap']:.3f}")
+    show(t)
+    return figures

@@ -1,0 +1,3 @@
+from radsfm.cli import main
+
+main()
