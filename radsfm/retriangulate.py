@@ -243,6 +243,10 @@ def main(input_path, output_path, config: RetriangulateConfig = RetriangulateCon
     input_path, output_path = Path(input_path), Path(output_path)
     config.check()
     check_output(input_path, output_path, overwrite)
+    if config.plots:
+        from radsfm.report.plots import preload_in_background
+
+        preloading = preload_in_background()
     t0 = time.perf_counter()
     model = read_model(input_path)
     t_read = time.perf_counter() - t0
@@ -254,6 +258,8 @@ def main(input_path, output_path, config: RetriangulateConfig = RetriangulateCon
         extra={"input": str(input_path), "output": str(output_path),
                "input_format": model.format})
     with atomic_output_dir(output_path, overwrite) as tmp:
+        if config.plots:
+            preloading.join()
         write_outputs(tmp, result, model.format, config, report)
         result.timings["total_s"] = time.perf_counter() - t0
         report["timings_s"] = dict(result.timings)

@@ -17,6 +17,16 @@ def _plt():
     return plt
 
 
+def preload_in_background():
+    """Imports matplotlib (~0.6 s) on a background thread, so that the import overlaps the C++
+    work (which releases the GIL) instead of adding to the wall time. Returns the thread."""
+    import threading
+
+    t = threading.Thread(target=_plt, name="radsfm-preload-matplotlib", daemon=True)
+    t.start()
+    return t
+
+
 def plot_error_histograms(path: Path, before: np.ndarray, after: np.ndarray,
                           max_error: float) -> None:
     plt = _plt()

@@ -22,6 +22,10 @@ void TrackTriangulationOptions::check() const {
     throw std::invalid_argument("min_tri_angle must be in [0, 90) degrees");
   if (max_pairs < 1) throw std::invalid_argument("max_pairs must be >= 1");
   if (lo_candidates < 1) throw std::invalid_argument("lo_candidates must be >= 1");
+  if (min_pairs < 1) throw std::invalid_argument("min_pairs must be >= 1");
+  if (!(confidence > 0.0 && confidence < 1.0))
+    throw std::invalid_argument("confidence must be in (0, 1)");
+  if (lo_iterations < 1) throw std::invalid_argument("lo_iterations must be >= 1");
   if (num_threads < 0) throw std::invalid_argument("threads must be >= 0 (0 = all cores)");
 }
 
@@ -60,6 +64,16 @@ namespace {
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
 
+// True if the angle at X between the rays to C1 and C2 is below acos(cos_min) (no acos needed).
+bool angle_below(const Eigen::Vector3d& X, const Eigen::Vector3d& C1, const Eigen::Vector3d& C2,
+                 double cos_min) {
+  const Eigen::Vector3d a = X - C1, b = X - C2;
+  const double d = a.dot(b);
+  const double nn = a.squaredNorm() * b.squaredNorm();
+  // cos = d / sqrt(nn) > cos_min  <=>  (d > 0 and d^2 > cos_min^2 nn) for cos_min >= 0.
+  return !(nn > 0.0) || (d > 0.0 && d * d > cos_min * cos_min * nn);
+}
+
 double angle_deg(const Eigen::Vector3d& X, const Eigen::Vector3d& C1, const Eigen::Vector3d& C2) {
   const Eigen::Vector3d a = X - C1, b = X - C2;
   const double c = a.dot(b) / (a.norm() * b.norm());
@@ -81,6 +95,7 @@ struct Worker {
     Eigen::Vector3d X;
   };
   std::vector<Hypothesis> hyps;
+  std::vector<uint64_t> seen_sets;
   std::vector<double> err, best_err, cand_err;
   std::vector<int> in_image;
   std::vector<Eigen::Vector2d> in_xy;
@@ -168,6 +183,32 @@ struct Worker {
     return best;
   }
 
+  // LM on the inliers of *e (e_k < max_error), inliers re-selected and re-refined until the set
+  // is stable (at most 3 rounds); updates X and e. False if a refinement fails.
+  bool refine_inliers(const int32_t* img, const Eigen::Vector2d* xy, int n,
+                      const PointRefinementOptions& ropt, Eigen::Vector3d* X,
+                      std::vector<double>* e) {
+    const double thr = opt.max_error_px;
+    for (int round = 0; round < 3; ++round) {
+      in_image.clear();
+      in_xy.clear();
+      for (int k = 0; k < n; ++k)
+        if ((*e)[k] < thr) in_image.push_back(img[k]), in_xy.push_back(xy[k]);
+      if (in_image.size() < 2) return true;
+      Eigen::Vector3d Xr = *X;
+      if (!refine_point(views, in_image.data(), in_xy.data(), static_cast<int>(in_image.size()),
+                        ropt, &Xr))
+        return false;
+      errors(img, xy, n, Xr, &err);
+      bool same = true;
+      for (int k = 0; k < n; ++k) same &= (err[k] < thr) == ((*e)[k] < thr);
+      *X = Xr;
+      e->swap(err);
+      if (same) break;
+    }
+    return true;
+  }
+
   TrackStatus run(int64_t track, const int32_t* img, const Eigen::Vector2d* xy, int n,
                   Eigen::Vector3d* X_out, uint8_t* inlier, double* error_out) {
     const double thr = opt.max_error_px, thr2 = thr * thr;
@@ -175,6 +216,7 @@ struct Worker {
     *X_out = Eigen::Vector3d::Constant(std::numeric_limits<double>::quiet_NaN());
     if (n < 2) return TrackStatus::kTooShort;
     pick_pairs(n, mix_seed(opt.seed, static_cast<uint64_t>(track)));
+    const double cos_min_angle = std::cos(opt.min_tri_angle_deg * M_PI / 180.0);
     auto msac = [&](const std::vector<double>& ev) {
       double score = 0.0;
       for (int k = 0; k < n; ++k) score += std::min(ev[k] * ev[k], thr2);
@@ -186,7 +228,17 @@ struct Worker {
       return c;
     };
     hyps.clear();
+    // Long tracks (sampled pairs) stop adaptively, as RANSAC does: once the best hypothesis so far
+    // has w = inliers / n, N = log(1 - confidence) / log(1 - w^2) pairs suffice.
+    const bool sampled = static_cast<int64_t>(n) * (n - 1) / 2 > opt.max_pairs;
+    int best_unrefined_inliers = 0, drawn = 0;
     for (const auto& [i, j] : pairs) {
+      if (sampled && drawn >= opt.min_pairs && best_unrefined_inliers > 0) {
+        const double w = static_cast<double>(best_unrefined_inliers) / n;
+        const double miss = 1.0 - w * w;
+        if (miss <= 0.0 || drawn >= std::log(1.0 - opt.confidence) / std::log(miss)) break;
+      }
+      ++drawn;
       if (img[i] == img[j]) continue;
       Eigen::Vector3d X;
       ++stats.hypotheses;
@@ -195,12 +247,13 @@ struct Worker {
         ++stats.rejected_cheirality;
         continue;
       }
-      if (angle_deg(X, views.center(img[i]), views.center(img[j])) < opt.min_tri_angle_deg) {
+      if (angle_below(X, views.center(img[i]), views.center(img[j]), cos_min_angle)) {
         ++stats.rejected_angle;
         continue;
       }
       errors(img, xy, n, X, &err);
       hyps.push_back({msac(err), X});
+      best_unrefined_inliers = std::max(best_unrefined_inliers, count_inliers(err));
     }
     if (hyps.empty()) return TrackStatus::kNoValidPair;
     // Local optimisation (LO-RANSAC): the best few hypotheses are refined on their inliers and
@@ -213,34 +266,25 @@ struct Worker {
     Eigen::Vector3d X;
     std::vector<double>& e = best_err;
     bool any = false, refine_failed = false;
+    seen_sets.clear();
+    PointRefinementOptions lo_refinement = opt.refinement;
+    lo_refinement.max_iterations = std::min(opt.refinement.max_iterations, opt.lo_iterations);
     for (int h = 0; h < n_lo; ++h) {
+      // With every observation an inlier nothing can beat the current best on inliers, and its
+      // MSAC tie-break would refine the same set to the same optimum.
+      if (opt.prefer_inliers && best_inliers == n) break;
       Eigen::Vector3d Xh = hyps[h].X;
       errors(img, xy, n, Xh, &cand_err);
       if (count_inliers(cand_err) < 2) continue;
-      if (opt.refine) {
-        bool ok = true;
-        for (int round = 0; round < 3; ++round) {
-          in_image.clear();
-          in_xy.clear();
-          for (int k = 0; k < n; ++k)
-            if (cand_err[k] < thr) in_image.push_back(img[k]), in_xy.push_back(xy[k]);
-          Eigen::Vector3d Xr = Xh;
-          if (!refine_point(views, in_image.data(), in_xy.data(),
-                            static_cast<int>(in_image.size()), opt.refinement, &Xr)) {
-            ok = false;
-            break;
-          }
-          errors(img, xy, n, Xr, &err);
-          bool same = true;
-          for (int k = 0; k < n; ++k) same &= (err[k] < thr) == (cand_err[k] < thr);
-          Xh = Xr;
-          cand_err.swap(err);
-          if (same) break;
-        }
-        if (!ok) {
-          refine_failed = true;
-          continue;
-        }
+      // Hypotheses with the same inlier set refine to the same point: refine each set once.
+      uint64_t set_hash = 1469598103934665603ULL;
+      for (int k = 0; k < n; ++k)
+        if (cand_err[k] < thr) set_hash = (set_hash ^ static_cast<uint64_t>(k + 1)) * 1099511628211ULL;
+      if (std::find(seen_sets.begin(), seen_sets.end(), set_hash) != seen_sets.end()) continue;
+      seen_sets.push_back(set_hash);
+      if (opt.refine && !refine_inliers(img, xy, n, lo_refinement, &Xh, &cand_err)) {
+        refine_failed = true;
+        continue;
       }
       const int inl = count_inliers(cand_err);
       if (inl < 2) continue;
@@ -257,6 +301,16 @@ struct Worker {
       }
     }
     if (!any) return refine_failed ? TrackStatus::kRefineFailed : TrackStatus::kTooFewInliers;
+    // The winner of the (short) local optimisation is refined to convergence.
+    if (opt.refine && n_lo > 1) {
+      Eigen::Vector3d Xf = X;
+      cand_err = e;
+      if (refine_inliers(img, xy, n, opt.refinement, &Xf, &cand_err) &&
+          count_inliers(cand_err) >= 2) {
+        X = Xf;
+        e = cand_err;
+      }
+    }
     if (max_angle(img, n, e, X) < opt.min_tri_angle_deg) return TrackStatus::kSmallAngle;
     *X_out = X;
     for (int k = 0; k < n; ++k) {

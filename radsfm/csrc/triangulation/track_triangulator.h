@@ -2,8 +2,9 @@
 //
 // Per track (observations x_i in images i, poses and cameras known):
 //  1. two-view hypotheses over pairs of views (all pairs when n(n-1)/2 <= max_pairs, otherwise
-//     max_pairs distinct pairs drawn with a per-track RNG seeded from (seed, track index), so the
-//     result does not depend on the thread count): ITD (paper 000), Lindstrom's niter2 on undistorted
+//     up to max_pairs distinct pairs drawn with a per-track RNG seeded from (seed, track index), so
+//     the result does not depend on the thread count, evaluated until RANSAC's stopping bound for
+//     the best inlier ratio so far is met): ITD (paper 000), Lindstrom's niter2 on undistorted
 //     points, or DLT; each must be in front of both cameras with a triangulation angle >=
 //     min_tri_angle_deg;
 //  2. MSAC score of each hypothesis on all the track's observations, by the distorted reprojection
@@ -11,7 +12,8 @@
 //  3. local optimisation: the lo_candidates best hypotheses have their inliers (e_i < max_error, in
 //     front) refined by Levenberg-Marquardt on the distorted reprojection error, inliers re-selected
 //     and the point re-refined until the set is stable (at most 3 rounds), then re-scored by MSAC;
-//     the best refined point wins: most inliers, then lowest MSAC score (prefer_inliers, COLMAP's
+//     (lo_iterations LM steps each), the best refined point wins and is refined to convergence:
+//     most inliers, then lowest MSAC score (prefer_inliers, COLMAP's
 //     support measure; it keeps more observations per point and measured a lower 3D error than
 //     ranking by MSAC alone when the distortion is slightly wrong), or lowest MSAC score;
 //  4. a track is kept when >= 2 inliers remain with a triangulation angle >= min_tri_angle_deg among
@@ -48,7 +50,10 @@ struct TrackTriangulationOptions {
   bool refine = true;              // multi-view LM refinement of the inliers
   int max_pairs = 30;              // pair hypotheses per track (all pairs below this)
   bool prefer_inliers = true;      // rank refined candidates by inlier count, then MSAC
-  int lo_candidates = 10;          // best hypotheses refined and re-scored (local optimisation)
+  int min_pairs = 6;               // sampled (long) tracks: at least this many pairs ...
+  double confidence = 0.9999;      // ... then stop once RANSAC's bound log(1-c)/log(1-w^2) is met
+  int lo_candidates = 10;
+  int lo_iterations = 3;           // LM iterations per candidate in the local optimisation          // best hypotheses refined and re-scored (local optimisation)
   bool force_generic_itd = false;  // use generic ITD even for division/pinhole cameras (tests)
   uint64_t seed = 0;
   int num_threads = 0;             // 0 = all hardware threads
