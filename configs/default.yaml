@@ -14,6 +14,12 @@ retriangulate:
   refine: true
   # two-view hypotheses per track (all pairs when fewer)
   max_pairs: 30
+  # long (sampled) tracks: minimum pair hypotheses before adaptive stop
+  min_pairs: 6
+  # long tracks: stop once RANSAC's bound log(1-c)/log(1-w^2) is met for the best inlier ratio w
+  confidence: 0.9999
+  # Levenberg-Marquardt iterations per local-optimisation candidate (the winner is then refined to convergence)
+  lo_iterations: 3
   # best MSAC hypotheses refined and re-scored per track (local optimisation, LO-RANSAC)
   lo_candidates: 10
   # pick among refined candidates by 'inliers' (count, then MSAC; COLMAP's support measure) or by 'msac' score alone

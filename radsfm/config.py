@@ -52,6 +52,11 @@ class RetriangulateConfig:
     min_tri_angle: float = _opt(1.5, "minimum triangulation angle (degrees)")
     refine: bool = _opt(True, "multi-view Levenberg-Marquardt on the inliers' distorted error")
     max_pairs: int = _opt(30, "two-view hypotheses per track (all pairs when fewer)")
+    min_pairs: int = _opt(6, "long (sampled) tracks: minimum pair hypotheses before adaptive stop")
+    confidence: float = _opt(0.9999, "long tracks: stop once RANSAC's bound log(1-c)/log(1-w^2) "
+                                     "is met for the best inlier ratio w")
+    lo_iterations: int = _opt(3, "Levenberg-Marquardt iterations per local-optimisation candidate "
+                                 "(the winner is then refined to convergence)")
     lo_candidates: int = _opt(10, "best MSAC hypotheses refined and re-scored per track (local "
                                   "optimisation, LO-RANSAC)")
     select: str = _opt("inliers", "pick among refined candidates by 'inliers' (count, then MSAC; "
@@ -74,6 +79,10 @@ class RetriangulateConfig:
             raise ConfigError("retriangulate.min_tri_angle must be in [0, 90) degrees")
         if self.max_pairs < 1:
             raise ConfigError("retriangulate.max_pairs must be >= 1")
+        if self.min_pairs < 1 or self.lo_iterations < 1:
+            raise ConfigError("retriangulate.min_pairs and lo_iterations must be >= 1")
+        if not 0.0 < self.confidence < 1.0:
+            raise ConfigError("retriangulate.confidence must be in (0, 1)")
         if self.select not in ("inliers", "msac"):
             raise ConfigError("retriangulate.select must be 'inliers' or 'msac'")
         if self.lo_candidates < 1:

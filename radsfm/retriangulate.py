@@ -58,6 +58,9 @@ def core_options(cfg: RetriangulateConfig) -> _core.TrackTriangulationOptions:
     o.refine = cfg.refine
     o.max_pairs = cfg.max_pairs
     o.lo_candidates = cfg.lo_candidates
+    o.lo_iterations = cfg.lo_iterations
+    o.min_pairs = cfg.min_pairs
+    o.confidence = cfg.confidence
     o.prefer_inliers = cfg.select == "inliers"
     o.refine_max_iterations = cfg.refine_max_iterations
     o.seed = cfg.seed

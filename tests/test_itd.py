@@ -205,3 +205,21 @@ def test_linear_triangulation_exact_and_degenerate():
         # Zero baseline: two views from the same centre along the same ray.
         same_t = np.stack([ts[0], ts[0]])
         assert fn(np.stack([Rs[0], Rs[0]]), same_t, np.stack([rays[0], rays[0]])) is None
+
+
+@pytest.mark.parametrize("model", ["SIMPLE_DIVISION", "DIVISION", "SIMPLE_PINHOLE", "OPENCV"])
+def test_batched_itd_equals_one_by_one(model):
+    """The lock-step-lane batch gives the per-call results (to round-off), statuses included."""
+    data = make_two_view(777, default_camera(model), noise_px=3.0, seed=12)
+    cam = data.camera
+    p = np.asarray(cam.params, float)
+    args = (int(cam.model), cam.width, cam.height, p, int(cam.model), cam.width, cam.height, p,
+            data.E12, data.px1, data.px2, _core.ITDOptions(), False, "itd")
+    a = _core.itd_cameras(*args, batch=True)
+    b = _core.itd_cameras(*args, batch=False)
+    np.testing.assert_array_equal(a["status"], b["status"])
+    np.testing.assert_array_equal(a["iterations"], b["iterations"])
+    ok = a["status"] != 2
+    np.testing.assert_allclose(a["x1"][ok], b["x1"][ok], atol=1e-8)
+    np.testing.assert_allclose(a["x2"][ok], b["x2"][ok], atol=1e-8)
+    np.testing.assert_allclose(a["ray1"][ok], b["ray1"][ok], atol=1e-12)

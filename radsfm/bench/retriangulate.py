@@ -26,7 +26,7 @@ from radsfm import _core
 from radsfm.bench.reference import reference_optimum, two_view_cost
 from radsfm.bench.two_view_data import default_camera, make_two_view
 
-PAPER_NS = {"itd_quartic": 1190, "itd_newton": 141, "lindstrom": 52}
+PAPER_NS = {"itd_quartic": 1190, "itd_newton": 141, "itd_newton_batch": 141, "lindstrom": 52}
 
 
 def _rays_to_points(data, res) -> np.ndarray:
@@ -71,7 +71,8 @@ def solver_timings(seed: int, quick: bool) -> dict[str, Any]:
     cam = data.camera
     p = np.asarray(cam.params, float)
     out: dict[str, Any] = {}
-    for method in ("itd_newton", "itd_quartic", "itd_generic", "lindstrom", "dlt"):
+    for method in ("itd_newton", "itd_newton_batch", "itd_quartic", "itd_generic", "lindstrom",
+                   "dlt"):
         ns = _core.bench_two_view(method, int(cam.model), cam.width, cam.height, p, data.E12,
                                   px1, px2, _core.ITDOptions(), 5, False)
         ns_pt = _core.bench_two_view(method, int(cam.model), cam.width, cam.height, p, data.E12,

@@ -213,7 +213,7 @@ void register_triangulation(nb::module_& m) {
       [](int model1, int w1, int h1, const CArray<double>& p1, int model2, int w2, int h2,
          const CArray<double>& p2, const CArray<double>& E, const CArray<double>& px1,
          const CArray<double>& px2, const ITDOptions& opt, bool force_generic,
-         const std::string& method) {
+         const std::string& method, bool batch) {
         const Camera c1 = make_camera(model1, w1, h1, p1), c2 = make_camera(model2, w2, h2, p2);
         const Eigen::Matrix3d E12 = mat3(E, "E");
         const long n = static_cast<long>(px1.shape(0));
@@ -226,11 +226,20 @@ void register_triangulation(nb::module_& m) {
         std::vector<int32_t> iters(n), status(n);
         {
           nb::gil_scoped_release release;
+          std::vector<ITDResult> batched;
+          if (method == "itd" && batch) {
+            batched.resize(n);
+            itd_cameras_batch(c1, c2, E12, reinterpret_cast<const Eigen::Vector2d*>(px1.data()),
+                              reinterpret_cast<const Eigen::Vector2d*>(px2.data()),
+                              static_cast<int>(n), opt, batched.data(), force_generic);
+          }
           for (long i = 0; i < n; ++i) {
             const Eigen::Vector2d a(px1.data()[2 * i], px1.data()[2 * i + 1]);
             const Eigen::Vector2d b(px2.data()[2 * i], px2.data()[2 * i + 1]);
             ITDResult res;
-            if (method == "itd") {
+            if (method == "itd" && batch) {
+              res = batched[i];
+            } else if (method == "itd") {
               res = itd_cameras(c1, c2, E12, a, b, opt, force_generic);
             } else {
               res.status = lindstrom_cameras(c1, c2, E12, a, b, &res.ray1, &res.ray2)
@@ -263,9 +272,10 @@ void register_triangulation(nb::module_& m) {
       nb::arg("model1"), nb::arg("width1"), nb::arg("height1"), nb::arg("params1"),
       nb::arg("model2"), nb::arg("width2"), nb::arg("height2"), nb::arg("params2"), nb::arg("E12"),
       nb::arg("px1"), nb::arg("px2"), nb::arg("options"), nb::arg("force_generic") = false,
-      nb::arg("method") = "itd",
+      nb::arg("method") = "itd", nb::arg("batch") = true,
       "Two-view correction of N pixel pairs between two COLMAP cameras with uvh1^T E12 uvh2 = 0: "
-      "ITD (distorted-image optimum) or Lindstrom's niter2 on undistorted points.");
+      "ITD (distorted-image optimum) or Lindstrom's niter2 on undistorted points. batch=True runs "
+      "ITD in lock-step lanes (same results to round-off, faster).");
 
   m.def(
       "lindstrom_niter2",
@@ -424,6 +434,28 @@ void register_triangulation(nb::module_& m) {
             }
             sink = sink + s;
           });
+        } else if (method == "itd_newton_batch") {
+          o.lambda_solver = LambdaSolver::kNewton;
+          std::vector<ITDResult> out(n);
+          double best = 1e300;
+          for (int r = 0; r < repeats; ++r) {
+            const auto t0 = std::chrono::steady_clock::now();
+            itd_cameras_batch(cam, cam, E12, a, b, static_cast<int>(n), o, out.data());
+            double s = 0.0;
+            for (long i = 0; i < n; ++i) {
+              s += out[i].x1(0);
+              if (with_point) {
+                v1.ray = out[i].ray1, v2.ray = out[i].ray2;
+                Eigen::Vector3d X;
+                triangulate_two_rays(v1, v2, &X);
+                s += X(0);
+              }
+            }
+            sink = sink + s;
+            const auto t1 = std::chrono::steady_clock::now();
+            best = std::min(best, std::chrono::duration<double, std::nano>(t1 - t0).count() / n);
+          }
+          ns = best;
         } else if (method == "lindstrom") {
           ns = time_ns_per_call(n, repeats, [&](int64_t i) {
             Eigen::Vector3d r1, r2;
@@ -457,8 +489,8 @@ void register_triangulation(nb::module_& m) {
       nb::arg("method"), nb::arg("model"), nb::arg("width"), nb::arg("height"), nb::arg("params"),
       nb::arg("E12"), nb::arg("px1"), nb::arg("px2"), nb::arg("options"), nb::arg("repeats") = 3,
       nb::arg("with_point") = false,
-      "Single-thread ns per point of a two-view method (itd_newton, itd_quartic, itd_generic, "
-      "lindstrom, dlt), timed in C++ (best of `repeats`).");
+      "Single-thread ns per point of a two-view method (itd_newton, itd_newton_batch, itd_quartic, "
+      "itd_generic, lindstrom, dlt), timed in C++ (best of `repeats`).");
 }
 
 }  // namespace radsfm::bindings

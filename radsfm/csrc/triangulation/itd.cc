@@ -166,6 +166,31 @@ bool itd_division_applies(const Camera& cam) {
   return division_params(cam, &fx, &fy, &cx, &cy, &k);
 }
 
+// Halley's iteration on c4 l^4 + c3 l^3 + c2 l^2 + c1 l + c0 from *lam until a step is below
+// rel_tol |lambda| (or moves the points by < 1e-10 solver units); *last_rel = |step| / |lambda|.
+bool halley(double c0, double c1, double c2, double c3, double c4, double nn, double rel_tol,
+            int max_steps, double* lam_io, double* last_rel) {
+  double lam = *lam_io;
+  for (int it = 0; it < max_steps; ++it) {
+    const double p = (((c4 * lam + c3) * lam + c2) * lam + c1) * lam + c0;
+    const double dp = ((4.0 * c4 * lam + 3.0 * c3) * lam + 2.0 * c2) * lam + c1;
+    const double ddp = (12.0 * c4 * lam + 6.0 * c3) * lam + 2.0 * c2;
+    const double den = 2.0 * dp * dp - p * ddp;
+    if (den == 0.0 || !std::isfinite(den)) {
+      *last_rel = 0.0;
+      *lam_io = lam;
+      return p == 0.0;
+    }
+    const double step = 2.0 * p * dp / den;
+    lam -= step;
+    const double a = std::abs(step);
+    *last_rel = lam != 0.0 ? a / std::abs(lam) : 0.0;
+    if (a <= rel_tol * std::abs(lam) || a * a * nn <= 1e-20) break;
+  }
+  *lam_io = lam;
+  return std::isfinite(lam);
+}
+
 // Hand-specialised Algorithm 1 for the division model (the hot path of `radsfm retriangulate`).
 // With u(x) = [x, y, 1 + a x^2 + b y^2] and x(lambda) = x_meas - lambda n:
 //   u(x(lambda)) = u0 + lambda A + lambda^2 B,  u0 = u(x_meas),
@@ -194,6 +219,7 @@ ITDResult itd_division(const Eigen::Matrix3d& F, const Eigen::Vector2d& x1,
   Eigen::Vector2d xk1 = x1, xk2 = x2;
   double err_prev = std::numeric_limits<double>::infinity(), lam = 0.0;
   const bool quartic = options.lambda_solver == LambdaSolver::kQuartic;
+  double last_rel = 1.0;  // relative size of the last Halley step
   int k = 1;
   bool found = false;
   for (; k <= options.max_iterations; ++k) {
@@ -221,25 +247,12 @@ ITDResult itd_division(const Eigen::Matrix3d& F, const Eigen::Vector2d& x1,
         if (std::abs(roots[i]) < std::abs(best)) best = roots[i];
       lam = best;
     } else {
-      // |step| * sqrt(nn) is how far the step moves the corrected points (solver units).
-      const double tol_abs2 = 1e-20;
-      // From a warm start (k > 1) one cubic step from a relative distance e leaves ~e^3: accept it
-      // when e < 1e-2 (the ITD iterations that follow shrink e further, so the final lambda, whose
-      // change is tiny, solves (15) to round-off).
-      const double rel_tol = k == 1 ? 1e-5 : 1e-2;
-      for (int it = 0; it < options.max_newton_iterations; ++it) {
-        const double p = (((c4 * lam + c3) * lam + c2) * lam + c1) * lam + c0;
-        const double dp = ((4.0 * c4 * lam + 3.0 * c3) * lam + 2.0 * c2) * lam + c1;
-        const double ddp = (12.0 * c4 * lam + 6.0 * c3) * lam + 2.0 * c2;
-        const double den = 2.0 * dp * dp - p * ddp;
-        if (den == 0.0 || !std::isfinite(den)) {
-          if (p == 0.0) break;
-          return res;
-        }
-        const double step = 2.0 * p * dp / den;
-        lam -= step;
-        if (std::abs(step) <= rel_tol * std::abs(lam) || step * step * nn <= tol_abs2) break;
-      }
+      // Intermediate ITD iterations need lambda only approximately (the next iteration re-solves
+      // (15) from a new linearisation), so a step is accepted once it is below 1e-2 |lambda|: one
+      // cubic step from a warm start at relative distance e leaves ~e^3. The final lambda is
+      // polished below, so the returned points satisfy (15) to round-off.
+      if (!halley(c0, c1, c2, c3, c4, nn, 1e-2, options.max_newton_iterations, &lam, &last_rel))
+        return res;
     }
     if (!std::isfinite(lam)) return res;
     const double err = lam * lam * nn;  // (18) = (14)
@@ -250,6 +263,17 @@ ITDResult itd_division(const Eigen::Matrix3d& F, const Eigen::Vector2d& x1,
     res.cost = err;
     if ((k > 1 && std::abs(err - err_prev) <= options.eps1 * err) || err < options.eps2) {
       found = true;
+      if (!quartic && last_rel > 1e-6) {  // polish the final lambda of (15)
+        if (!halley(c0, c1, c2, c3, c4, nn, 1e-12, options.max_newton_iterations, &lam,
+                    &last_rel))
+          return res;
+        res.cost = lam * lam * nn;
+        xk1 = x1 - lam * n1;
+        xk2 = x2 - lam * n2;
+        u1 << xk1(0), xk1(1), 1.0 + a1 * xk1(0) * xk1(0) + b1 * xk1(1) * xk1(1);
+        res.ray2 << xk2(0), xk2(1), 1.0 + a2 * xk2(0) * xk2(0) + b2 * xk2(1) * xk2(1);
+        break;
+      }
       res.ray2 = u2;
       break;
     }
@@ -306,6 +330,245 @@ ITDResult itd_cameras(const Camera& cam1, const Camera& cam2, const Eigen::Matri
                    return solve_lambda_generic(m1, m2, E12, y1, n1, y2, n2, lam0,
                                                options.max_newton_iterations, lam);
                  });
+}
+
+}  // namespace radsfm
+
+namespace radsfm {
+
+namespace {
+constexpr int kLanes = 4;
+}  // namespace
+
+// Lock-step lanes in structure-of-arrays form: every phase of an ITD iteration runs for the
+// kLanes instances together (independent operations the CPU overlaps and the compiler can
+// vectorise), with a fixed number of Halley steps (two in the first iteration, from lambda = 0,
+// one afterwards, from the previous lambda); lanes that have converged are frozen, a lane whose
+// final step was not yet tiny is polished on its own, as in itd_division.
+void itd_division_batch(const DivisionInstance* instances, int n, const ITDOptions& options,
+                        ITDResult* out) {
+  if (options.lambda_solver == LambdaSolver::kQuartic) {
+    for (int i = 0; i < n; ++i) {
+      const DivisionInstance& d = instances[i];
+      out[i] = itd_division(d.F, d.x1, d.x2, d.a1, d.b1, d.a2, d.b2, options);
+    }
+    return;
+  }
+  constexpr int W = kLanes;
+  for (int base = 0; base < n; base += W) {
+    const int m = std::min(W, n - base);
+    double F[9][W], x1[W], y1[W], x2[W], y2[W], a1[W], b1[W], a2[W], b2[W];
+    double Fu02[3][W], Ftu01[3][W], c0[W], Fu2[3][W], Ftu1[3][W];
+    double xk1[W], yk1[W], xk2[W], yk2[W], lam[W], err_prev[W], cost[W], last_rel[W];
+    double n1x[W], n1y[W], n2x[W], n2y[W], nn[W], C1[W], C2[W], C3[W], C4[W];
+    bool alive[W], done[W], failed[W];
+    int iters[W];
+    for (int l = 0; l < W; ++l) {
+      const DivisionInstance& d = instances[base + std::min(l, m - 1)];  // pad with the last
+      for (int r = 0; r < 9; ++r) F[r][l] = d.F(r / 3, r % 3);
+      x1[l] = d.x1(0), y1[l] = d.x1(1), x2[l] = d.x2(0), y2[l] = d.x2(1);
+      a1[l] = d.a1, b1[l] = d.b1, a2[l] = d.a2, b2[l] = d.b2;
+      const double u1z = 1.0 + a1[l] * x1[l] * x1[l] + b1[l] * y1[l] * y1[l];
+      const double u2z = 1.0 + a2[l] * x2[l] * x2[l] + b2[l] * y2[l] * y2[l];
+      for (int r = 0; r < 3; ++r) {
+        Fu02[r][l] = F[3 * r][l] * x2[l] + F[3 * r + 1][l] * y2[l] + F[3 * r + 2][l] * u2z;
+        Ftu01[r][l] = F[r][l] * x1[l] + F[3 + r][l] * y1[l] + F[6 + r][l] * u1z;
+        Fu2[r][l] = Fu02[r][l];
+        Ftu1[r][l] = Ftu01[r][l];
+      }
+      c0[l] = x1[l] * Fu02[0][l] + y1[l] * Fu02[1][l] + u1z * Fu02[2][l];
+      xk1[l] = x1[l], yk1[l] = y1[l], xk2[l] = x2[l], yk2[l] = y2[l];
+      lam[l] = 0.0, err_prev[l] = std::numeric_limits<double>::infinity(), cost[l] = 0.0;
+      last_rel[l] = 1.0, alive[l] = l < m, done[l] = false, failed[l] = false, iters[l] = 0;
+    }
+    for (int k = 1; k <= options.max_iterations; ++k) {
+      bool any = false;
+      for (int l = 0; l < W; ++l) any |= alive[l];
+      if (!any) break;
+      for (int l = 0; l < W; ++l) {  // (16), (17) and the quartic (15)
+        n1x[l] = Fu2[0][l] + 2.0 * a1[l] * xk1[l] * Fu2[2][l];
+        n1y[l] = Fu2[1][l] + 2.0 * b1[l] * yk1[l] * Fu2[2][l];
+        n2x[l] = Ftu1[0][l] + 2.0 * a2[l] * xk2[l] * Ftu1[2][l];
+        n2y[l] = Ftu1[1][l] + 2.0 * b2[l] * yk2[l] * Ftu1[2][l];
+        nn[l] = n1x[l] * n1x[l] + n1y[l] * n1y[l] + n2x[l] * n2x[l] + n2y[l] * n2y[l];
+        const double A1x = -n1x[l], A1y = -n1y[l];
+        const double A1z = -2.0 * (a1[l] * x1[l] * n1x[l] + b1[l] * y1[l] * n1y[l]);
+        const double A2x = -n2x[l], A2y = -n2y[l];
+        const double A2z = -2.0 * (a2[l] * x2[l] * n2x[l] + b2[l] * y2[l] * n2y[l]);
+        const double B1 = a1[l] * n1x[l] * n1x[l] + b1[l] * n1y[l] * n1y[l];
+        const double B2 = a2[l] * n2x[l] * n2x[l] + b2[l] * n2y[l] * n2y[l];
+        const double FA2x = F[0][l] * A2x + F[1][l] * A2y + F[2][l] * A2z;
+        const double FA2y = F[3][l] * A2x + F[4][l] * A2y + F[5][l] * A2z;
+        const double FA2z = F[6][l] * A2x + F[7][l] * A2y + F[8][l] * A2z;
+        C1[l] = A1x * Fu02[0][l] + A1y * Fu02[1][l] + A1z * Fu02[2][l] + Ftu01[0][l] * A2x +
+                Ftu01[1][l] * A2y + Ftu01[2][l] * A2z;
+        C2[l] = B1 * Fu02[2][l] + A1x * FA2x + A1y * FA2y + A1z * FA2z + Ftu01[2][l] * B2;
+        C3[l] = B1 * FA2z + (A1x * F[2][l] + A1y * F[5][l] + A1z * F[8][l]) * B2;
+        C4[l] = B1 * F[8][l] * B2;
+      }
+      const int steps = k == 1 ? 2 : 1;
+      for (int st = 0; st < steps; ++st) {
+        for (int l = 0; l < W; ++l) {  // Halley on (15), all lanes together
+          const double L = lam[l];
+          const double p = (((C4[l] * L + C3[l]) * L + C2[l]) * L + C1[l]) * L + c0[l];
+          const double dp = ((4.0 * C4[l] * L + 3.0 * C3[l]) * L + 2.0 * C2[l]) * L + C1[l];
+          const double ddp = (12.0 * C4[l] * L + 6.0 * C3[l]) * L + 2.0 * C2[l];
+          const double den = 2.0 * dp * dp - p * ddp;
+          const double step = den != 0.0 ? 2.0 * p * dp / den : 0.0;
+          lam[l] = L - step;
+          last_rel[l] = lam[l] != 0.0 ? std::abs(step) / std::abs(lam[l]) : 0.0;
+          if (std::abs(step) * std::abs(step) * nn[l] <= 1e-20) last_rel[l] = 0.0;
+        }
+      }
+      for (int l = 0; l < W; ++l) {
+        if (!alive[l]) continue;
+        if (!(nn[l] > 0.0) || !std::isfinite(nn[l]) || !std::isfinite(lam[l])) {
+          failed[l] = true, alive[l] = false;
+          continue;
+        }
+        iters[l] = k;
+        if (k == 1 && last_rel[l] > 1e-2) {  // rare: the first solve needs more steps
+          if (!halley(c0[l], C1[l], C2[l], C3[l], C4[l], nn[l], 1e-2,
+                      options.max_newton_iterations, &lam[l], &last_rel[l])) {
+            failed[l] = true, alive[l] = false;
+            continue;
+          }
+        }
+        double err = lam[l] * lam[l] * nn[l];
+        const bool converged =
+            (k > 1 && std::abs(err - err_prev[l]) <= options.eps1 * err) || err < options.eps2;
+        if (converged && last_rel[l] > 1e-6) {  // polish the final lambda of (15)
+          if (!halley(c0[l], C1[l], C2[l], C3[l], C4[l], nn[l], 1e-12,
+                      options.max_newton_iterations, &lam[l], &last_rel[l])) {
+            failed[l] = true, alive[l] = false;
+            continue;
+          }
+          err = lam[l] * lam[l] * nn[l];
+        }
+        xk1[l] = x1[l] - lam[l] * n1x[l], yk1[l] = y1[l] - lam[l] * n1y[l];
+        xk2[l] = x2[l] - lam[l] * n2x[l], yk2[l] = y2[l] - lam[l] * n2y[l];
+        cost[l] = err;
+        if (converged) {
+          done[l] = true, alive[l] = false;
+          continue;
+        }
+        err_prev[l] = err;
+        const double u1z = 1.0 + a1[l] * xk1[l] * xk1[l] + b1[l] * yk1[l] * yk1[l];
+        const double u2z = 1.0 + a2[l] * xk2[l] * xk2[l] + b2[l] * yk2[l] * yk2[l];
+        for (int r = 0; r < 3; ++r) {
+          Fu2[r][l] = F[3 * r][l] * xk2[l] + F[3 * r + 1][l] * yk2[l] + F[3 * r + 2][l] * u2z;
+          Ftu1[r][l] = F[r][l] * xk1[l] + F[3 + r][l] * yk1[l] + F[6 + r][l] * u1z;
+        }
+      }
+    }
+    for (int l = 0; l < m; ++l) {
+      ITDResult& r = out[base + l];
+      r = ITDResult();
+      if (failed[l]) continue;
+      r.x1 << xk1[l], yk1[l];
+      r.x2 << xk2[l], yk2[l];
+      r.ray1 << xk1[l], yk1[l], 1.0 + a1[l] * xk1[l] * xk1[l] + b1[l] * yk1[l] * yk1[l];
+      r.ray2 << xk2[l], yk2[l], 1.0 + a2[l] * xk2[l] * xk2[l] + b2[l] * yk2[l] * yk2[l];
+      r.cost = cost[l];
+      r.iterations = done[l] ? iters[l] : options.max_iterations;
+      r.status = done[l] ? ITDStatus::kConverged : ITDStatus::kMaxIterations;
+    }
+  }
+}
+
+namespace {
+
+// The centring and common scaling of itd_cameras for one pair, and its inverse.
+struct DivisionScaling {
+  double s, inv_s, cx1, cy1, cx2, cy2;
+  Eigen::Vector3d m1, m2;
+};
+
+bool division_instance(const Camera& cam1, const Camera& cam2, const Eigen::Matrix3d& E12,
+                       const Eigen::Vector2d& px1, const Eigen::Vector2d& px2,
+                       DivisionInstance* d, DivisionScaling* sc) {
+  double fx1, fy1, k1, fx2, fy2, k2;
+  if (!division_params(cam1, &fx1, &fy1, &sc->cx1, &sc->cy1, &k1) ||
+      !division_params(cam2, &fx2, &fy2, &sc->cx2, &sc->cy2, &k2))
+    return false;
+  sc->s = 4.0 / (fx1 + fy1 + fx2 + fy2);
+  sc->inv_s = 0.25 * (fx1 + fy1 + fx2 + fy2);
+  sc->m1 = Eigen::Vector3d(sc->inv_s / fx1, sc->inv_s / fy1, 1.0);
+  sc->m2 = Eigen::Vector3d(sc->inv_s / fx2, sc->inv_s / fy2, 1.0);
+  d->F = sc->m1.asDiagonal() * E12 * sc->m2.asDiagonal();
+  d->x1 << sc->s * (px1(0) - sc->cx1), sc->s * (px1(1) - sc->cy1);
+  d->x2 << sc->s * (px2(0) - sc->cx2), sc->s * (px2(1) - sc->cy2);
+  d->a1 = k1 * sc->m1(0) * sc->m1(0), d->b1 = k1 * sc->m1(1) * sc->m1(1);
+  d->a2 = k2 * sc->m2(0) * sc->m2(0), d->b2 = k2 * sc->m2(1) * sc->m2(1);
+  return true;
+}
+
+void undo_scaling(const DivisionScaling& sc, ITDResult* r) {
+  if (r->status == ITDStatus::kFailed) return;
+  r->x1 = Eigen::Vector2d(r->x1(0) * sc.inv_s + sc.cx1, r->x1(1) * sc.inv_s + sc.cy1);
+  r->x2 = Eigen::Vector2d(r->x2(0) * sc.inv_s + sc.cx2, r->x2(1) * sc.inv_s + sc.cy2);
+  r->cost *= sc.inv_s * sc.inv_s;
+  const Eigen::Vector3d ray1 = sc.m1.asDiagonal() * r->ray1, ray2 = sc.m2.asDiagonal() * r->ray2;
+  if (ray1(2) == 0.0 || ray2(2) == 0.0) {
+    r->status = ITDStatus::kFailed;
+    return;
+  }
+  r->ray1 = ray1 * (1.0 / ray1(2));
+  r->ray2 = ray2 * (1.0 / ray2(2));
+}
+
+}  // namespace
+
+void itd_cameras_many(const ITDPair* pairs, int n, const ITDOptions& options, ITDResult* out) {
+  constexpr int kChunk = 32;
+  DivisionInstance inst[kChunk];
+  DivisionScaling scale[kChunk];
+  int where[kChunk];
+  for (int b = 0; b < n; b += kChunk) {
+    const int m = std::min(kChunk, n - b);
+    int nd = 0;
+    for (int i = 0; i < m; ++i) {
+      const ITDPair& p = pairs[b + i];
+      if (!p.force_generic &&
+          division_instance(*p.cam1, *p.cam2, *p.E12, p.px1, p.px2, &inst[nd], &scale[nd])) {
+        where[nd++] = b + i;
+      } else {
+        out[b + i] = itd_cameras(*p.cam1, *p.cam2, *p.E12, p.px1, p.px2, options, true);
+      }
+    }
+    ITDResult res[kChunk];
+    itd_division_batch(inst, nd, options, res);
+    for (int i = 0; i < nd; ++i) {
+      undo_scaling(scale[i], &res[i]);
+      out[where[i]] = res[i];
+    }
+  }
+}
+
+void itd_cameras_batch(const Camera& cam1, const Camera& cam2, const Eigen::Matrix3d& E12,
+                       const Eigen::Vector2d* px1, const Eigen::Vector2d* px2, int n,
+                       const ITDOptions& options, ITDResult* out, bool force_generic) {
+  DivisionInstance d0;
+  DivisionScaling sc;
+  if (force_generic || n == 0 ||
+      !division_instance(cam1, cam2, E12, px1[0], px2[0], &d0, &sc)) {
+    for (int i = 0; i < n; ++i)
+      out[i] = itd_cameras(cam1, cam2, E12, px1[i], px2[i], options, force_generic);
+    return;
+  }
+  // Same cameras for every pair: the scaled F and coefficients are shared.
+  constexpr int kChunk = 64;
+  DivisionInstance inst[kChunk];
+  for (int i = 0; i < kChunk; ++i) inst[i] = d0;
+  for (int b = 0; b < n; b += kChunk) {
+    const int m = std::min(kChunk, n - b);
+    for (int i = 0; i < m; ++i) {
+      inst[i].x1 << sc.s * (px1[b + i](0) - sc.cx1), sc.s * (px1[b + i](1) - sc.cy1);
+      inst[i].x2 << sc.s * (px2[b + i](0) - sc.cx2), sc.s * (px2[b + i](1) - sc.cy2);
+    }
+    itd_division_batch(inst, m, options, out + b);
+    for (int i = 0; i < m; ++i) undo_scaling(sc, &out[b + i]);
+  }
 }
 
 }  // namespace radsfm

@@ -69,6 +69,37 @@ ITDResult itd_cameras(const Camera& cam1, const Camera& cam2, const Eigen::Matri
                       const Eigen::Vector2d& px1, const Eigen::Vector2d& px2,
                       const ITDOptions& options, bool force_generic = false);
 
+// One division-model instance for itd_division_batch (the arguments of itd_division).
+struct DivisionInstance {
+  Eigen::Matrix3d F;
+  Eigen::Vector2d x1, x2;
+  double a1, b1, a2, b2;
+};
+
+// itd_division on n independent instances, run in groups of interleaved lanes so that the
+// latency-bound iterations of different instances overlap (higher throughput on one core).
+// Same algorithm and stopping rules per instance; results equal itd_division's to round-off.
+void itd_division_batch(const DivisionInstance* instances, int n, const ITDOptions& options,
+                        ITDResult* out);
+
+// One two-view problem of itd_cameras (pointers must outlive the call).
+struct ITDPair {
+  const Camera* cam1;
+  const Camera* cam2;
+  const Eigen::Matrix3d* E12;
+  Eigen::Vector2d px1, px2;
+  bool force_generic = false;
+};
+
+// itd_cameras on n independent pairs: division and pinhole cameras through itd_division_batch
+// (lock-step lanes), the other models one by one through the generic solver.
+void itd_cameras_many(const ITDPair* pairs, int n, const ITDOptions& options, ITDResult* out);
+
+// itd_cameras_many for n pixel pairs between the same two cameras.
+void itd_cameras_batch(const Camera& cam1, const Camera& cam2, const Eigen::Matrix3d& E12,
+                       const Eigen::Vector2d* px1, const Eigen::Vector2d* px2, int n,
+                       const ITDOptions& options, ITDResult* out, bool force_generic = false);
+
 // True if a camera model is handled by itd_division (SIMPLE_PINHOLE, PINHOLE, SIMPLE_DIVISION,
 // DIVISION).
 bool itd_division_applies(const Camera& cam);

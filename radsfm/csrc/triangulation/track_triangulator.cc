@@ -104,6 +104,20 @@ struct Worker {
     stats.itd_iteration_histogram.assign(o.itd.max_iterations + 1, 0);
   }
 
+  // The 3D point of an ITD result between images im1 and im2 (counted in the statistics).
+  bool itd_point(const ITDResult& r, int im1, int im2, Eigen::Vector3d* X) {
+    ++stats.itd_calls;
+    if (r.status == ITDStatus::kFailed) {
+      ++stats.itd_failed;
+      return false;
+    }
+    if (r.status == ITDStatus::kMaxIterations) ++stats.itd_not_converged;
+    ++stats.itd_iteration_histogram[std::min<int>(r.iterations, opt.itd.max_iterations)];
+    const RayView v1{views.R[im1], views.t[im1], r.ray1};
+    const RayView v2{views.R[im2], views.t[im2], r.ray2};
+    return triangulate_two_rays(v1, v2, X);
+  }
+
   // Two-view hypothesis from observations (i, j); false if the solver fails.
   bool hypothesis(int im1, const Eigen::Vector2d& x1, int im2, const Eigen::Vector2d& x2,
                   Eigen::Vector3d* X) {
@@ -112,20 +126,10 @@ struct Worker {
     RayView v1{views.R[im1], views.t[im1], Eigen::Vector3d::Zero()};
     RayView v2{views.R[im2], views.t[im2], Eigen::Vector3d::Zero()};
     switch (opt.method) {
-      case TriangulationMethod::kITD: {
-        const ITDResult r =
-            itd_cameras(c1, c2, views.essential(im1, im2), x1, x2, opt.itd, opt.force_generic_itd);
-        ++stats.itd_calls;
-        if (r.status == ITDStatus::kFailed) {
-          ++stats.itd_failed;
-          return false;
-        }
-        if (r.status == ITDStatus::kMaxIterations) ++stats.itd_not_converged;
-        ++stats.itd_iteration_histogram[std::min<int>(r.iterations, opt.itd.max_iterations)];
-        v1.ray = r.ray1;
-        v2.ray = r.ray2;
-        return triangulate_two_rays(v1, v2, X);
-      }
+      case TriangulationMethod::kITD:
+        return itd_point(
+            itd_cameras(c1, c2, views.essential(im1, im2), x1, x2, opt.itd, opt.force_generic_itd),
+            im1, im2, X);
       case TriangulationMethod::kLindstrom:
         if (!lindstrom_cameras(c1, c2, views.essential(im1, im2), x1, x2, &v1.ray, &v2.ray))
           return false;
@@ -232,28 +236,66 @@ struct Worker {
     // has w = inliers / n, N = log(1 - confidence) / log(1 - w^2) pairs suffice.
     const bool sampled = static_cast<int64_t>(n) * (n - 1) / 2 > opt.max_pairs;
     int best_unrefined_inliers = 0, drawn = 0;
-    for (const auto& [i, j] : pairs) {
-      if (sampled && drawn >= opt.min_pairs && best_unrefined_inliers > 0) {
-        const double w = static_cast<double>(best_unrefined_inliers) / n;
-        const double miss = 1.0 - w * w;
-        if (miss <= 0.0 || drawn >= std::log(1.0 - opt.confidence) / std::log(miss)) break;
+    // ITD hypotheses are solved kGroup pairs at a time (lock-step lanes, itd_cameras_many); the
+    // other methods one by one. The adaptive stop is checked before each pair as usual.
+    constexpr int kGroup = 4;
+    const bool grouped = opt.method == TriangulationMethod::kITD;
+    for (size_t g = 0; g < pairs.size(); g += grouped ? kGroup : 1) {
+      const int gm = grouped ? static_cast<int>(std::min<size_t>(kGroup, pairs.size() - g)) : 1;
+      bool solved[kGroup] = {false, false, false, false};
+      Eigen::Vector3d Xg[kGroup];
+      if (grouped) {
+        ITDPair todo[kGroup];
+        Eigen::Matrix3d E[kGroup];
+        int slot[kGroup], nt = 0;
+        for (int q = 0; q < gm; ++q) {
+          const auto [i, j] = pairs[g + q];
+          if (img[i] == img[j]) continue;
+          E[nt] = views.essential(img[i], img[j]);
+          todo[nt] = ITDPair{&views.camera(img[i]), &views.camera(img[j]), &E[nt], xy[i], xy[j],
+                             opt.force_generic_itd};
+          slot[nt++] = q;
+        }
+        ITDResult res[kGroup];
+        itd_cameras_many(todo, nt, opt.itd, res);
+        for (int t = 0; t < nt; ++t) {
+          const auto [i, j] = pairs[g + slot[t]];
+          solved[slot[t]] = itd_point(res[t], img[i], img[j], &Xg[slot[t]]);
+        }
       }
-      ++drawn;
-      if (img[i] == img[j]) continue;
-      Eigen::Vector3d X;
-      ++stats.hypotheses;
-      if (!hypothesis(img[i], xy[i], img[j], xy[j], &X)) continue;
-      if (!in_front(views, img[i], X) || !in_front(views, img[j], X)) {
-        ++stats.rejected_cheirality;
-        continue;
+      for (int q = 0; q < gm; ++q) {
+        const auto [i, j] = pairs[g + q];
+        if (sampled && drawn >= opt.min_pairs && best_unrefined_inliers > 0) {
+          const double w = static_cast<double>(best_unrefined_inliers) / n;
+          const double miss = 1.0 - w * w;
+          if (miss <= 0.0 || drawn >= std::log(1.0 - opt.confidence) / std::log(miss)) {
+            g = pairs.size();  // stop the outer loop too
+            break;
+          }
+        }
+        ++drawn;
+        if (img[i] == img[j]) continue;
+        Eigen::Vector3d X;
+        ++stats.hypotheses;
+        if (grouped) {
+          if (!solved[q]) continue;
+          X = Xg[q];
+        } else if (!hypothesis(img[i], xy[i], img[j], xy[j], &X)) {
+          continue;
+        }
+        if (!in_front(views, img[i], X) || !in_front(views, img[j], X)) {
+          ++stats.rejected_cheirality;
+          continue;
+        }
+        if (angle_below(X, views.center(img[i]), views.center(img[j]), cos_min_angle)) {
+          ++stats.rejected_angle;
+          continue;
+        }
+        errors(img, xy, n, X, &err);
+        hyps.push_back({msac(err), X});
+        best_unrefined_inliers = std::max(best_unrefined_inliers, count_inliers(err));
       }
-      if (angle_below(X, views.center(img[i]), views.center(img[j]), cos_min_angle)) {
-        ++stats.rejected_angle;
-        continue;
-      }
-      errors(img, xy, n, X, &err);
-      hyps.push_back({msac(err), X});
-      best_unrefined_inliers = std::max(best_unrefined_inliers, count_inliers(err));
+      if (g >= pairs.size()) break;
     }
     if (hyps.empty()) return TrackStatus::kNoValidPair;
     // Local optimisation (LO-RANSAC): the best few hypotheses are refined on their inliers and
@@ -288,6 +330,7 @@ struct Worker {
       }
       const int inl = count_inliers(cand_err);
       if (inl < 2) continue;
+
       const double score = msac(cand_err);
       const bool better = opt.prefer_inliers
                               ? (inl > best_inliers || (inl == best_inliers && score < best_score))
