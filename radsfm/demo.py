@@ -43,40 +43,39 @@ def _metrics(rec, gt, seconds: float | None) -> dict[str, Any]:
 def run_demo(out_dir: str | Path, demo: DemoConfig = DemoConfig(),  # noqa: B008
              config: RetriangulateConfig = RetriangulateConfig(),  # noqa: B008
              overwrite: bool = False, compare_colmap: bool = True, progress=None) -> DemoResult:
-    import shutil
-
     import pycolmap
 
     from radsfm import retriangulate
-    from radsfm.io.colmap import ModelError
+    from radsfm.io.colmap import ModelError, atomic_output_dir
     from radsfm.synthetic import SyntheticOptions, make_synthetic_model
 
+    demo.check()
+    config.check()
     out_dir = Path(out_dir)
-    if out_dir.exists():
-        if not overwrite:
-            raise ModelError(f"{out_dir} exists; pass --overwrite to replace it")
-        shutil.rmtree(out_dir)
-    out_dir.mkdir(parents=True)
+    if out_dir.exists() and not overwrite:
+        raise ModelError(f"{out_dir} exists; pass --overwrite to replace it")
     synth = make_synthetic_model(SyntheticOptions(
         num_images=demo.num_images, num_points=demo.num_points, camera_model=demo.camera_model,
         noise_px=demo.noise_px, distortion_error=demo.distortion_error,
         point_init_noise=demo.point_init_noise, outlier_ratio=demo.outlier_ratio,
         seed=demo.seed))
-    input_model = out_dir / "input"
-    input_model.mkdir()
-    synth.reconstruction.write_binary(str(input_model))
     gt = synth.points3D_true
     rows: dict[str, dict[str, Any]] = {"input": _metrics(synth.reconstruction, gt, None)}
-    output_model = out_dir / "retriangulated"
-    t = time.perf_counter()
-    result, _ = retriangulate.main(input_model, output_model, config, progress=progress)
-    rows["radsfm (ITD)"] = _metrics(result.reconstruction, gt, time.perf_counter() - t)
-    if compare_colmap:
-        from radsfm.baselines.colmap_triangulation import colmap_retriangulate
-
+    # Everything is built in a temporary folder and renamed into place at the end.
+    with atomic_output_dir(out_dir, overwrite) as tmp:
+        (tmp / "input").mkdir()
+        synth.reconstruction.write_binary(str(tmp / "input"))
         t = time.perf_counter()
-        rec = pycolmap.Reconstruction(str(input_model))
-        crec, _ = colmap_retriangulate(rec, max_error_px=config.max_error,
-                                       min_tri_angle_deg=config.min_tri_angle)
-        rows["COLMAP (DLT + BA)"] = _metrics(crec, gt, time.perf_counter() - t)
+        result, _ = retriangulate.main(tmp / "input", tmp / "retriangulated", config,
+                                       progress=progress)
+        rows["radsfm (ITD)"] = _metrics(result.reconstruction, gt, time.perf_counter() - t)
+        if compare_colmap:
+            from radsfm.baselines.colmap_triangulation import colmap_retriangulate
+
+            t = time.perf_counter()
+            rec = pycolmap.Reconstruction(str(tmp / "input"))
+            crec, _ = colmap_retriangulate(rec, max_error_px=config.max_error,
+                                           min_tri_angle_deg=config.min_tri_angle)
+            rows["COLMAP (DLT + BA)"] = _metrics(crec, gt, time.perf_counter() - t)
+    input_model, output_model = out_dir / "input", out_dir / "retriangulated"
     return DemoResult(input_model, output_model, rows)

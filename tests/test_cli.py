@@ -522,3 +522,20 @@ def test_demo_rejects_unknown_camera_model(tmp_path):
     r = invoke("demo", out, "--camera-model", "FOO", "--no-colmap")
     assert_user_error(r, "demo.camera_model", "FOO")
     assert_nothing_written(out)
+
+
+def test_demo_runs_small_and_writes_both_models(tmp_path):
+    out = tmp_path / "demo"
+    r = invoke("demo", out, "--set", "demo.num_points=300", "--set", "demo.num_images=4")
+    assert r.exit_code == 0, r.output
+    assert "COLMAP" in r.output and "radsfm" in r.output
+    inp = pycolmap.Reconstruction(str(out / "input"))
+    res = pycolmap.Reconstruction(str(out / "retriangulated"))
+    assert inp.num_points3D() == 300 or inp.num_points3D() > 250
+    assert 0.9 * inp.num_points3D() <= res.num_points3D() <= inp.num_points3D()
+    assert (out / "retriangulated" / "report.json").is_file()
+    # A second run refuses to replace it without --overwrite, and keeps the old content.
+    r = invoke("demo", out, "--set", "demo.num_points=300", "--set", "demo.num_images=4")
+    assert r.exit_code != 0 and "--overwrite" in r.output
+    assert (out / "retriangulated" / "report.json").is_file()
+    assert not [p for p in tmp_path.iterdir() if "radsfm-tmp" in p.name]

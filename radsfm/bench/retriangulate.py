@@ -135,7 +135,7 @@ def border_ratio(seed: int, quick: bool) -> dict[str, Any]:
             "fraction_ITD_better_border20": float(np.mean(wins_border))}
 
 
-def end_to_end(seed: int, quick: bool) -> dict[str, Any]:
+def end_to_end(seed: int, quick: bool, distortion_error: float = 0.05) -> dict[str, Any]:
     import pycolmap
 
     from radsfm.baselines.colmap_triangulation import colmap_retriangulate
@@ -143,10 +143,11 @@ def end_to_end(seed: int, quick: bool) -> dict[str, Any]:
 
     npts = 6000 if quick else 60000
     synth = make_synthetic_model(SyntheticOptions(
-        num_images=20, num_points=npts, noise_px=1.0, distortion_error=0.05,
+        num_images=20, num_points=npts, noise_px=1.0, distortion_error=distortion_error,
         point_init_noise=0.05, outlier_ratio=0.02, seed=seed))
     gt = synth.points3D_true
-    out: dict[str, Any] = {"observations": synth.reconstruction.compute_num_observations(),
+    out: dict[str, Any] = {"distortion_error": distortion_error,
+                           "observations": synth.reconstruction.compute_num_observations(),
                            "points": synth.reconstruction.num_points3D()}
     with tempfile.TemporaryDirectory() as tmp:
         inp = Path(tmp) / "input"
@@ -229,19 +230,24 @@ def run(quick: bool = False, seed: int = 0, console=None) -> dict[str, Any]:
               f"{100 * b['fraction_ITD_better_border20']:.1f}%")
     show(t)
 
-    figures["end_to_end"] = e = end_to_end(seed, quick)
-    t = Table(title=f"end to end on {e['observations']:,} observations / {e['points']:,} points")
-    for c in ("", "radsfm CLI", "COLMAP's way"):
-        t.add_column(c, justify="right")
-    t.add_row("wall time (s)", f"{e['radsfm_cli_s']:.2f}", f"{e['colmap_way_s']:.2f}")
-    t.add_row("speed-up", f"{e['speedup']:.1f}x", "")
-    t.add_row("points / observations", f"{e['radsfm_points']} / {e['radsfm_observations']}",
-              f"{e['colmap_points']} / {e['colmap_observations']}")
-    t.add_row("median 3D error (common points)", f"{e['median_3d_error_common']['radsfm']:.5f}",
-              f"{e['median_3d_error_common']['colmap']:.5f}")
-    t.add_row("mean 3D error (common points)", f"{e['mean_3d_error_common']['radsfm']:.5f}",
-              f"{e['mean_3d_error_common']['colmap']:.5f}")
-    t.add_row("mean reprojection error (px)", f"{e['mean_reprojection_px']['radsfm']:.3f}",
-              f"{e['mean_reprojection_px']['colmap']:.3f}")
-    show(t)
+    figures["end_to_end"] = []
+    for derr in (0.0, 0.05):
+        e = end_to_end(seed, quick, derr)
+        figures["end_to_end"].append(e)
+        t = Table(title=f"end to end on {e['observations']:,} observations / {e['points']:,} "
+                        f"points, {100 * derr:g}% error on the distortion, 2% outliers")
+        for c in ("", "radsfm CLI", "COLMAP's way"):
+            t.add_column(c, justify="right")
+        t.add_row("wall time (s)", f"{e['radsfm_cli_s']:.2f}", f"{e['colmap_way_s']:.2f}")
+        t.add_row("speed-up", f"{e['speedup']:.1f}x", "")
+        t.add_row("points / observations", f"{e['radsfm_points']} / {e['radsfm_observations']}",
+                  f"{e['colmap_points']} / {e['colmap_observations']}")
+        t.add_row("median 3D error (common points)",
+                  f"{e['median_3d_error_common']['radsfm']:.5f}",
+                  f"{e['median_3d_error_common']['colmap']:.5f}")
+        t.add_row("mean 3D error (common points)", f"{e['mean_3d_error_common']['radsfm']:.5f}",
+                  f"{e['mean_3d_error_common']['colmap']:.5f}")
+        t.add_row("mean reprojection error (px)", f"{e['mean_reprojection_px']['radsfm']:.3f}",
+                  f"{e['mean_reprojection_px']['colmap']:.3f}")
+        show(t)
     return figures
