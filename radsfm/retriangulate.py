@@ -226,7 +226,8 @@ def write_outputs(out_dir, result: RetriangulationResult, model_format: str,
                                    result.stats["error_vs_radius"])
         if result.stats["itd"]["iteration_histogram"]:
             plots.plot_iteration_histogram(out_dir / "plots" / "itd_iterations.png",
-                                           result.stats["itd"]["iteration_histogram"])
+                                           result.stats["itd"]["iteration_histogram"],
+                                           config.itd.max_iterations)
         result.timings["plots_s"] = time.perf_counter() - t
     report["timings_s"] = dict(result.timings)
     write_report(out_dir / "report.json", report)

@@ -9,9 +9,13 @@ from __future__ import annotations
 import os
 import sys
 
-import click
+# The heavy work runs on radsfm's own C++ threads; numpy's BLAS threads would only spin beside them
+# (a user's explicit setting wins).
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-from radsfm import __version__
+import click  # noqa: E402
+
+from radsfm import __version__  # noqa: E402
 
 
 def _core_version() -> str:

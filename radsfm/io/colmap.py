@@ -17,7 +17,7 @@ import struct
 import tempfile
 import uuid
 from collections.abc import Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -41,6 +41,9 @@ class Model:
     reconstruction: pycolmap.Reconstruction
     path: Path | None = None
     format: str = "bin"  # "bin" or "txt": the format of the files at ``path`` (and of the output)
+    # The core's parse of images.bin / points3D.bin made while validating (reused by
+    # extract_arrays, so the big files are parsed once).
+    binary_arrays: tuple[dict, dict] | None = field(default=None, repr=False)
 
     @classmethod
     def from_reconstruction(cls, rec: pycolmap.Reconstruction) -> Model:
@@ -142,15 +145,18 @@ def _validate_cameras_bin(file: Path) -> None:
         raise ModelError(f"{file} is corrupt ({len(data) - pos} bytes after the {count} cameras)")
 
 
-def _validate_binary(path: Path) -> None:
-    """Bounds-checked parse of the binary files, for clear messages on truncation."""
+def _validate_binary(path: Path) -> tuple[dict, dict]:
+    """Bounds-checked parse of the binary files, for clear messages on truncation; returns the
+    parsed images.bin and points3D.bin arrays."""
     _validate_cameras_bin(path / "cameras.bin")
+    out = []
     for name, reader in (("images.bin", _core.read_images_bin),
                          ("points3D.bin", _core.read_points3D_bin)):
         try:
-            reader(str(path / name))
+            out.append(reader(str(path / name)))
         except RuntimeError as e:
             raise ModelError(str(e)) from None
+    return out[0], out[1]
 
 
 def read_model(path: str | Path) -> Model:
@@ -158,8 +164,7 @@ def read_model(path: str | Path) -> Model:
     path = Path(path)
     fmt = detect_format(path)
     _check_rigs_frames(path, fmt)
-    if fmt == "bin":
-        _validate_binary(path)
+    arrays = _validate_binary(path) if fmt == "bin" else None
     try:
         rec = pycolmap.Reconstruction()
         if fmt == "bin":
@@ -172,7 +177,7 @@ def read_model(path: str | Path) -> Model:
             msg = "an id referenced in the model (camera, rig, frame or image) does not exist"
         raise ModelError(f"cannot read the COLMAP model in {path}: {msg} (corrupt or truncated?)"
                          ) from None
-    return Model(rec, path, fmt)
+    return Model(rec, path, fmt, arrays)
 
 
 def check_model(rec: pycolmap.Reconstruction, drop_short_tracks: bool = False) -> list[str]:
@@ -199,14 +204,17 @@ def check_model(rec: pycolmap.Reconstruction, drop_short_tracks: bool = False) -
 def extract_arrays(model: Model, tmp_dir: str | Path | None = None) -> tuple[ViewArrays, TrackArrays]:
     """Views and tracks as flat arrays, without a per-observation Python loop."""
     rec = model.reconstruction
-    with contextlib.ExitStack() as stack:
-        if model.format == "bin" and model.path is not None:
-            src = model.path
-        else:
-            src = Path(stack.enter_context(tempfile.TemporaryDirectory(dir=tmp_dir)))
-            rec.write_binary(str(src))
-        images = _core.read_images_bin(str(src / "images.bin"))
-        points = _core.read_points3D_bin(str(src / "points3D.bin"))
+    if model.binary_arrays is not None:
+        images, points = model.binary_arrays
+    else:
+        with contextlib.ExitStack() as stack:
+            if model.format == "bin" and model.path is not None:
+                src = model.path
+            else:
+                src = Path(stack.enter_context(tempfile.TemporaryDirectory(dir=tmp_dir)))
+                rec.write_binary(str(src))
+            images = _core.read_images_bin(str(src / "images.bin"))
+            points = _core.read_points3D_bin(str(src / "points3D.bin"))
 
     # Cameras and poses: one Python step per camera / image (few), never per observation.
     cam_ids = np.array(sorted(rec.cameras.keys()), dtype=np.int64)
@@ -232,45 +240,31 @@ def extract_arrays(model: Model, tmp_dir: str | Path | None = None) -> tuple[Vie
         image_camera[k] = cam_index[int(im.camera_id)]
     views = ViewArrays(reg_ids, cam_ids, model_ids, widths, heights, params, image_camera, R, t)
 
-    # Tracks: map (image_id, point2D_idx) -> dense image index and pixel with numpy gathers.
-    obs_img = points["track_image_ids"].astype(np.int64)
-    obs_p2d = points["track_point2D_idxs"].astype(np.int64)
-    file_ids = images["image_ids"].astype(np.int64)
-    order = np.argsort(file_ids)
-    pos = np.searchsorted(file_ids, obs_img, sorter=order)
-    pos = np.clip(pos, 0, max(len(file_ids) - 1, 0))
-    file_row = order[pos] if len(file_ids) else pos
-    known = len(file_ids) > 0 and np.all(file_ids[file_row] == obs_img)
-    unposed = [i for i in np.unique(obs_img[~np.isin(obs_img, reg_ids)]).tolist()
-               if i in rec.images]
-    if unposed:  # in memory only: pycolmap does not write images without pose
-        bad = int(unposed[0])
-        raise ModelError(f"3D points are observed in image {bad} "
-                         f"({rec.images[bad].name}), which has no pose")
-    if not known:
-        bad = obs_img[file_ids[file_row] != obs_img][0] if len(file_ids) else obs_img[0]
-        raise ModelError(f"a track refers to image {bad}, which is not in the model")
-    offs2d = images["points2D_offsets"]
-    counts = offs2d[1:] - offs2d[:-1]
-    if np.any(obs_p2d >= counts[file_row]):
-        k = int(np.argmax(obs_p2d >= counts[file_row]))
-        raise ModelError(f"a track refers to point2D {obs_p2d[k]} of image {obs_img[k]}, which has "
-                         f"only {counts[file_row][k]} points2D")
-    obs_xy = images["xy"][offs2d[file_row] + obs_p2d]
-    dense = np.searchsorted(reg_ids, obs_img)
-    dense = np.clip(dense, 0, max(len(reg_ids) - 1, 0))
-    registered = reg_ids[dense] == obs_img
-    if not np.all(registered):
-        bad = int(obs_img[~registered][0])
-        raise ModelError(f"3D points are observed in image {bad} "
-                         f"({rec.images[bad].name}), which has no pose")
-    if not np.all(np.isfinite(obs_xy)):
+    # Tracks: (image_id, point2D_idx) -> dense image index and pixel, gathered in the core.
+    obs_img = points["track_image_ids"]
+    obs_p2d = points["track_point2D_idxs"]
+    code, bad, dense, obs_xy = _core.gather_observations(
+        np.ascontiguousarray(images["image_ids"], dtype=np.uint32), images["points2D_offsets"],
+        images["xy"], reg_ids, obs_img, obs_p2d)
+    if code:
+        img_id, p2d = int(obs_img[bad]), int(obs_p2d[bad])
+        if code == 1 and img_id in rec.images and not rec.images[img_id].has_pose:
+            code = 3  # in memory only: pycolmap does not write images without pose
+        if code == 1:
+            raise ModelError(f"a track refers to image {img_id}, which is not in the model")
+        if code == 2:
+            row = int(np.flatnonzero(images["image_ids"] == img_id)[0])
+            n2d = int(images["points2D_offsets"][row + 1] - images["points2D_offsets"][row])
+            raise ModelError(f"a track refers to point2D {p2d} of image {img_id}, which has "
+                             f"only {n2d} points2D")
+        if code == 3:
+            raise ModelError(f"3D points are observed in image {img_id} "
+                             f"({rec.images[img_id].name}), which has no pose")
         raise ModelError("the model has non-finite 2D observations")
     tracks = TrackArrays(
         point3D_ids=points["point3D_ids"], xyz=points["xyz"], offsets=points["track_offsets"],
-        obs_image_ids=obs_img, obs_point2D_idxs=obs_p2d,
-        obs_image_index=np.ascontiguousarray(dense, dtype=np.int32),
-        obs_xy=np.ascontiguousarray(obs_xy))
+        obs_image_ids=obs_img.astype(np.int64), obs_point2D_idxs=obs_p2d.astype(np.int64),
+        obs_image_index=dense, obs_xy=obs_xy)
     return views, tracks
 
 

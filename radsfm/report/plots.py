@@ -32,14 +32,17 @@ def plot_error_histograms(path: Path, before: np.ndarray, after: np.ndarray,
     plt = _plt()
     b = before[np.isfinite(before)]
     a = after[np.isfinite(after)]
-    hi = max(max_error * 2.0, float(np.percentile(np.concatenate([b, a]), 99)) if b.size + a.size
-             else 1.0)
-    bins = np.linspace(0.0, hi, 60)
-    fig, ax = plt.subplots(figsize=(7, 4), dpi=110)
-    ax.hist(np.clip(b, 0, hi), bins=bins, alpha=0.55, label=f"before (median {np.median(b):.3g} px)"
-            if b.size else "before")
-    ax.hist(np.clip(a, 0, hi), bins=bins, alpha=0.55, label=f"after (median {np.median(a):.3g} px)"
-            if a.size else "after")
+    hi = 3.0 * max_error  # errors above are counted in the last bin (labelled as overflow)
+    bins = np.linspace(0.0, hi, 61)
+    fig, ax = plt.subplots(figsize=(7, 4), dpi=100)
+    # Histograms counted with numpy and drawn as steps (fast for millions of observations).
+    for vals, name in ((b, "before"), (a, "after")):
+        counts, _ = np.histogram(np.clip(vals, 0, hi), bins=bins)
+        over = int(np.sum(vals > hi))
+        label = (f"{name}: median {np.median(vals):.3g} px, {over} above {hi:g} px (last bin)"
+                 if vals.size else name)
+        ax.stairs(counts, bins, fill=True, alpha=0.5, label=label)
+    ax.set_yscale("log")
     ax.axvline(max_error, color="k", ls="--", lw=1, label=f"max_error {max_error:g} px")
     ax.set_xlabel("reprojection error in the distorted image (px)")
     ax.set_ylabel("observations")
@@ -53,13 +56,14 @@ def plot_error_histograms(path: Path, before: np.ndarray, after: np.ndarray,
 def plot_error_vs_radius(path: Path, rows: list[dict[str, Any]]) -> None:
     plt = _plt()
     centers = [0.5 * (r["radius_from"] + r["radius_to"]) for r in rows]
-    fig, ax = plt.subplots(figsize=(7, 4), dpi=110)
+    fig, ax = plt.subplots(figsize=(7, 4), dpi=100)
     for key, label in (("median_before_px", "median before"), ("median_after_px", "median after"),
                        ("mean_before_px", "mean before"), ("mean_after_px", "mean after")):
         y = [np.nan if r[key] is None else r[key] for r in rows]
         ax.plot(centers, y, marker="o", ls="-" if "median" in key else ":", label=label)
     ax.set_xlabel("distance from the principal point / half image diagonal")
     ax.set_ylabel("reprojection error (px)")
+    ax.set_ylim(bottom=0)
     ax.set_title("Error against distance from the principal point")
     ax.legend()
     fig.tight_layout()
@@ -67,13 +71,17 @@ def plot_error_vs_radius(path: Path, rows: list[dict[str, Any]]) -> None:
     plt.close(fig)
 
 
-def plot_iteration_histogram(path: Path, histogram: dict[int, int]) -> None:
+def plot_iteration_histogram(path: Path, histogram: dict[int, int], max_iterations: int) -> None:
     plt = _plt()
-    fig, ax = plt.subplots(figsize=(5, 3.5), dpi=110)
-    ks = sorted(histogram)
-    ax.bar(ks, [histogram[k] for k in ks])
-    ax.set_xlabel("ITD iterations (Algorithm 1)")
+    fig, ax = plt.subplots(figsize=(7, 4), dpi=100)
+    ks = sorted(int(k) for k in histogram)
+    ax.bar(ks, [histogram[k] for k in ks], color=["tab:red" if k >= max_iterations else
+                                                   "tab:blue" for k in ks])
+    ax.set_yscale("log")
+    ax.set_xticks(range(1, max_iterations + 1))
+    ax.set_xlabel(f"ITD iterations (Algorithm 1); red: reached max_iterations = {max_iterations}")
     ax.set_ylabel("two-view solves")
+    ax.set_title("ITD iterations per two-view solve")
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)

@@ -1,6 +1,9 @@
 #include "io/colmap_binary.h"
 
+#include <algorithm>
+#include <cmath>
 #include <cstring>
+#include <unordered_map>
 #include <fstream>
 #include <stdexcept>
 
@@ -118,6 +121,53 @@ Points3DBin read_points3D_bin(const std::string& path) {
   }
   if (r.remaining() != 0) r.fail("the end of the file (trailing bytes)");
   return out;
+}
+
+int gather_observations(const ImagesBin& images, const std::vector<int64_t>& registered_ids,
+                        const uint32_t* track_image_ids, const uint32_t* track_point2D_idxs,
+                        int64_t num_obs, int32_t* obs_image_index, double* obs_xy, int64_t* bad) {
+  // image id -> (row in images.bin, dense index or -1); ids are u32 so a hash map is enough.
+  std::unordered_map<uint32_t, std::pair<int64_t, int32_t>> rows;
+  rows.reserve(images.image_ids.size() * 2);
+  for (size_t r = 0; r < images.image_ids.size(); ++r) rows[images.image_ids[r]] = {r, -1};
+  for (size_t d = 0; d < registered_ids.size(); ++d) {
+    auto it = rows.find(static_cast<uint32_t>(registered_ids[d]));
+    if (it != rows.end()) it->second.second = static_cast<int32_t>(d);
+  }
+  uint32_t last_id = 0;
+  std::pair<int64_t, int32_t> last{-1, -1};
+  bool have_last = false;
+  for (int64_t o = 0; o < num_obs; ++o) {
+    const uint32_t id = track_image_ids[o];
+    if (!have_last || id != last_id) {
+      auto it = rows.find(id);
+      if (it == rows.end()) {
+        *bad = o;
+        return 1;
+      }
+      last = it->second, last_id = id, have_last = true;
+    }
+    const int64_t row = last.first;
+    const int64_t begin = images.points2D_offsets[row], end = images.points2D_offsets[row + 1];
+    const int64_t k = begin + track_point2D_idxs[o];
+    if (k >= end) {
+      *bad = o;
+      return 2;
+    }
+    if (last.second < 0) {
+      *bad = o;
+      return 3;
+    }
+    const double x = images.xy[2 * k], y = images.xy[2 * k + 1];
+    if (!std::isfinite(x) || !std::isfinite(y)) {
+      *bad = o;
+      return 4;
+    }
+    obs_image_index[o] = last.second;
+    obs_xy[2 * o] = x;
+    obs_xy[2 * o + 1] = y;
+  }
+  return 0;
 }
 
 }  // namespace radsfm

@@ -33,6 +33,14 @@ struct Points3DBin {
 };
 
 ImagesBin read_images_bin(const std::string& path);
+
+// Observations of the tracks as dense image indices and pixels, gathered from images.bin's
+// points2D: for track element (image_id, point2D_idx), its row in `registered_ids` (sorted ids of
+// the images with a pose) and its xy. Returns 0, or on the first bad element (its index in *bad):
+// 1 image not in images.bin, 2 point2D_idx out of range, 3 image without pose, 4 non-finite xy.
+int gather_observations(const ImagesBin& images, const std::vector<int64_t>& registered_ids,
+                        const uint32_t* track_image_ids, const uint32_t* track_point2D_idxs,
+                        int64_t num_obs, int32_t* obs_image_index, double* obs_xy, int64_t* bad);
 Points3DBin read_points3D_bin(const std::string& path);
 
 }  // namespace radsfm

@@ -60,8 +60,14 @@ bool solve_lambda_generic(const CameraU& m1, const CameraU& m2, const Eigen::Mat
     if (g == 0.0) break;
     if (dg == 0.0) return false;
     double step = g / dg, gt = 0.0, dgt = 0.0;
+    // Quadratic convergence: a step that moves the points by < 1e-10 px is taken without checking
+    // (at round-off level |g| need not decrease) and ends the iteration.
+    if (std::abs(step) * nn <= 1e-10 || std::abs(step) <= 1e-12 * std::abs(lam)) {
+      lam -= step;
+      break;
+    }
     bool accepted = false;
-    for (int half = 0; half < 30; ++half, step *= 0.5) {
+    for (int half = 0; half < 12; ++half, step *= 0.5) {
       if (eval(lam - step, &gt, &dgt) && std::abs(gt) < std::abs(g)) {
         accepted = true;
         break;
@@ -70,8 +76,6 @@ bool solve_lambda_generic(const CameraU& m1, const CameraU& m2, const Eigen::Mat
     if (!accepted) break;  // |g| cannot decrease: lam is a root to working precision
     lam -= step;
     g = gt, dg = dgt;
-    // Quadratic convergence: stop once a step moves the points by < 1e-10 px.
-    if (std::abs(step) * nn <= 1e-10 || std::abs(step) <= 1e-12 * std::abs(lam)) break;
   }
   *lambda = lam;
   return std::isfinite(lam);

@@ -74,11 +74,6 @@ bool angle_below(const Eigen::Vector3d& X, const Eigen::Vector3d& C1, const Eige
   return !(nn > 0.0) || (d > 0.0 && d * d > cos_min * cos_min * nn);
 }
 
-double angle_deg(const Eigen::Vector3d& X, const Eigen::Vector3d& C1, const Eigen::Vector3d& C2) {
-  const Eigen::Vector3d a = X - C1, b = X - C2;
-  const double c = a.dot(b) / (a.norm() * b.norm());
-  return std::acos(std::clamp(c, -1.0, 1.0)) * 180.0 / M_PI;
-}
 
 bool in_front(const ViewSet& views, int image, const Eigen::Vector3d& X) {
   return (views.R[image] * X + views.t[image])(2) > kMinDepth;
@@ -172,19 +167,20 @@ struct Worker {
     for (int i = 0; i < n; ++i) (*e)[i] = views.reprojection_error(img[i], X, xy[i]);
   }
 
-  // Max pairwise triangulation angle among the inliers.
-  double max_angle(const int32_t* img, int n, const std::vector<double>& e,
-                   const Eigen::Vector3d& X) {
-    double best = 0.0;
+  // True if some pair of inliers (distinct images) sees X under an angle >= the minimum.
+  // Early exit, and no acos: the test is on the cosine (angle_below).
+  bool spans_min_angle(const int32_t* img, int n, const std::vector<double>& e,
+                       const Eigen::Vector3d& X, double cos_min) {
     const double thr = opt.max_error_px;
     for (int i = 0; i < n; ++i) {
       if (!(e[i] < thr)) continue;
+      const Eigen::Vector3d Ci = views.center(img[i]);
       for (int j = i + 1; j < n; ++j) {
         if (!(e[j] < thr) || img[i] == img[j]) continue;
-        best = std::max(best, angle_deg(X, views.center(img[i]), views.center(img[j])));
+        if (!angle_below(X, Ci, views.center(img[j]), cos_min)) return true;
       }
     }
-    return best;
+    return false;
   }
 
   // LM on the inliers of *e (e_k < max_error), inliers re-selected and re-refined until the set
@@ -354,7 +350,7 @@ struct Worker {
         e = cand_err;
       }
     }
-    if (max_angle(img, n, e, X) < opt.min_tri_angle_deg) return TrackStatus::kSmallAngle;
+    if (!spans_min_angle(img, n, e, X, cos_min_angle)) return TrackStatus::kSmallAngle;
     *X_out = X;
     for (int k = 0; k < n; ++k) {
       inlier[k] = e[k] < thr;
