@@ -80,9 +80,7 @@ def check_camera(camera) -> None:
     if not np.all(focal > 0):
         raise InvalidCameraError(f"{where}: non-positive focal length {focal.tolist()}")
     if not (camera.width > 0 and camera.height > 0):
-        raise InvalidCameraError(
-            f"{where}: non-positive image size {camera.width}x{camera.height}"
-        )
+        raise InvalidCameraError(f"{where}: non-positive image size {camera.width}x{camera.height}")
 
 
 def _is_single_focal(model_id: int) -> bool:
@@ -155,4 +153,3 @@ def cam_from_img_jacobian(camera, pixels):
 def params_jacobian(camera, uv):
     """uv (N,2) -> (pixels (N,2), d pixel / d params (N,2,P), valid (N,))."""
     return _core.camera_params_jacobian(*_args(camera), _points(uv, 2))
-

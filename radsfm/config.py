@@ -29,8 +29,11 @@ def _opt(default: Any, help: str, **kw: Any) -> Any:
 
 @dataclass(frozen=True)
 class ITDConfig:
-    lambda_solver: str = _opt("newton", "root of (15): 'newton' (from lambda = 0) or 'quartic' "
-                                        "(closed form, smallest |lambda|, eq. 18)")
+    lambda_solver: str = _opt(
+        "newton",
+        "root of (15): 'newton' (from lambda = 0) or 'quartic' "
+        "(closed form, smallest |lambda|, eq. 18)",
+    )
     eps1: float = _opt(1e-10, "stop when the relative change of the cost is below this (Alg. 1)")
     eps2: float = _opt(1e-18, "stop when the cost (squared px) is below this (Alg. 1)")
     max_iterations: int = _opt(10, "Alg. 1 maxiter")
@@ -46,24 +49,40 @@ class ITDConfig:
 
 @dataclass(frozen=True)
 class RetriangulateConfig:
-    method: str = _opt("itd", "two-view hypotheses: itd (optimal in the distorted image), "
-                              "lindstrom (optimal in the undistorted image), dlt (linear)")
-    max_error: float = _opt(4.0, "MSAC threshold and inlier test, distorted reprojection error (px)")
+    method: str = _opt(
+        "itd",
+        "two-view hypotheses: itd (optimal in the distorted image), "
+        "lindstrom (optimal in the undistorted image), dlt (linear)",
+    )
+    max_error: float = _opt(
+        4.0, "MSAC threshold and inlier test, distorted reprojection error (px)"
+    )
     min_tri_angle: float = _opt(1.5, "minimum triangulation angle (degrees)")
     refine: bool = _opt(True, "multi-view Levenberg-Marquardt on the inliers' distorted error")
     max_pairs: int = _opt(30, "two-view hypotheses per track (all pairs when fewer)")
     min_pairs: int = _opt(6, "long (sampled) tracks: minimum pair hypotheses before adaptive stop")
-    confidence: float = _opt(0.9999, "long tracks: stop once RANSAC's bound log(1-c)/log(1-w^2) "
-                                     "is met for the best inlier ratio w")
-    lo_iterations: int = _opt(3, "Levenberg-Marquardt iterations per local-optimisation candidate "
-                                 "(the winner is then refined to convergence)")
-    lo_candidates: int = _opt(10, "best MSAC hypotheses refined and re-scored per track (local "
-                                  "optimisation, LO-RANSAC)")
-    select: str = _opt("inliers", "pick among refined candidates by 'inliers' (count, then MSAC; "
-                                  "COLMAP's support measure) or by 'msac' score alone")
+    confidence: float = _opt(
+        0.9999,
+        "long tracks: stop once RANSAC's bound log(1-c)/log(1-w^2) "
+        "is met for the best inlier ratio w",
+    )
+    lo_iterations: int = _opt(
+        3,
+        "Levenberg-Marquardt iterations per local-optimisation candidate "
+        "(the winner is then refined to convergence)",
+    )
+    lo_candidates: int = _opt(
+        10, "best MSAC hypotheses refined and re-scored per track (local optimisation, LO-RANSAC)"
+    )
+    select: str = _opt(
+        "inliers",
+        "pick among refined candidates by 'inliers' (count, then MSAC; "
+        "COLMAP's support measure) or by 'msac' score alone",
+    )
     refine_max_iterations: int = _opt(20, "Levenberg-Marquardt iterations per point")
-    drop_short_tracks: bool = _opt(False, "delete points with fewer than 2 observations instead "
-                                          "of refusing the model")
+    drop_short_tracks: bool = _opt(
+        False, "delete points with fewer than 2 observations instead of refusing the model"
+    )
     threads: int = _opt(0, "worker threads (0 = all cores)")
     seed: int = _opt(0, "seed of the pair sampling of long tracks (per track, thread-independent)")
     plots: bool = _opt(True, "write plots/*.png")
@@ -113,8 +132,10 @@ class DemoConfig:
         if self.num_images < 2 or self.num_points < 1:
             raise ConfigError("demo needs num_images >= 2 and num_points >= 1")
         if self.camera_model not in DEFAULT_DISTORTION:
-            raise ConfigError(f"demo.camera_model must be a COLMAP camera model name, got "
-                              f"{self.camera_model!r} (one of {', '.join(DEFAULT_DISTORTION)})")
+            raise ConfigError(
+                f"demo.camera_model must be a COLMAP camera model name, got "
+                f"{self.camera_model!r} (one of {', '.join(DEFAULT_DISTORTION)})"
+            )
         for name in ("noise_px", "distortion_error", "point_init_noise"):
             if not 0 <= getattr(self, name) < float("inf"):
                 raise ConfigError(f"demo.{name} must be a finite number >= 0")
@@ -179,8 +200,11 @@ def _coerce(value: Any, current: Any, name: str) -> Any:
     return value
 
 
-def load_config(config_file: str | Path | None = None, overrides: list[str] | tuple[str, ...] = (),
-                section: str | None = None) -> Config:
+def load_config(
+    config_file: str | Path | None = None,
+    overrides: list[str] | tuple[str, ...] = (),
+    section: str | None = None,
+) -> Config:
     """Defaults < YAML file < ``key=value`` overrides; ``section`` resolves bare keys."""
     cfg = Config()
     if config_file is not None:
@@ -219,9 +243,12 @@ def load_config(config_file: str | Path | None = None, overrides: list[str] | tu
 
 def default_yaml() -> str:
     """configs/default.yaml: every option with its default and a comment."""
-    lines = ["# radsfm: every option of every command with its default.",
-             "# Override with --config FILE (same layout, only what you change) and",
-             "# --set section.option=value. Generated by `python -m radsfm.config`.", ""]
+    lines = [
+        "# radsfm: every option of every command with its default.",
+        "# Override with --config FILE (same layout, only what you change) and",
+        "# --set section.option=value. Generated by `python -m radsfm.config`.",
+        "",
+    ]
 
     def emit(obj: Any, indent: int) -> None:
         for f in fields(obj):

@@ -20,8 +20,15 @@ import pycolmap
 
 from radsfm import _core
 from radsfm.config import RetriangulateConfig
-from radsfm.io.colmap import Model, ModelError, TrackArrays, ViewArrays, apply_points, \
-    check_model, extract_arrays
+from radsfm.io.colmap import (
+    Model,
+    ModelError,
+    TrackArrays,
+    ViewArrays,
+    apply_points,
+    check_model,
+    extract_arrays,
+)
 from radsfm.report.stats import error_stats, error_vs_radius
 
 TRACK_STATUS = {
@@ -74,8 +81,9 @@ def core_options(cfg: RetriangulateConfig) -> _core.TrackTriangulationOptions:
     return o
 
 
-def observation_radius(views: ViewArrays, tracks: TrackArrays,
-                       rec: pycolmap.Reconstruction) -> np.ndarray:
+def observation_radius(
+    views: ViewArrays, tracks: TrackArrays, rec: pycolmap.Reconstruction
+) -> np.ndarray:
     """Distance of each observation from its camera's principal point, over the half diagonal."""
     pp = np.zeros((len(views.camera_ids), 2))
     half_diag = np.zeros(len(views.camera_ids))
@@ -87,8 +95,11 @@ def observation_radius(views: ViewArrays, tracks: TrackArrays,
     return np.linalg.norm(tracks.obs_xy - pp[cam_of_obs], axis=1) / half_diag[cam_of_obs]
 
 
-def retriangulate(model: Model, config: RetriangulateConfig = RetriangulateConfig(),  # noqa: B008
-                  progress: Callable[[int, int], None] | None = None) -> RetriangulationResult:
+def retriangulate(
+    model: Model,
+    config: RetriangulateConfig = RetriangulateConfig(),  # noqa: B008
+    progress: Callable[[int, int], None] | None = None,
+) -> RetriangulationResult:
     """Re-triangulates every track of ``model``; returns the new model and statistics.
 
     ``progress(done, total)`` is called as tracks complete. Raises ModelError on unusable input.
@@ -106,16 +117,21 @@ def retriangulate(model: Model, config: RetriangulateConfig = RetriangulateConfi
         raise ModelError(
             f"{len(short)} 3D point(s) have fewer than 2 observations (e.g. point3D "
             f"{int(tracks.point3D_ids[short[0]])}) and cannot be triangulated; pass "
-            "--set drop_short_tracks=true to delete them")
+            "--set drop_short_tracks=true to delete them"
+        )
     if len(short):
         warnings.append(f"deleted {len(short)} point(s) with fewer than 2 observations")
 
     opts = core_options(config)
     core_views = views.core()
     t1 = time.perf_counter()
-    errors_before = core_views.reprojection_errors(tracks.offsets, tracks.obs_image_index,
-                                                   tracks.obs_xy, np.ascontiguousarray(tracks.xyz),
-                                                   config.threads)
+    errors_before = core_views.reprojection_errors(
+        tracks.offsets,
+        tracks.obs_image_index,
+        tracks.obs_xy,
+        np.ascontiguousarray(tracks.xyz),
+        config.threads,
+    )
     timings["errors_before_s"] = time.perf_counter() - t1
 
     T, M = tracks.num_tracks, len(tracks.obs_xy)
@@ -124,15 +140,25 @@ def retriangulate(model: Model, config: RetriangulateConfig = RetriangulateConfi
     inlier = np.zeros(M, bool)
     errors_new = np.full(M, np.nan)
     hist = np.zeros(config.itd.max_iterations + 1, np.int64)
-    counters = {k: 0 for k in ("itd_calls", "itd_not_converged", "itd_failed", "hypotheses",
-                               "rejected_cheirality", "rejected_angle")}
+    counters = {
+        k: 0
+        for k in (
+            "itd_calls",
+            "itd_not_converged",
+            "itd_failed",
+            "hypotheses",
+            "rejected_cheirality",
+            "rejected_angle",
+        )
+    }
     t2 = time.perf_counter()
     if progress:
         progress(0, T)
     for b in range(0, T, CHUNK_TRACKS):
         e = min(T, b + CHUNK_TRACKS)
-        out = core_views.triangulate_tracks(tracks.offsets, tracks.obs_image_index, tracks.obs_xy,
-                                            b, e, opts)
+        out = core_views.triangulate_tracks(
+            tracks.offsets, tracks.obs_image_index, tracks.obs_xy, b, e, opts
+        )
         o0, o1 = tracks.offsets[b], tracks.offsets[e]
         xyz[b:e] = out["xyz"]
         status[b:e] = out["status"]
@@ -167,8 +193,9 @@ def retriangulate(model: Model, config: RetriangulateConfig = RetriangulateConfi
         "observations_detached": int(np.sum(~keep_obs & keep_point[owner])),
         "observations_removed_with_failed_tracks": int(np.sum(~keep_point[owner])),
         "images_registered": int(len(views.image_ids)),
-        "cameras": {int(c): model.reconstruction.cameras[int(c)].model_name
-                    for c in views.camera_ids},
+        "cameras": {
+            int(c): model.reconstruction.cameras[int(c)].model_name for c in views.camera_ids
+        },
         "reprojection_error_before_px": error_stats(errors_before),
         "reprojection_error_before_kept_px": error_stats(errors_before[keep_obs]),
         "reprojection_error_after_px": error_stats(errors_after[keep_obs]),
@@ -184,12 +211,28 @@ def retriangulate(model: Model, config: RetriangulateConfig = RetriangulateConfi
         "hypotheses_rejected_angle": counters["rejected_angle"],
         "warnings": warnings,
     }
-    return RetriangulationResult(rec, stats, views, tracks, xyz, status, keep_obs, errors_before,
-                                 errors_after, radius, timings)
+    return RetriangulationResult(
+        rec,
+        stats,
+        views,
+        tracks,
+        xyz,
+        status,
+        keep_obs,
+        errors_before,
+        errors_after,
+        radius,
+        timings,
+    )
 
 
-def write_outputs(out_dir, result: RetriangulationResult, model_format: str,
-                  config: RetriangulateConfig, report: dict[str, Any]) -> None:
+def write_outputs(
+    out_dir,
+    result: RetriangulationResult,
+    model_format: str,
+    config: RetriangulateConfig,
+    report: dict[str, Any],
+) -> None:
     """Model files + report.json + plots/*.png + points.ply into ``out_dir``."""
     from pathlib import Path
 
@@ -208,34 +251,47 @@ def write_outputs(out_dir, result: RetriangulationResult, model_format: str,
         owner = np.repeat(np.arange(result.tracks.num_tracks), lengths)
         err = np.where(result.keep_obs, result.errors_after, 0.0)
         sums = np.bincount(owner, weights=err, minlength=result.tracks.num_tracks)
-        cnt = np.bincount(owner, weights=result.keep_obs.astype(float),
-                          minlength=result.tracks.num_tracks)
+        cnt = np.bincount(
+            owner, weights=result.keep_obs.astype(float), minlength=result.tracks.num_tracks
+        )
         mean_err = sums / np.maximum(cnt, 1)
-        write_ply(out_dir / "points.ply", result.xyz[keep],
-                  error_colors(mean_err[keep], config.max_error))
+        write_ply(
+            out_dir / "points.ply", result.xyz[keep], error_colors(mean_err[keep], config.max_error)
+        )
         result.timings["write_ply_s"] = time.perf_counter() - t
     if config.plots:
         from radsfm.report import plots
 
         t = time.perf_counter()
         (out_dir / "plots").mkdir(exist_ok=True)
-        plots.plot_error_histograms(out_dir / "plots" / "error_histogram.png",
-                                    result.errors_before, result.errors_after[result.keep_obs],
-                                    config.max_error)
-        plots.plot_error_vs_radius(out_dir / "plots" / "error_vs_radius.png",
-                                   result.stats["error_vs_radius"])
+        plots.plot_error_histograms(
+            out_dir / "plots" / "error_histogram.png",
+            result.errors_before,
+            result.errors_after[result.keep_obs],
+            config.max_error,
+        )
+        plots.plot_error_vs_radius(
+            out_dir / "plots" / "error_vs_radius.png", result.stats["error_vs_radius"]
+        )
         if result.stats["itd"]["iteration_histogram"]:
-            plots.plot_iteration_histogram(out_dir / "plots" / "itd_iterations.png",
-                                           result.stats["itd"]["iteration_histogram"],
-                                           config.itd.max_iterations)
+            plots.plot_iteration_histogram(
+                out_dir / "plots" / "itd_iterations.png",
+                result.stats["itd"]["iteration_histogram"],
+                config.itd.max_iterations,
+            )
         result.timings["plots_s"] = time.perf_counter() - t
     report["timings_s"] = dict(result.timings)
     write_report(out_dir / "report.json", report)
 
 
-def main(input_path, output_path, config: RetriangulateConfig = RetriangulateConfig(),  # noqa: B008
-         overwrite: bool = False, progress: Callable[[int, int], None] | None = None,
-         full_config: dict[str, Any] | None = None) -> tuple[RetriangulationResult, dict[str, Any]]:
+def main(
+    input_path,
+    output_path,
+    config: RetriangulateConfig = RetriangulateConfig(),  # noqa: B008
+    overwrite: bool = False,
+    progress: Callable[[int, int], None] | None = None,
+    full_config: dict[str, Any] | None = None,
+) -> tuple[RetriangulationResult, dict[str, Any]]:
     """Folder in, folder out (hloc style): reads INPUT, writes OUTPUT atomically, returns the
     result and the report. Raises ModelError/ConfigError on bad input; never touches INPUT."""
     from pathlib import Path
@@ -257,10 +313,13 @@ def main(input_path, output_path, config: RetriangulateConfig = RetriangulateCon
     result = retriangulate(model, config, progress=progress)
     result.timings = {"read_model_s": t_read, **result.timings}
     report = build_report(
-        "retriangulate", full_config if full_config is not None else
-        {"retriangulate": to_dict(config)}, config.seed, result.stats, result.timings,
-        extra={"input": str(input_path), "output": str(output_path),
-               "input_format": model.format})
+        "retriangulate",
+        full_config if full_config is not None else {"retriangulate": to_dict(config)},
+        config.seed,
+        result.stats,
+        result.timings,
+        extra={"input": str(input_path), "output": str(output_path), "input_format": model.format},
+    )
     with atomic_output_dir(output_path, overwrite) as tmp:
         if config.plots:
             preloading.join()

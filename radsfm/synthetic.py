@@ -55,7 +55,18 @@ DEFAULT_DISTORTION: dict[str, tuple[float, ...]] = {
     "THIN_PRISM_FISHEYE": (0.12, 0.02, 2e-4, -1e-4, -0.005, 0.001, 1e-4, -1e-4),
     # k0..k5, p0, p1, s0..s3: 150 deg
     "RAD_TAN_THIN_PRISM_FISHEYE": (
-        0.12, 0.02, -0.005, 0.001, 0.0, 0.0, 2e-4, -1e-4, 1e-4, -1e-4, 1e-4, -1e-4,
+        0.12,
+        0.02,
+        -0.005,
+        0.001,
+        0.0,
+        0.0,
+        2e-4,
+        -1e-4,
+        1e-4,
+        -1e-4,
+        1e-4,
+        -1e-4,
     ),
     "SIMPLE_DIVISION": (-0.3,),  # k (paper 000, GoPro Hero4 wide): 166 deg
     "DIVISION": (-0.3,),  # k: 166 deg
@@ -183,9 +194,7 @@ def _ray_angle_ok(cam_points: np.ndarray, camera: pycolmap.Camera, uv: np.ndarra
         return np.isfinite(cos) & (cos > np.cos(_ROUND_TRIP_TOL_RAD))
 
 
-def _project(
-    camera: pycolmap.Camera, cam_points: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
+def _project(camera: pycolmap.Camera, cam_points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Project (N, 3) camera-frame points; returns uv (N, 2) and validity mask."""
     uv = camera.img_from_cam(np.ascontiguousarray(cam_points), True)
     valid = np.all(np.isfinite(uv), axis=1)
@@ -212,9 +221,7 @@ def _sample_points(
     total = 0
     for _ in range(50):
         n = max(2 * (num - total), 1000)
-        uv = np.column_stack(
-            [rng.uniform(0, options.width, n), rng.uniform(0, options.height, n)]
-        )
+        uv = np.column_stack([rng.uniform(0, options.width, n), rng.uniform(0, options.height, n)])
         depth = rng.uniform(d_min, d_max, n)
         rays = camera.cam_ray_from_img(uv)
         ok = np.all(np.isfinite(rays), axis=1)
@@ -269,7 +276,9 @@ def make_synthetic_model(
     for cam_id in range(1, num_cams + 1):
         true_cameras[cam_id] = _make_camera(cam_id, options, extra)
         signs = rng.choice([-1.0, 1.0], size=len(extra))
-        noisy = tuple(v * (1.0 + options.distortion_error * s) for v, s in zip(extra, signs))
+        noisy = tuple(
+            v * (1.0 + options.distortion_error * s) for v, s in zip(extra, signs, strict=False)
+        )
         written_cameras[cam_id] = _make_camera(cam_id, options, noisy)
     image_cam = [1 if options.shared_camera else j + 1 for j in range(options.num_images)]
 
@@ -358,7 +367,7 @@ def make_synthetic_model(
     rec.update_point_3d_errors()
 
     outliers = {
-        (int(a) + 1, int(b)) for a, b in zip(obs_img[is_outlier], obs_p2d[is_outlier])
+        (int(a) + 1, int(b)) for a, b in zip(obs_img[is_outlier], obs_p2d[is_outlier], strict=False)
     }
     return SyntheticModel(
         reconstruction=rec,

@@ -26,13 +26,31 @@ def intersect_rays(R: np.ndarray, t: np.ndarray, ray1: np.ndarray, ray2: np.ndar
     return 0.5 * ((C1 + s1[:, None] * d1) + (C2 + s2[:, None] * d2))
 
 
-def run_itd(data, solver: str = "newton", force_generic: bool = False, method: str = "itd",
-            max_iterations: int = 10):
+def run_itd(
+    data,
+    solver: str = "newton",
+    force_generic: bool = False,
+    method: str = "itd",
+    max_iterations: int = 10,
+):
     cam = data.camera
     opt = _core.ITDOptions()
     opt.lambda_solver = solver
     opt.max_iterations = max_iterations
     p = np.asarray(cam.params, dtype=float)
-    return _core.itd_cameras(int(cam.model), cam.width, cam.height, p, int(cam.model), cam.width,
-                             cam.height, p, data.E12, data.px1, data.px2, opt, force_generic,
-                             method)
+    return _core.itd_cameras(
+        int(cam.model),
+        cam.width,
+        cam.height,
+        p,
+        int(cam.model),
+        cam.width,
+        cam.height,
+        p,
+        data.E12,
+        data.px1,
+        data.px2,
+        opt,
+        force_generic,
+        method,
+    )

@@ -70,8 +70,24 @@ STRONG = {
     "RAD_TAN_THIN_PRISM_FISHEYE": (
         1408,
         1408,
-        [610, 610.5, 704, 703, -0.03, 0.1, -0.07, 0.015, 0.002, -8e-4, 3e-4, -2e-4, 1e-3, -4e-4,
-         6e-4, 2e-4],
+        [
+            610,
+            610.5,
+            704,
+            703,
+            -0.03,
+            0.1,
+            -0.07,
+            0.015,
+            0.002,
+            -8e-4,
+            3e-4,
+            -2e-4,
+            1e-3,
+            -4e-4,
+            6e-4,
+            2e-4,
+        ],
     ),  # Aria-like
     "SIMPLE_DIVISION": (1600, 1200, [1000, 800, 600, -0.3]),
     "DIVISION": (1600, 1200, [1000, 995, 800, 600, 0.2]),
@@ -97,14 +113,19 @@ def random_params(name: str, rng: np.random.Generator):
         "RADIAL": [u(-0.25, 0.05), u(0.0, 0.1)],
         "OPENCV": [u(-0.3, -0.05), u(0.0, 0.1)] + tang(),
         "OPENCV_FISHEYE": list(u(-0.05, 0.05, 2)) + list(u(-0.005, 0.005, 2)),
-        "FULL_OPENCV": [u(-0.3, -0.05), u(0.0, 0.1)] + tang() + [u(-0.02, 0.02), u(-0.1, 0.1),
-                                                                 u(0.0, 0.05), u(-0.01, 0.01)],
+        "FULL_OPENCV": [u(-0.3, -0.05), u(0.0, 0.1)]
+        + tang()
+        + [u(-0.02, 0.02), u(-0.1, 0.1), u(0.0, 0.05), u(-0.01, 0.01)],
         "FOV": [u(0.4, 1.0)],
         "SIMPLE_RADIAL_FISHEYE": [u(-0.05, 0.05)],
         "RADIAL_FISHEYE": [u(-0.05, 0.05), u(-0.01, 0.01)],
-        "THIN_PRISM_FISHEYE": [u(-0.05, 0.05), u(-0.01, 0.01)] + tang()
-        + [u(-0.005, 0.005), u(-0.001, 0.001)] + tang(),
-        "RAD_TAN_THIN_PRISM_FISHEYE": list(u(-0.03, 0.03, 6) / 3.0 ** np.arange(6)) + tang() + tang()
+        "THIN_PRISM_FISHEYE": [u(-0.05, 0.05), u(-0.01, 0.01)]
+        + tang()
+        + [u(-0.005, 0.005), u(-0.001, 0.001)]
+        + tang(),
+        "RAD_TAN_THIN_PRISM_FISHEYE": list(u(-0.03, 0.03, 6) / 3.0 ** np.arange(6))
+        + tang()
+        + tang()
         + tang(),
         "SIMPLE_DIVISION": [u(-0.3, 0.15)],
         "DIVISION": [u(-0.3, 0.15)],
@@ -115,8 +136,9 @@ def random_params(name: str, rng: np.random.Generator):
 
 
 def make_camera(name, w, h, params):
-    cam = pycolmap.Camera.create_from_model_id(1, getattr(pycolmap.CameraModelId, name), 500.0,
-                                               w, h)
+    cam = pycolmap.Camera.create_from_model_id(
+        1, getattr(pycolmap.CameraModelId, name), 500.0, w, h
+    )
     cam.params = list(map(float, params))
     return cam
 
@@ -288,8 +310,13 @@ def test_jacobians_match_finite_differences(data, name, i):
         pp, pm = params.copy(), params.copy()
         pp[j] += step
         pm[j] -= step
-        cols.append((_core.camera_img_from_cam_uv(mid, w, hh, pp, uv)[0]
-                     - _core.camera_img_from_cam_uv(mid, w, hh, pm, uv)[0]) / (2 * step))
+        cols.append(
+            (
+                _core.camera_img_from_cam_uv(mid, w, hh, pp, uv)[0]
+                - _core.camera_img_from_cam_uv(mid, w, hh, pm, uv)[0]
+            )
+            / (2 * step)
+        )
     ok, worst = _jac_close(Jp, np.stack(cols, axis=2))
     assert ok, worst
 

@@ -66,12 +66,26 @@ def test_group_help_lists_subcommands():
         assert name in r.output
 
 
-@pytest.mark.parametrize("sub, words", [
-    ("retriangulate", ["INPUT", "OUTPUT", "--method", "--max-error", "--set", "--config",
-                       "--overwrite", "--threads"]),
-    ("demo", ["OUTPUT", "--camera-model", "--set", "--overwrite"]),
-    ("bench", ["retriangulate", "--quick", "--seed", "--json"]),
-])
+@pytest.mark.parametrize(
+    "sub, words",
+    [
+        (
+            "retriangulate",
+            [
+                "INPUT",
+                "OUTPUT",
+                "--method",
+                "--max-error",
+                "--set",
+                "--config",
+                "--overwrite",
+                "--threads",
+            ],
+        ),
+        ("demo", ["OUTPUT", "--camera-model", "--set", "--overwrite"]),
+        ("bench", ["retriangulate", "--quick", "--seed", "--json"]),
+    ],
+)
 def test_subcommand_help(sub, words):
     for flag in ("--help", "-h"):
         r = invoke(sub, flag)
@@ -275,8 +289,7 @@ def _truncated_cameras(tmp, rec):
 def _unsupported(model_name):
     def build(tmp, rec):
         cam = rec.cameras[1]
-        other = pycolmap.Camera.create_from_model_name(1, model_name, 1300.0, cam.width,
-                                                       cam.height)
+        other = pycolmap.Camera.create_from_model_name(1, model_name, 1300.0, cam.width, cam.height)
         cam.model, cam.params = other.model, other.params
         return _bin_model(tmp, rec), [], ["unsupported camera model", model_name, "camera 1"]
 
@@ -296,8 +309,9 @@ def _observed_in_unposed_image(tmp, rec):
     # writes only registered frames and images: on disk the track then refers to a missing image.
     frame = pycolmap.Frame()
     frame.rig_id, frame.frame_id = 1, 99
-    image = pycolmap.Image(name="unposed.png", keypoints=np.array([[10.0, 20.0]]), camera_id=1,
-                           image_id=99)
+    image = pycolmap.Image(
+        name="unposed.png", keypoints=np.array([[10.0, 20.0]]), camera_id=1, image_id=99
+    )
     image.frame_id = 99
     frame.add_data_id(image.data_id)
     rec.add_frame(frame)
@@ -325,23 +339,31 @@ def _bad_set_key(tmp, rec):
 
 
 def _bad_set_nested_key(tmp, rec):
-    return (_bin_model(tmp, rec), ["--set", "itd.nope=1"],
-            ["unknown config key", "retriangulate.itd.nope"])
+    return (
+        _bin_model(tmp, rec),
+        ["--set", "itd.nope=1"],
+        ["unknown config key", "retriangulate.itd.nope"],
+    )
 
 
 def _bad_set_float(tmp, rec):
-    return (_bin_model(tmp, rec), ["--set", "max_error=abc"],
-            ["retriangulate.max_error", "must be a number"])
+    return (
+        _bin_model(tmp, rec),
+        ["--set", "max_error=abc"],
+        ["retriangulate.max_error", "must be a number"],
+    )
 
 
 def _bad_set_int(tmp, rec):
-    return (_bin_model(tmp, rec), ["--set", "threads=1.5"],
-            ["retriangulate.threads", "must be an integer"])
+    return (
+        _bin_model(tmp, rec),
+        ["--set", "threads=1.5"],
+        ["retriangulate.threads", "must be an integer"],
+    )
 
 
 def _bad_set_bool(tmp, rec):
-    return (_bin_model(tmp, rec), ["--set", "refine=3"],
-            ["retriangulate.refine", "true or false"])
+    return (_bin_model(tmp, rec), ["--set", "refine=3"], ["retriangulate.refine", "true or false"])
 
 
 def _bad_set_syntax(tmp, rec):
@@ -349,20 +371,29 @@ def _bad_set_syntax(tmp, rec):
 
 
 def _config_missing(tmp, rec):
-    return (_bin_model(tmp, rec), ["--config", tmp / "missing.yaml"],
-            ["cannot read config file", "missing.yaml"])
+    return (
+        _bin_model(tmp, rec),
+        ["--config", tmp / "missing.yaml"],
+        ["cannot read config file", "missing.yaml"],
+    )
 
 
 def _config_invalid_yaml(tmp, rec):
     (tmp / "bad.yaml").write_text("retriangulate: [1, 2\n  max_error: 3\n")
-    return (_bin_model(tmp, rec), ["--config", tmp / "bad.yaml"],
-            ["bad.yaml", "not valid YAML", "line"])
+    return (
+        _bin_model(tmp, rec),
+        ["--config", tmp / "bad.yaml"],
+        ["bad.yaml", "not valid YAML", "line"],
+    )
 
 
 def _config_unknown_key(tmp, rec):
     (tmp / "unknown.yaml").write_text("retriangulate:\n  max_eror: 3.0\n")
-    return (_bin_model(tmp, rec), ["--config", tmp / "unknown.yaml"],
-            ["unknown config key", "retriangulate.max_eror"])
+    return (
+        _bin_model(tmp, rec),
+        ["--config", tmp / "unknown.yaml"],
+        ["unknown config key", "retriangulate.max_eror"],
+    )
 
 
 def _config_not_a_mapping(tmp, rec):
@@ -430,8 +461,13 @@ def test_output_equal_to_input(tmp_path, small_model_dir, tree_hashes, monkeypat
     inp = small_model_dir()
     monkeypatch.chdir(tmp_path)
     before = tree_hashes(inp)
-    out = {"same": str(inp), "trailing slash": f"{inp}/", "dot slash": f"./{inp.name}",
-           "dot dot": f"{inp}/../{inp.name}", "dot": f"{inp.name}/."}[spelling]
+    out = {
+        "same": str(inp),
+        "trailing slash": f"{inp}/",
+        "dot slash": f"./{inp.name}",
+        "dot dot": f"{inp}/../{inp.name}",
+        "dot": f"{inp.name}/.",
+    }[spelling]
     r = invoke("retriangulate", inp.name, out, "--overwrite")
     assert_user_error(r, "OUTPUT must differ from INPUT")
     assert tree_hashes(inp) == before
@@ -443,8 +479,10 @@ def test_output_inside_input_and_input_inside_output(tmp_path, small_model_dir, 
     before = tree_hashes(inp)
     assert_user_error(invoke("retriangulate", inp, inp / "out"), "inside the INPUT")
     assert not (inp / "out").exists()
-    assert_user_error(invoke("retriangulate", inp, tmp_path / "parent", "--overwrite"),
-                      "must not contain the INPUT")
+    assert_user_error(
+        invoke("retriangulate", inp, tmp_path / "parent", "--overwrite"),
+        "must not contain the INPUT",
+    )
     assert tree_hashes(inp) == before
 
 
@@ -468,12 +506,27 @@ def test_config_file_and_set_precedence_reach_the_report(tmp_path, small_model_d
     """--config < --set < explicit flags, as resolved in report.json."""
     inp = small_model_dir()
     cfg = tmp_path / "cfg.yaml"
-    cfg.write_text("retriangulate:\n  max_error: 3.0\n  max_pairs: 5\n  plots: false\n"
-                   "  itd:\n    max_iterations: 7\n")
+    cfg.write_text(
+        "retriangulate:\n  max_error: 3.0\n  max_pairs: 5\n  plots: false\n"
+        "  itd:\n    max_iterations: 7\n"
+    )
     out = tmp_path / "out"
-    r = invoke("retriangulate", inp, out, "-q", "--config", cfg, "--set", "max_pairs=6",
-               "--set", "retriangulate.itd.eps1=1e-12", "--set", "max_error=2.5",
-               "--max-error", "3.5")
+    r = invoke(
+        "retriangulate",
+        inp,
+        out,
+        "-q",
+        "--config",
+        cfg,
+        "--set",
+        "max_pairs=6",
+        "--set",
+        "retriangulate.itd.eps1=1e-12",
+        "--set",
+        "max_error=2.5",
+        "--max-error",
+        "3.5",
+    )
     assert r.exit_code == 0, r.output
     c = json.loads((out / "report.json").read_text())["config"]["retriangulate"]
     assert c["max_error"] == 3.5 and c["max_pairs"] == 6 and c["plots"] is False
@@ -491,15 +544,17 @@ def test_no_traceback_on_internal_error(tmp_path, small_model_dir, monkeypatch, 
 
     monkeypatch.setattr(rt, "retriangulate", boom)
     monkeypatch.delenv("RADSFM_DEBUG", raising=False)
-    monkeypatch.setattr("sys.argv", ["radsfm", "retriangulate", str(small_model_dir()),
-                                     str(tmp_path / "out"), "-q"])
+    monkeypatch.setattr(
+        "sys.argv", ["radsfm", "retriangulate", str(small_model_dir()), str(tmp_path / "out"), "-q"]
+    )
     with pytest.raises(SystemExit) as e:
         main()
     assert e.value.code == 70
     err = capsys.readouterr().err
     assert "Traceback" not in err
     assert err.strip().splitlines() == [
-        "Error: internal error (ZeroDivisionError: boom); set RADSFM_DEBUG=1 for the traceback"]
+        "Error: internal error (ZeroDivisionError: boom); set RADSFM_DEBUG=1 for the traceback"
+    ]
     assert_nothing_written(tmp_path / "out")
 
 

@@ -78,10 +78,15 @@ def test_configs_are_frozen():
 
 def test_precedence_defaults_file_set(tmp_path):
     f = tmp_path / "c.yaml"
-    f.write_text("retriangulate:\n  max_error: 3.0\n  max_pairs: 5\n  itd:\n    eps1: 1.0e-8\n"
-                 "demo:\n  num_points: 100\n")
-    cfg = load_config(f, ["max_pairs=6", "retriangulate.itd.max_iterations=4", "max_pairs=7"],
-                      section="retriangulate")
+    f.write_text(
+        "retriangulate:\n  max_error: 3.0\n  max_pairs: 5\n  itd:\n    eps1: 1.0e-8\n"
+        "demo:\n  num_points: 100\n"
+    )
+    cfg = load_config(
+        f,
+        ["max_pairs=6", "retriangulate.itd.max_iterations=4", "max_pairs=7"],
+        section="retriangulate",
+    )
     r = cfg.retriangulate
     assert r.max_error == 3.0  # file over default
     assert r.max_pairs == 7  # --set over file, the last --set wins
@@ -89,8 +94,10 @@ def test_precedence_defaults_file_set(tmp_path):
     assert r.itd.lambda_solver == ITDConfig().lambda_solver  # untouched nested default
     assert cfg.demo == dataclasses.replace(DemoConfig(), num_points=100)
     # Everything else is the default.
-    assert dataclasses.replace(r, max_error=4.0, max_pairs=30, itd=ITDConfig()) == \
-        RetriangulateConfig()
+    assert (
+        dataclasses.replace(r, max_error=4.0, max_pairs=30, itd=ITDConfig())
+        == RetriangulateConfig()
+    )
 
 
 def test_empty_file_and_no_overrides_give_defaults(tmp_path):
@@ -101,9 +108,17 @@ def test_empty_file_and_no_overrides_give_defaults(tmp_path):
 
 
 def test_round_trip_through_yaml(tmp_path):
-    cfg = load_config(None, ["method=dlt", "refine=false", "itd.lambda_solver=quartic",
-                             "demo.camera_model=OPENCV_FISHEYE", "threads=3"],
-                      section="retriangulate")
+    cfg = load_config(
+        None,
+        [
+            "method=dlt",
+            "refine=false",
+            "itd.lambda_solver=quartic",
+            "demo.camera_model=OPENCV_FISHEYE",
+            "threads=3",
+        ],
+        section="retriangulate",
+    )
     f = tmp_path / "dump.yaml"
     f.write_text(yaml.safe_dump(to_dict(cfg)))
     assert load_config(f) == cfg
@@ -113,8 +128,9 @@ def test_bare_keys_resolve_in_the_section():
     cfg = load_config(None, ["seed=3", "num_points=10"], section="demo")
     assert cfg.demo.seed == 3 and cfg.demo.num_points == 10
     assert cfg.retriangulate.seed == 0  # the other section's 'seed' is untouched
-    cfg = load_config(None, ["seed=4", "itd.max_iterations=3", "demo.seed=5"],
-                      section="retriangulate")
+    cfg = load_config(
+        None, ["seed=4", "itd.max_iterations=3", "demo.seed=5"], section="retriangulate"
+    )
     assert cfg.retriangulate.seed == 4 and cfg.retriangulate.itd.max_iterations == 3
     assert cfg.demo.seed == 5  # a qualified key reaches another section
     with pytest.raises(ConfigError, match="unknown config key 'retriangulate.num_points'"):
@@ -124,9 +140,19 @@ def test_bare_keys_resolve_in_the_section():
 
 
 def test_set_values_are_yaml_scalars():
-    r = load_config(None, ["max_error=2", "refine=no", "plots=False", "itd.eps1=1e-12",
-                           "itd.eps2=0", "min_tri_angle=.5", "method= lindstrom"],
-                    section="retriangulate").retriangulate
+    r = load_config(
+        None,
+        [
+            "max_error=2",
+            "refine=no",
+            "plots=False",
+            "itd.eps1=1e-12",
+            "itd.eps2=0",
+            "min_tri_angle=.5",
+            "method= lindstrom",
+        ],
+        section="retriangulate",
+    ).retriangulate
     assert r.max_error == 2.0 and isinstance(r.max_error, float)
     assert r.refine is False and r.plots is False
     assert r.itd.eps1 == 1e-12  # YAML 1.1 reads 1e-12 (no dot) as a string; accepted
@@ -138,58 +164,69 @@ def test_set_values_are_yaml_scalars():
 # --- errors -------------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("item, key, words", [
-    ("max_error=abc", "retriangulate.max_error", "must be a number"),
-    ("max_error=true", "retriangulate.max_error", "must be a number"),
-    ("max_error=", "retriangulate.max_error", "must be a number"),
-    ("threads=1.5", "retriangulate.threads", "must be an integer"),
-    ("threads=true", "retriangulate.threads", "must be an integer"),
-    ("max_pairs=1e3", "retriangulate.max_pairs", "must be an integer"),
-    ("refine=3", "retriangulate.refine", "must be true or false"),
-    ("refine=maybe", "retriangulate.refine", "must be true or false"),
-    ("method=3", "retriangulate.method", "must be a string"),
-    ("itd.max_iterations=x", "retriangulate.itd.max_iterations", "must be an integer"),
-    ("itd=3", "retriangulate.itd", "must be a mapping"),
-    ("max_error={a: 1}", "retriangulate.max_error", "must be a number"),
-    ("demo.seed=[1]", "demo.seed", "must be an integer"),
-])
+@pytest.mark.parametrize(
+    "item, key, words",
+    [
+        ("max_error=abc", "retriangulate.max_error", "must be a number"),
+        ("max_error=true", "retriangulate.max_error", "must be a number"),
+        ("max_error=", "retriangulate.max_error", "must be a number"),
+        ("threads=1.5", "retriangulate.threads", "must be an integer"),
+        ("threads=true", "retriangulate.threads", "must be an integer"),
+        ("max_pairs=1e3", "retriangulate.max_pairs", "must be an integer"),
+        ("refine=3", "retriangulate.refine", "must be true or false"),
+        ("refine=maybe", "retriangulate.refine", "must be true or false"),
+        ("method=3", "retriangulate.method", "must be a string"),
+        ("itd.max_iterations=x", "retriangulate.itd.max_iterations", "must be an integer"),
+        ("itd=3", "retriangulate.itd", "must be a mapping"),
+        ("max_error={a: 1}", "retriangulate.max_error", "must be a number"),
+        ("demo.seed=[1]", "demo.seed", "must be an integer"),
+    ],
+)
 def test_type_errors_name_the_key(item, key, words):
     with pytest.raises(ConfigError) as e:
         load_config(None, [item], section="retriangulate")
     assert key in str(e.value) and words in str(e.value)
 
 
-@pytest.mark.parametrize("item, key", [
-    ("max_error=0", "retriangulate.max_error"),
-    ("max_error=-1", "retriangulate.max_error"),
-    ("max_error=nan", "retriangulate.max_error"),
-    ("max_error=.nan", "retriangulate.max_error"),
-    ("min_tri_angle=90", "retriangulate.min_tri_angle"),
-    ("min_tri_angle=inf", "retriangulate.min_tri_angle"),
-    ("threads=-2", "retriangulate.threads"),
-    ("seed=-1", "retriangulate.seed"),
-    ("max_pairs=0", "retriangulate.max_pairs"),
-    ("method=colmap", "retriangulate.method"),
-    ("itd.lambda_solver=bisection", "itd.lambda_solver"),
-    ("itd.max_iterations=0", "itd.max_iterations"),
-    ("itd.eps1=0", "itd.eps1"),
-    ("demo.num_images=1", "num_images"),
-])
+@pytest.mark.parametrize(
+    "item, key",
+    [
+        ("max_error=0", "retriangulate.max_error"),
+        ("max_error=-1", "retriangulate.max_error"),
+        ("max_error=nan", "retriangulate.max_error"),
+        ("max_error=.nan", "retriangulate.max_error"),
+        ("min_tri_angle=90", "retriangulate.min_tri_angle"),
+        ("min_tri_angle=inf", "retriangulate.min_tri_angle"),
+        ("threads=-2", "retriangulate.threads"),
+        ("seed=-1", "retriangulate.seed"),
+        ("max_pairs=0", "retriangulate.max_pairs"),
+        ("method=colmap", "retriangulate.method"),
+        ("itd.lambda_solver=bisection", "itd.lambda_solver"),
+        ("itd.max_iterations=0", "itd.max_iterations"),
+        ("itd.eps1=0", "itd.eps1"),
+        ("demo.num_images=1", "num_images"),
+    ],
+)
 def test_invalid_values_name_the_key(item, key):
     with pytest.raises(ConfigError, match=re.escape(key)):
         load_config(None, [item], section="retriangulate")
 
 
 def test_unknown_keys_name_the_key(tmp_path):
-    for item, key in (("nope=1", "retriangulate.nope"), ("itd.nope=1", "retriangulate.itd.nope"),
-                      ("retriangulate.itd.nope.deeper=1", "retriangulate.itd.nope"),
-                      ("demo.nope=1", "demo.nope")):
+    for item, key in (
+        ("nope=1", "retriangulate.nope"),
+        ("itd.nope=1", "retriangulate.itd.nope"),
+        ("retriangulate.itd.nope.deeper=1", "retriangulate.itd.nope"),
+        ("demo.nope=1", "demo.nope"),
+    ):
         with pytest.raises(ConfigError, match=re.escape(f"unknown config key '{key}'")):
             load_config(None, [item], section="retriangulate")
     f = tmp_path / "c.yaml"
-    for text, key in (("retriangulate:\n  max_eror: 3\n", "retriangulate.max_eror"),
-                      ("retriangulate:\n  itd:\n    epsilon: 1\n", "retriangulate.itd.epsilon"),
-                      ("colmap:\n  x: 1\n", "colmap")):
+    for text, key in (
+        ("retriangulate:\n  max_eror: 3\n", "retriangulate.max_eror"),
+        ("retriangulate:\n  itd:\n    epsilon: 1\n", "retriangulate.itd.epsilon"),
+        ("colmap:\n  x: 1\n", "colmap"),
+    ):
         f.write_text(text)
         with pytest.raises(ConfigError, match=re.escape(f"unknown config key '{key}'")):
             load_config(f)
@@ -214,23 +251,33 @@ def test_config_file_errors(tmp_path):
     binary.write_bytes(b"\xff\xfe\x00garbage")
     with pytest.raises(ConfigError, match="binary.yaml"):
         load_config(binary)
-    for text, where in (("- 1\n- 2\n", "config"), ("retriangulate: 3\n", "retriangulate"),
-                        ("retriangulate:\n  itd: 5\n", "retriangulate.itd")):
+    for text, where in (
+        ("- 1\n- 2\n", "config"),
+        ("retriangulate: 3\n", "retriangulate"),
+        ("retriangulate:\n  itd: 5\n", "retriangulate.itd"),
+    ):
         bad.write_text(text)
         with pytest.raises(ConfigError, match=re.escape(f"{where} must be a mapping")):
             load_config(bad)
 
 
-@pytest.mark.parametrize("item, key", [
-    ("demo.camera_model=FOO", "demo.camera_model"),
-    ("demo.noise_px=-1", "demo.noise_px"),
-    ("demo.noise_px=.nan", "demo.noise_px"),
-    ("demo.distortion_error=inf", "demo.distortion_error"),
-    ("demo.point_init_noise=-0.1", "demo.point_init_noise"),
-    ("demo.outlier_ratio=1.5", "demo.outlier_ratio"),
-])
+@pytest.mark.parametrize(
+    "item, key",
+    [
+        ("demo.camera_model=FOO", "demo.camera_model"),
+        ("demo.noise_px=-1", "demo.noise_px"),
+        ("demo.noise_px=.nan", "demo.noise_px"),
+        ("demo.distortion_error=inf", "demo.distortion_error"),
+        ("demo.point_init_noise=-0.1", "demo.point_init_noise"),
+        ("demo.outlier_ratio=1.5", "demo.outlier_ratio"),
+    ],
+)
 def test_invalid_demo_values_name_the_key(item, key):
     with pytest.raises(ConfigError, match=re.escape(key)):
         load_config(None, [item], section="demo")
-    assert load_config(None, ["camera_model=OPENCV_FISHEYE", "outlier_ratio=0"],
-                       section="demo").demo.camera_model == "OPENCV_FISHEYE"
+    assert (
+        load_config(
+            None, ["camera_model=OPENCV_FISHEYE", "outlier_ratio=0"], section="demo"
+        ).demo.camera_model
+        == "OPENCV_FISHEYE"
+    )

@@ -24,8 +24,9 @@ from radsfm.io.colmap import (
 
 def reference_arrays(rec: pycolmap.Reconstruction, point_ids) -> dict[str, np.ndarray]:
     """The tracks of ``point_ids`` read one observation at a time through pycolmap's Python API."""
-    xy_of_image = {i: np.array([p.xy for p in im.points2D]).reshape(-1, 2)
-                   for i, im in rec.images.items()}
+    xy_of_image = {
+        i: np.array([p.xy for p in im.points2D]).reshape(-1, 2) for i, im in rec.images.items()
+    }
     xyz, lengths, img, p2d, xy = [], [], [], [], []
     for pid in point_ids:
         pt = rec.points3D[int(pid)]
@@ -36,8 +37,13 @@ def reference_arrays(rec: pycolmap.Reconstruction, point_ids) -> dict[str, np.nd
             img.append(el.image_id)
             p2d.append(el.point2D_idx)
             xy.append(xy_of_image[el.image_id][el.point2D_idx])
-    return {"xyz": np.array(xyz), "offsets": np.concatenate([[0], np.cumsum(lengths)]),
-            "image_ids": np.array(img), "point2D_idxs": np.array(p2d), "xy": np.array(xy)}
+    return {
+        "xyz": np.array(xyz),
+        "offsets": np.concatenate([[0], np.cumsum(lengths)]),
+        "image_ids": np.array(img),
+        "point2D_idxs": np.array(p2d),
+        "xy": np.array(xy),
+    }
 
 
 def assert_arrays_match_pycolmap(model: Model) -> None:
@@ -54,7 +60,7 @@ def assert_arrays_match_pycolmap(model: Model) -> None:
         assert (views.widths[k], views.heights[k]) == (cam.width, cam.height)
         p = np.asarray(cam.params)
         np.testing.assert_array_equal(views.params[k, : len(p)], p)
-        assert not views.params[k, len(p):].any()
+        assert not views.params[k, len(p) :].any()
     for k, i in enumerate(views.image_ids):
         im = rec.images[int(i)]
         assert views.camera_ids[views.image_camera[k]] == im.camera_id
@@ -134,8 +140,9 @@ def test_colmap3_model_without_rigs_and_frames(tmp_path, small_rec, write_model,
     assert rec.num_frames() == small_rec.num_images()
     assert rec.num_points3D() == small_rec.num_points3D()
     for i, im in small_rec.images.items():
-        np.testing.assert_allclose(rec.images[i].cam_from_world().matrix(),
-                                   im.cam_from_world().matrix(), atol=1e-12)
+        np.testing.assert_allclose(
+            rec.images[i].cam_from_world().matrix(), im.cam_from_world().matrix(), atol=1e-12
+        )
     assert_arrays_match_pycolmap(model)
 
 
@@ -156,8 +163,9 @@ def test_observation_in_image_without_pose_in_memory(make_rec):
     rec = make_rec()
     frame = pycolmap.Frame()
     frame.rig_id, frame.frame_id = 1, 42
-    image = pycolmap.Image(name="unposed.png", keypoints=np.array([[5.0, 6.0]]), camera_id=1,
-                           image_id=42)
+    image = pycolmap.Image(
+        name="unposed.png", keypoints=np.array([[5.0, 6.0]]), camera_id=1, image_id=42
+    )
     image.frame_id = 42
     frame.add_data_id(image.data_id)
     rec.add_frame(frame)
@@ -273,8 +281,13 @@ def test_check_output(tmp_path, monkeypatch):
     ok = [tmp_path / "out", tmp_path / "models" / "input2", tmp_path / "models" / "inp"]
     for out in ok:
         check_output(inp, out, overwrite=False)
-    for same in (inp, Path(f"{inp}/"), Path("models/input"), Path("./models/../models/input"),
-                 inp / "."):
+    for same in (
+        inp,
+        Path(f"{inp}/"),
+        Path("models/input"),
+        Path("./models/../models/input"),
+        inp / ".",
+    ):
         with pytest.raises(ModelError, match="must differ from INPUT"):
             check_output(inp, same, overwrite=True)
     link = tmp_path / "link"

@@ -1,8 +1,8 @@
 """ITD (paper 000) reaches the two-view optimum of the distorted reprojection error.
 
 The reference optimum is independent of the code under test: a vectorised Levenberg-Marquardt over
-the 3D point with pycolmap's projection and finite differences (radsfm.bench.reference), started from
-the ground truth and from a linear triangulation, never from ITD's answer.
+the 3D point with pycolmap's projection and finite differences (radsfm.bench.reference), started
+from the ground truth and from a linear triangulation, never from ITD's answer.
 """
 
 import zlib
@@ -16,10 +16,24 @@ from radsfm.bench.reference import refine_two_view, two_view_cost
 from radsfm.bench.two_view_data import default_camera, make_two_view
 from tests.helpers import intersect_rays, run_itd
 
-ALL_MODELS = ["SIMPLE_PINHOLE", "PINHOLE", "SIMPLE_RADIAL", "RADIAL", "OPENCV", "FULL_OPENCV",
-              "SIMPLE_DIVISION", "DIVISION", "OPENCV_FISHEYE", "SIMPLE_RADIAL_FISHEYE",
-              "RADIAL_FISHEYE", "FISHEYE", "SIMPLE_FISHEYE", "FOV", "THIN_PRISM_FISHEYE",
-              "RAD_TAN_THIN_PRISM_FISHEYE"]
+ALL_MODELS = [
+    "SIMPLE_PINHOLE",
+    "PINHOLE",
+    "SIMPLE_RADIAL",
+    "RADIAL",
+    "OPENCV",
+    "FULL_OPENCV",
+    "SIMPLE_DIVISION",
+    "DIVISION",
+    "OPENCV_FISHEYE",
+    "SIMPLE_RADIAL_FISHEYE",
+    "RADIAL_FISHEYE",
+    "FISHEYE",
+    "SIMPLE_FISHEYE",
+    "FOV",
+    "THIN_PRISM_FISHEYE",
+    "RAD_TAN_THIN_PRISM_FISHEYE",
+]
 
 
 def _dlt_points(data):
@@ -42,8 +56,10 @@ def _check_optimal(data, res, min_fraction=0.999, rel=1e-6, min_front=0.98):
     # ITD's cost equals the reprojection cost of its own point (corrected points are projections).
     front = np.isfinite(c_itd) & (res["status"] != 2)
     np.testing.assert_allclose(res["cost"][front], c_itd[front], rtol=1e-6, atol=1e-9)
-    refs = [refine_two_view(cam, data.R, data.t, X0, data.px1, data.px2)
-            for X0 in (data.X.copy(), _dlt_points(data))]
+    refs = [
+        refine_two_view(cam, data.R, data.t, X0, data.px1, data.px2)
+        for X0 in (data.X.copy(), _dlt_points(data))
+    ]
     c_ref = np.min([two_view_cost(cam, data.R, data.t, Xr, data.px1, data.px2) for Xr in refs], 0)
     # ITD's optimum of Problem 1 may lie behind the cameras at large noise (no cheirality in
     # Problem 1); those points are rejected by the track triangulator and excluded here.
@@ -61,8 +77,13 @@ def _check_optimal(data, res, min_fraction=0.999, rel=1e-6, min_front=0.98):
 @pytest.mark.parametrize("noise", [0.5, 1.0, 5.0, 20.0])
 @pytest.mark.parametrize("solver", ["newton", "quartic"])
 def test_itd_division_reaches_optimum(noise, solver):
-    data = make_two_view(1500, default_camera("SIMPLE_DIVISION"), noise_px=noise,
-                         distortion_error=0.05, seed=int(noise * 10))
+    data = make_two_view(
+        1500,
+        default_camera("SIMPLE_DIVISION"),
+        noise_px=noise,
+        distortion_error=0.05,
+        seed=int(noise * 10),
+    )
     res = run_itd(data, solver)
     assert np.mean(res["status"] == 0) > 0.995
     _check_optimal(data, res)
@@ -97,8 +118,9 @@ def test_itd_converges_in_at_most_five_iterations_on_typical_data():
 
 
 def test_itd_satisfies_epipolar_constraint_and_noise_free_is_exact():
-    data = make_two_view(500, default_camera("SIMPLE_DIVISION"), noise_px=0.0,
-                         distortion_error=0.0, seed=2)
+    data = make_two_view(
+        500, default_camera("SIMPLE_DIVISION"), noise_px=0.0, distortion_error=0.0, seed=2
+    )
     res = run_itd(data, "newton")
     assert np.all(res["status"] == 0)
     np.testing.assert_allclose(res["x1"], data.px1, atol=1e-6)
@@ -120,13 +142,22 @@ def test_itd_satisfies_epipolar_constraint_and_noise_free_is_exact():
 @pytest.mark.parametrize("model", ALL_MODELS)
 @pytest.mark.parametrize("noise", [1.0, 20.0])
 def test_generic_itd_reaches_optimum_for_every_model(model, noise):
-    data = make_two_view(300, default_camera(model), noise_px=noise, distortion_error=0.05,
-                         seed=zlib.crc32(model.encode()) % 1000)
+    data = make_two_view(
+        300,
+        default_camera(model),
+        noise_px=noise,
+        distortion_error=0.05,
+        seed=zlib.crc32(model.encode()) % 1000,
+    )
     res = run_itd(data, "newton", force_generic=True)
     assert np.mean(res["status"] == 0) > 0.98
     # At 20 px a few optima of Problem 1 lie behind the cameras (far points, short baselines).
-    _check_optimal(data, res, min_fraction=0.995 if noise > 10 else 0.999,
-                   min_front=0.95 if noise > 10 else 0.98)
+    _check_optimal(
+        data,
+        res,
+        min_fraction=0.995 if noise > 10 else 0.999,
+        min_front=0.95 if noise > 10 else 0.98,
+    )
 
 
 @pytest.mark.parametrize("model", ["SIMPLE_DIVISION", "DIVISION", "PINHOLE"])
@@ -193,8 +224,9 @@ def test_linear_triangulation_exact_and_degenerate():
     Rs, ts, rays = [], [], []
     for k in range(4):
         angle = 0.1 * k
-        R = np.array([[np.cos(angle), 0, np.sin(angle)], [0, 1, 0],
-                      [-np.sin(angle), 0, np.cos(angle)]])
+        R = np.array(
+            [[np.cos(angle), 0, np.sin(angle)], [0, 1, 0], [-np.sin(angle), 0, np.cos(angle)]]
+        )
         t = rng.normal(size=3)
         Xc = R @ X + t
         Rs.append(R), ts.append(t), rays.append(Xc / Xc[2])
@@ -213,8 +245,22 @@ def test_batched_itd_equals_one_by_one(model):
     data = make_two_view(777, default_camera(model), noise_px=3.0, seed=12)
     cam = data.camera
     p = np.asarray(cam.params, float)
-    args = (int(cam.model), cam.width, cam.height, p, int(cam.model), cam.width, cam.height, p,
-            data.E12, data.px1, data.px2, _core.ITDOptions(), False, "itd")
+    args = (
+        int(cam.model),
+        cam.width,
+        cam.height,
+        p,
+        int(cam.model),
+        cam.width,
+        cam.height,
+        p,
+        data.E12,
+        data.px1,
+        data.px2,
+        _core.ITDOptions(),
+        False,
+        "itd",
+    )
     a = _core.itd_cameras(*args, batch=True)
     b = _core.itd_cameras(*args, batch=False)
     np.testing.assert_array_equal(a["status"], b["status"])

@@ -28,15 +28,29 @@ def _common(*recs):
     return sorted(ids)
 
 
-@pytest.mark.parametrize("camera_model,distortion_error", [
-    ("SIMPLE_DIVISION", 0.05), ("SIMPLE_DIVISION", 0.0), ("OPENCV", 0.05),
-    ("OPENCV_FISHEYE", 0.05)])
+@pytest.mark.parametrize(
+    "camera_model,distortion_error",
+    [
+        ("SIMPLE_DIVISION", 0.05),
+        ("SIMPLE_DIVISION", 0.0),
+        ("OPENCV", 0.05),
+        ("OPENCV_FISHEYE", 0.05),
+    ],
+)
 def test_3d_error_no_worse_than_colmap(camera_model, distortion_error):
     """GoPro-like protocol of paper 000 Sec. 3 (3000 x 3000, f = 1300, strong distortion, depths
     2-20, 1 px noise, 5% error on the distortion)."""
-    s = make_synthetic_model(SyntheticOptions(
-        num_images=8, num_points=1500, camera_model=camera_model, noise_px=1.0,
-        distortion_error=distortion_error, point_init_noise=0.2, seed=3))
+    s = make_synthetic_model(
+        SyntheticOptions(
+            num_images=8,
+            num_points=1500,
+            camera_model=camera_model,
+            noise_px=1.0,
+            distortion_error=distortion_error,
+            point_init_noise=0.2,
+            seed=3,
+        )
+    )
     ours = retriangulate(Model.from_reconstruction(s.reconstruction), RetriangulateConfig())
     colmap, _ = colmap_retriangulate(s.reconstruction, max_error_px=4.0, min_tri_angle_deg=1.5)
     ids = _common(ours.reconstruction, colmap)
@@ -49,15 +63,24 @@ def test_3d_error_no_worse_than_colmap(camera_model, distortion_error):
     assert ours.reconstruction.num_points3D() >= 0.97 * colmap.num_points3D()
     # The input poses and cameras are untouched.
     for i, im in s.reconstruction.images.items():
-        np.testing.assert_array_equal(ours.reconstruction.images[i].cam_from_world().matrix(),
-                                      im.cam_from_world().matrix())
+        np.testing.assert_array_equal(
+            ours.reconstruction.images[i].cam_from_world().matrix(), im.cam_from_world().matrix()
+        )
     st = ours.stats
     assert st["itd"]["calls"] > 0 and st["itd"]["not_converged"] <= 0.001 * st["itd"]["calls"]
 
 
 def test_outliers_are_detached():
-    s = make_synthetic_model(SyntheticOptions(num_images=8, num_points=1000, noise_px=0.5,
-                                              distortion_error=0.0, outlier_ratio=0.1, seed=5))
+    s = make_synthetic_model(
+        SyntheticOptions(
+            num_images=8,
+            num_points=1000,
+            noise_px=0.5,
+            distortion_error=0.0,
+            outlier_ratio=0.1,
+            seed=5,
+        )
+    )
     res = retriangulate(Model.from_reconstruction(s.reconstruction), RetriangulateConfig())
     tr = res.tracks
     pairs = set(zip(tr.obs_image_ids.tolist(), tr.obs_point2D_idxs.tolist(), strict=True))
@@ -81,8 +104,9 @@ def pairs_list(tr):
 
 
 def test_threads_and_seed_give_identical_results():
-    s = make_synthetic_model(SyntheticOptions(num_images=12, num_points=600, seed=2,
-                                              outlier_ratio=0.05))
+    s = make_synthetic_model(
+        SyntheticOptions(num_images=12, num_points=600, seed=2, outlier_ratio=0.05)
+    )
     model = Model.from_reconstruction(s.reconstruction)
     # max_pairs small so that long tracks are sampled (seeded per track).
     a = retriangulate(model, RetriangulateConfig(threads=1, max_pairs=5, seed=7))
@@ -95,11 +119,11 @@ def test_no_refine_two_view_tracks_are_exactly_itd():
     """With two images every track has two views: --no-refine returns ITD's two-view optimum."""
     from radsfm import _core
 
-    s = make_synthetic_model(SyntheticOptions(num_images=2, num_points=400, noise_px=1.0,
-                                              distortion_error=0.05, seed=4))
+    s = make_synthetic_model(
+        SyntheticOptions(num_images=2, num_points=400, noise_px=1.0, distortion_error=0.05, seed=4)
+    )
     model = Model.from_reconstruction(s.reconstruction)
-    res = retriangulate(model, RetriangulateConfig(refine=False, max_error=50.0,
-                                                   min_tri_angle=0.0))
+    res = retriangulate(model, RetriangulateConfig(refine=False, max_error=50.0, min_tri_angle=0.0))
     views, tr = extract_arrays(model)
     assert np.all(tr.track_lengths == 2)
     i0, i1 = tr.obs_image_index[0::2], tr.obs_image_index[1::2]
@@ -118,8 +142,20 @@ def test_no_refine_two_view_tracks_are_exactly_itd():
     xy = tr.obs_xy.reshape(-1, 2, 2)
     a = xy[np.arange(len(xy)), first]
     b = xy[np.arange(len(xy)), 1 - first]
-    r = _core.itd_cameras(int(cam.model), cam.width, cam.height, p, int(cam.model), cam.width,
-                          cam.height, p, E, a, b, _core.ITDOptions())
+    r = _core.itd_cameras(
+        int(cam.model),
+        cam.width,
+        cam.height,
+        p,
+        int(cam.model),
+        cam.width,
+        cam.height,
+        p,
+        E,
+        a,
+        b,
+        _core.ITDOptions(),
+    )
     X_cam0 = intersect_rays(Rr, tr_, r["ray1"], r["ray2"])
     X = (X_cam0 - t0) @ R0  # world = R0^T (X_cam0 - t0)
     np.testing.assert_allclose(res.xyz[ok], X[ok], rtol=1e-9, atol=1e-9)
@@ -140,15 +176,19 @@ def test_degenerate_geometry_is_counted_not_lost():
     assert sum(st["tracks_failed_by_reason"].values()) == st["tracks_failed"]
     # Points observed only in the two coincident images cannot be triangulated.
     tr = res.tracks
-    img_sets = [set(tr.obs_image_ids[tr.offsets[k]:tr.offsets[k + 1]].tolist())
-                for k in range(tr.num_tracks)]
+    img_sets = [
+        set(tr.obs_image_ids[tr.offsets[k] : tr.offsets[k + 1]].tolist())
+        for k in range(tr.num_tracks)
+    ]
     only_coincident = np.array([s_ <= {ids[0], ids[1]} for s_ in img_sets])
     if only_coincident.any():
         assert np.all(res.status[only_coincident] != 0)
 
 
-@pytest.mark.skipif(not (SHARED / "hloc-sacre-coeur" / "colmap_sfm").is_dir(),
-                    reason="../shared/data/hloc-sacre-coeur is not available")
+@pytest.mark.skipif(
+    not (SHARED / "hloc-sacre-coeur" / "colmap_sfm").is_dir(),
+    reason="../shared/data/hloc-sacre-coeur is not available",
+)
 def test_real_model_sacre_coeur():
     model = read_model(SHARED / "hloc-sacre-coeur" / "colmap_sfm")
     res = retriangulate(model, RetriangulateConfig())

@@ -23,7 +23,7 @@ def _observations(model: SyntheticModel):
     """Per image: (image, observed xy, true xyz of the observed points, point ids, idxs)."""
     rec = model.reconstruction
     out = []
-    for image_id, image in rec.images.items():
+    for _image_id, image in rec.images.items():
         idxs = [k for k, p in enumerate(image.points2D) if p.has_point3D()]
         xy = np.array([image.points2D[k].xy for k in idxs])
         pids = [image.points2D[k].point3D_id for k in idxs]
@@ -92,7 +92,7 @@ def test_points_reach_the_border(noisy_model):
     )
     assert in_corner.sum() > 10
     # The other images see the border too.
-    for image, xy, _, _, _ in _observations(noisy_model)[1:]:
+    for _image, xy, _, _, _ in _observations(noisy_model)[1:]:
         d = np.minimum.reduce([xy[:, 0], xy[:, 1], W - xy[:, 0], H - xy[:, 1]])
         assert (d < margin).mean() > 0.05
 
@@ -224,7 +224,7 @@ def _predicted_covariances(model: SyntheticModel, sigma: float) -> dict[int, np.
             dn = cam.img_from_cam(np.ascontiguousarray((xyz - h * d) @ R.T + t))
             J[:, :, k] = (up - dn) / (2 * h)
         JtJ = np.einsum("nik,nil->nkl", J, J)
-        for pid, m in zip(pids, JtJ):
+        for pid, m in zip(pids, JtJ, strict=False):
             info[pid] += m
     return {pid: sigma**2 * np.linalg.inv(m) for pid, m in info.items()}
 

@@ -164,7 +164,7 @@ def colmap_retriangulate(
         if inliers.sum() < 2:
             failed.append(point3D_id)
             continue
-        outliers = [e for e, ok in zip(elements, inliers) if not ok]
+        outliers = [e for e, ok in zip(elements, inliers, strict=False) if not ok]
         num_ransac_outliers += len(outliers)
         updates.append((point3D_id, np.asarray(result["xyz"], dtype=np.float64), outliers))
 

@@ -1,7 +1,7 @@
 """Independent reference optimum of the two-view distorted reprojection error.
 
-min_X |pi_1(X) - x1|^2 + |pi_2(X) - x2|^2 by a vectorised Levenberg-Marquardt over all points at once,
-projecting with pycolmap (not radsfm's camera code) and differentiating by central differences, from
+min_X |pi_1(X) - x1|^2 + |pi_2(X) - x2|^2 by a vectorised Levenberg-Marquardt over all points at
+once, projecting with pycolmap (not radsfm's camera code) and differentiating by central differences, from
 several starting points; the best result per point is the reference. Used by the tests and the
 benchmark to check that ITD reaches the optimum (Problem 1 of paper 000 equals this minimum: the
 corrected points of the optimum are the projections of the optimal X).
@@ -20,10 +20,16 @@ def _project(camera: pycolmap.Camera, R: np.ndarray, t: np.ndarray, X: np.ndarra
     return q
 
 
-def two_view_cost(camera: pycolmap.Camera, R: np.ndarray, t: np.ndarray, X: np.ndarray,
-                  px1: np.ndarray, px2: np.ndarray) -> np.ndarray:
-    I, z = np.eye(3), np.zeros(3)
-    r1 = _project(camera, I, z, X) - px1
+def two_view_cost(
+    camera: pycolmap.Camera,
+    R: np.ndarray,
+    t: np.ndarray,
+    X: np.ndarray,
+    px1: np.ndarray,
+    px2: np.ndarray,
+) -> np.ndarray:
+    eye, z = np.eye(3), np.zeros(3)
+    r1 = _project(camera, eye, z, X) - px1
     r2 = _project(camera, R, t, X) - px2
     c = np.sum(r1 * r1, axis=1) + np.sum(r2 * r2, axis=1)
     c[~np.isfinite(c)] = np.inf
@@ -31,12 +37,19 @@ def two_view_cost(camera: pycolmap.Camera, R: np.ndarray, t: np.ndarray, X: np.n
 
 
 def _residuals(camera, R, t, X, px1, px2):
-    I, z = np.eye(3), np.zeros(3)
-    return np.concatenate([_project(camera, I, z, X) - px1, _project(camera, R, t, X) - px2], 1)
+    eye, z = np.eye(3), np.zeros(3)
+    return np.concatenate([_project(camera, eye, z, X) - px1, _project(camera, R, t, X) - px2], 1)
 
 
-def refine_two_view(camera: pycolmap.Camera, R: np.ndarray, t: np.ndarray, X0: np.ndarray,
-                    px1: np.ndarray, px2: np.ndarray, iterations: int = 50) -> np.ndarray:
+def refine_two_view(
+    camera: pycolmap.Camera,
+    R: np.ndarray,
+    t: np.ndarray,
+    X0: np.ndarray,
+    px1: np.ndarray,
+    px2: np.ndarray,
+    iterations: int = 50,
+) -> np.ndarray:
     """LM from X0 (N, 3); returns the refined points (rows that never improve stay at X0)."""
     X = X0.copy()
     mu = np.full(len(X), 1e-3)
@@ -48,12 +61,18 @@ def refine_two_view(camera: pycolmap.Camera, R: np.ndarray, t: np.ndarray, X0: n
         for k in range(3):
             d = np.zeros_like(X)
             d[:, k] = h
-            J[:, :, k] = (_residuals(camera, R, t, X + d, px1, px2)
-                          - _residuals(camera, R, t, X - d, px1, px2)) / (2 * h[:, None])
+            J[:, :, k] = (
+                _residuals(camera, R, t, X + d, px1, px2)
+                - _residuals(camera, R, t, X - d, px1, px2)
+            ) / (2 * h[:, None])
         JtJ = np.einsum("nik,nil->nkl", J, J)
         Jtr = np.einsum("nik,ni->nk", J, r)
-        A = JtJ + mu[:, None, None] * np.eye(3) * np.maximum(
-            np.diagonal(JtJ, axis1=1, axis2=2), 1e-12)[:, :, None]
+        A = (
+            JtJ
+            + mu[:, None, None]
+            * np.eye(3)
+            * np.maximum(np.diagonal(JtJ, axis1=1, axis2=2), 1e-12)[:, :, None]
+        )
         ok = np.all(np.isfinite(A), axis=(1, 2)) & np.all(np.isfinite(Jtr), axis=1)
         step = np.zeros_like(X)
         step[ok] = -np.linalg.solve(A[ok], Jtr[ok][:, :, None])[:, :, 0]
@@ -66,9 +85,14 @@ def refine_two_view(camera: pycolmap.Camera, R: np.ndarray, t: np.ndarray, X0: n
     return X
 
 
-def reference_optimum(camera: pycolmap.Camera, R: np.ndarray, t: np.ndarray,
-                      starts: list[np.ndarray], px1: np.ndarray, px2: np.ndarray
-                      ) -> tuple[np.ndarray, np.ndarray]:
+def reference_optimum(
+    camera: pycolmap.Camera,
+    R: np.ndarray,
+    t: np.ndarray,
+    starts: list[np.ndarray],
+    px1: np.ndarray,
+    px2: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
     """Best of LM runs from each start (list of (N, 3)); returns (X, cost)."""
     best_X, best_c = None, None
     for X0 in starts:

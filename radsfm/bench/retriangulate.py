@@ -46,8 +46,22 @@ def _solve(data, method: str, solver: str = "newton", generic: bool = False):
     p = np.asarray(cam.params, float)
     opt = _core.ITDOptions()
     opt.lambda_solver = solver
-    return _core.itd_cameras(int(cam.model), cam.width, cam.height, p, int(cam.model), cam.width,
-                             cam.height, p, data.E12, data.px1, data.px2, opt, generic, method)
+    return _core.itd_cameras(
+        int(cam.model),
+        cam.width,
+        cam.height,
+        p,
+        int(cam.model),
+        cam.width,
+        cam.height,
+        p,
+        data.E12,
+        data.px1,
+        data.px2,
+        opt,
+        generic,
+        method,
+    )
 
 
 def _dlt_points(data) -> np.ndarray:
@@ -71,14 +85,45 @@ def solver_timings(seed: int, quick: bool) -> dict[str, Any]:
     cam = data.camera
     p = np.asarray(cam.params, float)
     out: dict[str, Any] = {}
-    for method in ("itd_newton", "itd_newton_batch", "itd_quartic", "itd_generic", "lindstrom",
-                   "dlt"):
-        ns = _core.bench_two_view(method, int(cam.model), cam.width, cam.height, p, data.E12,
-                                  px1, px2, _core.ITDOptions(), 5, False)
-        ns_pt = _core.bench_two_view(method, int(cam.model), cam.width, cam.height, p, data.E12,
-                                     px1, px2, _core.ITDOptions(), 5, True)
-        out[method] = {"ns_per_point": ns, "ns_per_point_with_3d": ns_pt,
-                       "paper_ns": PAPER_NS.get(method)}
+    for method in (
+        "itd_newton",
+        "itd_newton_batch",
+        "itd_quartic",
+        "itd_generic",
+        "lindstrom",
+        "dlt",
+    ):
+        ns = _core.bench_two_view(
+            method,
+            int(cam.model),
+            cam.width,
+            cam.height,
+            p,
+            data.E12,
+            px1,
+            px2,
+            _core.ITDOptions(),
+            5,
+            False,
+        )
+        ns_pt = _core.bench_two_view(
+            method,
+            int(cam.model),
+            cam.width,
+            cam.height,
+            p,
+            data.E12,
+            px1,
+            px2,
+            _core.ITDOptions(),
+            5,
+            True,
+        )
+        out[method] = {
+            "ns_per_point": ns,
+            "ns_per_point_with_3d": ns_pt,
+            "paper_ns": PAPER_NS.get(method),
+        }
     return out
 
 
@@ -86,15 +131,20 @@ def optimality(seed: int, quick: bool) -> dict[str, Any]:
     out = {}
     for model in ("SIMPLE_DIVISION", "OPENCV", "OPENCV_FISHEYE"):
         for noise in (1.0, 20.0):
-            data = make_two_view(500 if quick else 2000, default_camera(model), noise_px=noise,
-                                 seed=seed + int(noise))
+            data = make_two_view(
+                500 if quick else 2000,
+                default_camera(model),
+                noise_px=noise,
+                seed=seed + int(noise),
+            )
             generic = model != "SIMPLE_DIVISION"
             res = _solve(data, "itd", "newton", generic)
             X = _rays_to_points(data, res)
             c = two_view_cost(data.camera, data.R, data.t, X, data.px1, data.px2)
             dlt = _dlt_points(data)
-            _, c_ref = reference_optimum(data.camera, data.R, data.t, [data.X.copy(), dlt],
-                                         data.px1, data.px2)
+            _, c_ref = reference_optimum(
+                data.camera, data.R, data.t, [data.X.copy(), dlt], data.px1, data.px2
+            )
             front = np.isfinite(c) & np.isfinite(c_ref)
             excess = (c[front] - c_ref[front]) / np.maximum(c_ref[front], 1e-12)
             it = res["iterations"][res["status"] == 0]
@@ -113,26 +163,35 @@ def border_ratio(seed: int, quick: bool) -> dict[str, Any]:
     scenes = 20 if quick else 200
     ratios_all, ratios_border, wins_all, wins_border = [], [], [], []
     for s in range(scenes):
-        data = make_two_view(2000, default_camera("SIMPLE_DIVISION"), noise_px=1.0,
-                             distortion_error=0.05, seed=seed * 1000 + s)
+        data = make_two_view(
+            2000,
+            default_camera("SIMPLE_DIVISION"),
+            noise_px=1.0,
+            distortion_error=0.05,
+            seed=seed * 1000 + s,
+        )
         e_itd = np.linalg.norm(_rays_to_points(data, _solve(data, "itd")) - data.X, axis=1)
         e_it = np.linalg.norm(_rays_to_points(data, _solve(data, "lindstrom")) - data.X, axis=1)
         ok = np.isfinite(e_itd) & np.isfinite(e_it) & (e_itd > 0)
-        r1 = np.linalg.norm(data.px1 - [data.camera.principal_point_x,
-                                        data.camera.principal_point_y], axis=1)
-        r2 = np.linalg.norm(data.px2 - [data.camera.principal_point_x,
-                                        data.camera.principal_point_y], axis=1)
+        r1 = np.linalg.norm(
+            data.px1 - [data.camera.principal_point_x, data.camera.principal_point_y], axis=1
+        )
+        r2 = np.linalg.norm(
+            data.px2 - [data.camera.principal_point_x, data.camera.principal_point_y], axis=1
+        )
         dist = np.maximum(r1, r2)
         border = ok & (dist >= np.quantile(dist[ok], 0.8))
         ratios_all.append(np.median(e_it[ok] / e_itd[ok]))
         ratios_border.append(np.median(e_it[border] / e_itd[border]))
         wins_all.append(np.mean(e_itd[ok] < e_it[ok]))
         wins_border.append(np.mean(e_itd[border] < e_it[border]))
-    return {"scenes": scenes,
-            "median_ratio_IT_over_ITD_all": float(np.median(ratios_all)),
-            "median_ratio_IT_over_ITD_border20": float(np.median(ratios_border)),
-            "fraction_ITD_better_all": float(np.mean(wins_all)),
-            "fraction_ITD_better_border20": float(np.mean(wins_border))}
+    return {
+        "scenes": scenes,
+        "median_ratio_IT_over_ITD_all": float(np.median(ratios_all)),
+        "median_ratio_IT_over_ITD_border20": float(np.median(ratios_border)),
+        "fraction_ITD_better_all": float(np.mean(wins_all)),
+        "fraction_ITD_better_border20": float(np.mean(wins_border)),
+    }
 
 
 def end_to_end(seed: int, quick: bool, distortion_error: float = 0.05) -> dict[str, Any]:
@@ -142,21 +201,38 @@ def end_to_end(seed: int, quick: bool, distortion_error: float = 0.05) -> dict[s
     from radsfm.synthetic import SyntheticOptions, make_synthetic_model
 
     npts = 6000 if quick else 60000
-    synth = make_synthetic_model(SyntheticOptions(
-        num_images=20, num_points=npts, noise_px=1.0, distortion_error=distortion_error,
-        point_init_noise=0.05, outlier_ratio=0.02, seed=seed))
+    synth = make_synthetic_model(
+        SyntheticOptions(
+            num_images=20,
+            num_points=npts,
+            noise_px=1.0,
+            distortion_error=distortion_error,
+            point_init_noise=0.05,
+            outlier_ratio=0.02,
+            seed=seed,
+        )
+    )
     gt = synth.points3D_true
-    out: dict[str, Any] = {"distortion_error": distortion_error,
-                           "observations": synth.reconstruction.compute_num_observations(),
-                           "points": synth.reconstruction.num_points3D()}
+    out: dict[str, Any] = {
+        "distortion_error": distortion_error,
+        "observations": synth.reconstruction.compute_num_observations(),
+        "points": synth.reconstruction.num_points3D(),
+    }
     with tempfile.TemporaryDirectory() as tmp:
         inp = Path(tmp) / "input"
         inp.mkdir()
         synth.reconstruction.write_binary(str(inp))
         del synth
         t = time.perf_counter()
-        cmd = [sys.executable, "-m", "radsfm.cli", "retriangulate", str(inp), str(Path(tmp) / "ours"),
-               "--quiet"]
+        cmd = [
+            sys.executable,
+            "-m",
+            "radsfm.cli",
+            "retriangulate",
+            str(inp),
+            str(Path(tmp) / "ours"),
+            "--quiet",
+        ]
         subprocess.run(cmd, check=True)
         t_ours = time.perf_counter() - t
         t = time.perf_counter()
@@ -174,21 +250,34 @@ def end_to_end(seed: int, quick: bool, distortion_error: float = 0.05) -> dict[s
     e_o, e_c = err(ours, common), err(colmap, common)
     e_o_all = err(ours, list(ours.points3D.keys()))
     e_c_all = err(colmap, list(colmap.points3D.keys()))
-    out.update({
-        "radsfm_cli_s": t_ours, "colmap_way_s": t_colmap, "speedup": t_colmap / t_ours,
-        "colmap_stage_s": {k: v for k, v in stats.items() if k.endswith("_s")} if isinstance(
-            stats, dict) else None,
-        "radsfm_points": ours.num_points3D(), "colmap_points": colmap.num_points3D(),
-        "radsfm_observations": ours.compute_num_observations(),
-        "colmap_observations": colmap.compute_num_observations(),
-        "common_points": len(common),
-        "median_3d_error_common": {"radsfm": float(np.median(e_o)), "colmap": float(np.median(e_c))},
-        "mean_3d_error_common": {"radsfm": float(np.mean(e_o)), "colmap": float(np.mean(e_c))},
-        "median_3d_error_own_points": {"radsfm": float(np.median(e_o_all)),
-                                       "colmap": float(np.median(e_c_all))},
-        "mean_reprojection_px": {"radsfm": ours.compute_mean_reprojection_error(),
-                                 "colmap": colmap.compute_mean_reprojection_error()},
-    })
+    out.update(
+        {
+            "radsfm_cli_s": t_ours,
+            "colmap_way_s": t_colmap,
+            "speedup": t_colmap / t_ours,
+            "colmap_stage_s": {k: v for k, v in stats.items() if k.endswith("_s")}
+            if isinstance(stats, dict)
+            else None,
+            "radsfm_points": ours.num_points3D(),
+            "colmap_points": colmap.num_points3D(),
+            "radsfm_observations": ours.compute_num_observations(),
+            "colmap_observations": colmap.compute_num_observations(),
+            "common_points": len(common),
+            "median_3d_error_common": {
+                "radsfm": float(np.median(e_o)),
+                "colmap": float(np.median(e_c)),
+            },
+            "mean_3d_error_common": {"radsfm": float(np.mean(e_o)), "colmap": float(np.mean(e_c))},
+            "median_3d_error_own_points": {
+                "radsfm": float(np.median(e_o_all)),
+                "colmap": float(np.median(e_c_all)),
+            },
+            "mean_reprojection_px": {
+                "radsfm": ours.compute_mean_reprojection_error(),
+                "colmap": colmap.compute_mean_reprojection_error(),
+            },
+        }
+    )
     return out
 
 
@@ -205,8 +294,12 @@ def run(quick: bool = False, seed: int = 0, console=None) -> dict[str, Any]:
     for c in ("method", "ns/point", "ns/point incl. 3D point", "paper (ns)"):
         t.add_column(c, justify="right")
     for k, v in figures["solvers"].items():
-        t.add_row(k, f"{v['ns_per_point']:.0f}", f"{v['ns_per_point_with_3d']:.0f}",
-                  "-" if v["paper_ns"] is None else str(v["paper_ns"]))
+        t.add_row(
+            k,
+            f"{v['ns_per_point']:.0f}",
+            f"{v['ns_per_point_with_3d']:.0f}",
+            "-" if v["paper_ns"] is None else str(v["paper_ns"]),
+        )
     show(t)
 
     figures["optimality"] = optimality(seed, quick)
@@ -214,40 +307,66 @@ def run(quick: bool = False, seed: int = 0, console=None) -> dict[str, Any]:
     for c in ("data", "points", "within 1e-6", "behind cameras", "mean / max iterations"):
         t.add_column(c, justify="right")
     for k, v in figures["optimality"].items():
-        t.add_row(k, str(v["points"]), f"{100 * v['within_1e-6']:.2f}%", str(v["behind_cameras"]),
-                  f"{v['mean_iterations']:.2f} / {v['max_iterations']}")
+        t.add_row(
+            k,
+            str(v["points"]),
+            f"{100 * v['within_1e-6']:.2f}%",
+            str(v["behind_cameras"]),
+            f"{v['mean_iterations']:.2f} / {v['max_iterations']}",
+        )
     show(t)
 
     figures["border"] = border_ratio(seed, quick)
     b = figures["border"]
-    t = Table(title=f"paper 000 Fig. 2: 3D error IT / ITD ({b['scenes']} scenes, k = -0.3, "
-                    "5% error on k, 1 px)")
+    t = Table(
+        title=f"paper 000 Fig. 2: 3D error IT / ITD ({b['scenes']} scenes, k = -0.3, "
+        "5% error on k, 1 px)"
+    )
     for c in ("points", "median ratio IT/ITD", "ITD better"):
         t.add_column(c, justify="right")
-    t.add_row("all", f"{b['median_ratio_IT_over_ITD_all']:.4f}",
-              f"{100 * b['fraction_ITD_better_all']:.1f}%")
-    t.add_row("20% nearest the border", f"{b['median_ratio_IT_over_ITD_border20']:.4f}",
-              f"{100 * b['fraction_ITD_better_border20']:.1f}%")
+    t.add_row(
+        "all",
+        f"{b['median_ratio_IT_over_ITD_all']:.4f}",
+        f"{100 * b['fraction_ITD_better_all']:.1f}%",
+    )
+    t.add_row(
+        "20% nearest the border",
+        f"{b['median_ratio_IT_over_ITD_border20']:.4f}",
+        f"{100 * b['fraction_ITD_better_border20']:.1f}%",
+    )
     show(t)
 
     figures["end_to_end"] = []
     for derr in (0.0, 0.05):
         e = end_to_end(seed, quick, derr)
         figures["end_to_end"].append(e)
-        t = Table(title=f"end to end on {e['observations']:,} observations / {e['points']:,} "
-                        f"points, {100 * derr:g}% error on the distortion, 2% outliers")
+        t = Table(
+            title=f"end to end on {e['observations']:,} observations / {e['points']:,} "
+            f"points, {100 * derr:g}% error on the distortion, 2% outliers"
+        )
         for c in ("", "radsfm CLI", "COLMAP's way"):
             t.add_column(c, justify="right")
         t.add_row("wall time (s)", f"{e['radsfm_cli_s']:.2f}", f"{e['colmap_way_s']:.2f}")
         t.add_row("speed-up", f"{e['speedup']:.1f}x", "")
-        t.add_row("points / observations", f"{e['radsfm_points']} / {e['radsfm_observations']}",
-                  f"{e['colmap_points']} / {e['colmap_observations']}")
-        t.add_row("median 3D error (common points)",
-                  f"{e['median_3d_error_common']['radsfm']:.5f}",
-                  f"{e['median_3d_error_common']['colmap']:.5f}")
-        t.add_row("mean 3D error (common points)", f"{e['mean_3d_error_common']['radsfm']:.5f}",
-                  f"{e['mean_3d_error_common']['colmap']:.5f}")
-        t.add_row("mean reprojection error (px)", f"{e['mean_reprojection_px']['radsfm']:.3f}",
-                  f"{e['mean_reprojection_px']['colmap']:.3f}")
+        t.add_row(
+            "points / observations",
+            f"{e['radsfm_points']} / {e['radsfm_observations']}",
+            f"{e['colmap_points']} / {e['colmap_observations']}",
+        )
+        t.add_row(
+            "median 3D error (common points)",
+            f"{e['median_3d_error_common']['radsfm']:.5f}",
+            f"{e['median_3d_error_common']['colmap']:.5f}",
+        )
+        t.add_row(
+            "mean 3D error (common points)",
+            f"{e['mean_3d_error_common']['radsfm']:.5f}",
+            f"{e['mean_3d_error_common']['colmap']:.5f}",
+        )
+        t.add_row(
+            "mean reprojection error (px)",
+            f"{e['mean_reprojection_px']['radsfm']:.3f}",
+            f"{e['mean_reprojection_px']['colmap']:.3f}",
+        )
         show(t)
     return figures

@@ -50,8 +50,9 @@ def essential_from_pose(R: np.ndarray, t: np.ndarray) -> np.ndarray:
     return (_skew(t) @ R).T
 
 
-def default_camera(model: str = "SIMPLE_DIVISION", width: int = 3000, height: int = 3000,
-                   focal: float = 1300.0) -> pycolmap.Camera:
+def default_camera(
+    model: str = "SIMPLE_DIVISION", width: int = 3000, height: int = 3000, focal: float = 1300.0
+) -> pycolmap.Camera:
     """GoPro-Wide-like camera of the paper (f = 1300, 3000 x 3000, k = -0.3 normalised) or the
     strong-distortion counterpart in another COLMAP model (radsfm.synthetic's defaults, one-to-one
     out to the image corners)."""
@@ -61,17 +62,18 @@ def default_camera(model: str = "SIMPLE_DIVISION", width: int = 3000, height: in
     extra = list(default_distortion(model))
     if extra:
         p = np.array(cam.params, dtype=float)
-        p[-len(extra):] = extra
+        p[-len(extra) :] = extra
         cam.params = p
     return cam
 
 
-def perturb_distortion(camera: pycolmap.Camera, rel_error: float,
-                       rng: np.random.Generator) -> pycolmap.Camera:
+def perturb_distortion(
+    camera: pycolmap.Camera, rel_error: float, rng: np.random.Generator
+) -> pycolmap.Camera:
     """Copy of the camera with each distortion parameter scaled by U[1 - e, 1 + e]."""
-    cam = pycolmap.Camera.create_from_model_id(camera.camera_id, camera.model,
-                                               camera.mean_focal_length(), camera.width,
-                                               camera.height)
+    cam = pycolmap.Camera.create_from_model_id(
+        camera.camera_id, camera.model, camera.mean_focal_length(), camera.width, camera.height
+    )
     p = np.array(camera.params, dtype=float)
     idx = list(camera.extra_params_idxs())
     if idx and rel_error > 0:
@@ -80,9 +82,14 @@ def perturb_distortion(camera: pycolmap.Camera, rel_error: float,
     return cam
 
 
-def make_two_view(n: int = 2000, camera: pycolmap.Camera | None = None, noise_px: float = 1.0,
-                  distortion_error: float = 0.05, depth_range: tuple[float, float] = (2.0, 20.0),
-                  seed: int = 0) -> TwoViewData:
+def make_two_view(
+    n: int = 2000,
+    camera: pycolmap.Camera | None = None,
+    noise_px: float = 1.0,
+    distortion_error: float = 0.05,
+    depth_range: tuple[float, float] = (2.0, 20.0),
+    seed: int = 0,
+) -> TwoViewData:
     rng = np.random.default_rng(seed)
     cam = camera if camera is not None else default_camera()
     w, h = cam.width, cam.height
@@ -113,8 +120,14 @@ def make_two_view(n: int = 2000, camera: pycolmap.Camera | None = None, noise_px
             t = -R @ center
         Xc2 = X @ R.T + t
         q = cam.img_from_cam(Xc2)
-        inside = (np.all(np.isfinite(q), axis=1) & (Xc2[:, 2] > 0) & (q[:, 0] >= 0)
-                  & (q[:, 0] < w) & (q[:, 1] >= 0) & (q[:, 1] < h))
+        inside = (
+            np.all(np.isfinite(q), axis=1)
+            & (Xc2[:, 2] > 0)
+            & (q[:, 0] >= 0)
+            & (q[:, 0] < w)
+            & (q[:, 1] >= 0)
+            & (q[:, 1] < h)
+        )
         # Only where the lens is one-to-one: the pixel must undistort back to the same ray (a
         # polynomial model beyond its fold maps rays onto pixels that belong to other rays).
         back2 = cam.cam_from_img(np.nan_to_num(q))
@@ -129,5 +142,15 @@ def make_two_view(n: int = 2000, camera: pycolmap.Camera | None = None, noise_px
     noisy1 = p1 + rng.normal(scale=noise_px, size=p1.shape)
     noisy2 = p2 + rng.normal(scale=noise_px, size=p2.shape)
     used = perturb_distortion(cam, distortion_error, rng)
-    return TwoViewData(camera_true=cam, camera=used, R=R, t=t, E12=essential_from_pose(R, t),
-                       X=X, px1=noisy1, px2=noisy2, px1_true=p1, px2_true=p2)
+    return TwoViewData(
+        camera_true=cam,
+        camera=used,
+        R=R,
+        t=t,
+        E12=essential_from_pose(R, t),
+        X=X,
+        px1=noisy1,
+        px2=noisy2,
+        px1_true=p1,
+        px2_true=p2,
+    )

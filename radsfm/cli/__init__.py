@@ -62,6 +62,9 @@ def main() -> None:
     except Exception as e:  # an internal error: one line unless debugging
         if os.environ.get("RADSFM_DEBUG"):
             raise
-        click.echo(f"Error: internal error ({type(e).__name__}: {e}); "
-                   "set RADSFM_DEBUG=1 for the traceback", err=True)
+        click.echo(
+            f"Error: internal error ({type(e).__name__}: {e}); "
+            "set RADSFM_DEBUG=1 for the traceback",
+            err=True,
+        )
         sys.exit(70)

@@ -13,8 +13,13 @@ BENCHMARKS = ("retriangulate",)
 @click.argument("name", type=click.Choice(BENCHMARKS))
 @click.option("--quick", is_flag=True, help="Smaller problem sizes (a smoke run).")
 @click.option("--seed", type=int, default=0, show_default=True)
-@click.option("--json", "json_out", type=click.Path(dir_okay=False), default=None,
-              help="Also write the figures as JSON.")
+@click.option(
+    "--json",
+    "json_out",
+    type=click.Path(dir_okay=False),
+    default=None,
+    help="Also write the figures as JSON.",
+)
 @user_errors
 def command(name, quick, seed, json_out):
     """Run a benchmark and print its figures side by side with the peers and the paper.

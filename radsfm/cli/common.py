@@ -12,12 +12,19 @@ from radsfm.config import ConfigError
 
 
 def config_options(f: Callable[..., Any]) -> Callable[..., Any]:
-    f = click.option("--set", "set_", multiple=True, metavar="KEY=VALUE",
-                     help="Override one config option (repeatable), e.g. --set itd.max_iterations=20"
-                     )(f)
-    f = click.option("--config", "config_file", type=click.Path(dir_okay=False),
-                     help="YAML config file (layout of configs/default.yaml; only what you change)."
-                     )(f)
+    f = click.option(
+        "--set",
+        "set_",
+        multiple=True,
+        metavar="KEY=VALUE",
+        help="Override one config option (repeatable), e.g. --set itd.max_iterations=20",
+    )(f)
+    f = click.option(
+        "--config",
+        "config_file",
+        type=click.Path(dir_okay=False),
+        help="YAML config file (layout of configs/default.yaml; only what you change).",
+    )(f)
     return f
 
 

@@ -9,8 +9,11 @@ from radsfm.cli.common import config_options, user_errors
 
 @click.command("demo")
 @click.argument("output_path", metavar="OUTPUT", default="radsfm-demo", required=False)
-@click.option("--camera-model", default=None,
-              help="COLMAP camera model of the synthetic camera [default: SIMPLE_DIVISION].")
+@click.option(
+    "--camera-model",
+    default=None,
+    help="COLMAP camera model of the synthetic camera [default: SIMPLE_DIVISION].",
+)
 @click.option("--no-colmap", is_flag=True, help="Skip the comparison with COLMAP's way.")
 @config_options
 @click.option("--overwrite", is_flag=True, help="Replace OUTPUT if it exists.")
@@ -32,16 +35,34 @@ def command(output_path, camera_model, no_colmap, config_file, set_, overwrite):
     overrides = list(set_) + ([f"demo.camera_model={camera_model}"] if camera_model else [])
     cfg = load_config(config_file, overrides, section="demo")
     with progress_bar("re-triangulating tracks") as progress:
-        res = run_demo(output_path, cfg.demo, cfg.retriangulate, overwrite,
-                       compare_colmap=not no_colmap, progress=progress)
+        res = run_demo(
+            output_path,
+            cfg.demo,
+            cfg.retriangulate,
+            overwrite,
+            compare_colmap=not no_colmap,
+            progress=progress,
+        )
     t = Table(title=f"radsfm demo: synthetic {cfg.demo.camera_model} model vs ground truth")
-    for col in ("", "points", "observations", "median 3D error", "mean 3D error",
-                "mean reproj. (px)", "time (s)"):
+    for col in (
+        "",
+        "points",
+        "observations",
+        "median 3D error",
+        "mean 3D error",
+        "mean reproj. (px)",
+        "time (s)",
+    ):
         t.add_column(col, justify="right" if col else "left")
     for name, r in res.rows.items():
-        t.add_row(name, str(r["points"]), str(r["observations"]),
-                  f"{r['median_3d_error']:.4g}", f"{r['mean_3d_error']:.4g}",
-                  f"{r['mean_reproj_px']:.3f}", "-" if r["seconds"] is None else
-                  f"{r['seconds']:.2f}")
+        t.add_row(
+            name,
+            str(r["points"]),
+            str(r["observations"]),
+            f"{r['median_3d_error']:.4g}",
+            f"{r['mean_3d_error']:.4g}",
+            f"{r['mean_reproj_px']:.3f}",
+            "-" if r["seconds"] is None else f"{r['seconds']:.2f}",
+        )
     console.print(t)
     console.print(f"input model: {res.input_model}\nradsfm output: {res.output_model}")

@@ -24,9 +24,16 @@ def progress_bar(description: str):
 
         def update(done: int, total: int) -> None:
             if not state:
-                p = stack.enter_context(Progress(
-                    TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(),
-                    TimeElapsedColumn(), console=console, transient=False))
+                p = stack.enter_context(
+                    Progress(
+                        TextColumn("[bold]{task.description}"),
+                        BarColumn(),
+                        MofNCompleteColumn(),
+                        TimeElapsedColumn(),
+                        console=console,
+                        transient=False,
+                    )
+                )
                 state["p"], state["task"] = p, p.add_task(description, total=None)
             state["p"].update(state["task"], completed=done, total=total)
 

@@ -10,24 +10,55 @@ from radsfm.cli.common import config_options, flag_overrides, user_errors
 @click.command("retriangulate")
 @click.argument("input_path", metavar="INPUT", type=click.Path(path_type=str))
 @click.argument("output_path", metavar="OUTPUT", type=click.Path(path_type=str))
-@click.option("--method", type=click.Choice(["itd", "lindstrom", "dlt"]), default=None,
-              help="Two-view hypotheses: itd (optimal in the distorted image, default), "
-                   "lindstrom (optimal after undistortion, COLMAP-like), dlt (linear).")
-@click.option("--max-error", type=float, default=None, metavar="PX",
-              help="Inlier threshold on the distorted reprojection error [default: 4].")
-@click.option("--min-tri-angle", type=float, default=None, metavar="DEG",
-              help="Minimum triangulation angle [default: 1.5].")
-@click.option("--no-refine", is_flag=True, default=False,
-              help="Keep the best pairwise ITD point (no multi-view refinement).")
-@click.option("--threads", type=int, default=None, metavar="N",
-              help="Worker threads [default: all cores].")
+@click.option(
+    "--method",
+    type=click.Choice(["itd", "lindstrom", "dlt"]),
+    default=None,
+    help="Two-view hypotheses: itd (optimal in the distorted image, default), "
+    "lindstrom (optimal after undistortion, COLMAP-like), dlt (linear).",
+)
+@click.option(
+    "--max-error",
+    type=float,
+    default=None,
+    metavar="PX",
+    help="Inlier threshold on the distorted reprojection error [default: 4].",
+)
+@click.option(
+    "--min-tri-angle",
+    type=float,
+    default=None,
+    metavar="DEG",
+    help="Minimum triangulation angle [default: 1.5].",
+)
+@click.option(
+    "--no-refine",
+    is_flag=True,
+    default=False,
+    help="Keep the best pairwise ITD point (no multi-view refinement).",
+)
+@click.option(
+    "--threads", type=int, default=None, metavar="N", help="Worker threads [default: all cores]."
+)
 @click.option("--seed", type=int, default=None, help="Seed of the pair sampling [default: 0].")
 @config_options
 @click.option("--overwrite", is_flag=True, help="Replace OUTPUT if it exists.")
 @click.option("--quiet", "-q", is_flag=True, help="No progress bar or table.")
 @user_errors
-def command(input_path, output_path, method, max_error, min_tri_angle, no_refine, threads, seed,
-            config_file, set_, overwrite, quiet):
+def command(
+    input_path,
+    output_path,
+    method,
+    max_error,
+    min_tri_angle,
+    no_refine,
+    threads,
+    seed,
+    config_file,
+    set_,
+    overwrite,
+    quiet,
+):
     """Re-triangulate every track of a COLMAP model with ITD, in the distorted image.
 
     INPUT is a COLMAP sparse model folder (cameras, images, points3D as .bin or .txt; COLMAP 3.x or
@@ -42,18 +73,29 @@ def command(input_path, output_path, method, max_error, min_tri_angle, no_refine
     from radsfm.config import load_config, to_dict
     from radsfm.retriangulate import main
 
-    overrides = list(set_) + flag_overrides(method=method, max_error=max_error,
-                                            min_tri_angle=min_tri_angle,
-                                            refine=False if no_refine else None, threads=threads,
-                                            seed=seed)
+    overrides = list(set_) + flag_overrides(
+        method=method,
+        max_error=max_error,
+        min_tri_angle=min_tri_angle,
+        refine=False if no_refine else None,
+        threads=threads,
+        seed=seed,
+    )
     cfg = load_config(config_file, overrides, section="retriangulate")
     if quiet:
-        result, report = main(input_path, output_path, cfg.retriangulate, overwrite,
-                              full_config=to_dict(cfg))
+        result, report = main(
+            input_path, output_path, cfg.retriangulate, overwrite, full_config=to_dict(cfg)
+        )
     else:
         with progress_bar("re-triangulating tracks") as progress:
-            result, report = main(input_path, output_path, cfg.retriangulate, overwrite,
-                                  progress=progress, full_config=to_dict(cfg))
+            result, report = main(
+                input_path,
+                output_path,
+                cfg.retriangulate,
+                overwrite,
+                progress=progress,
+                full_config=to_dict(cfg),
+            )
         console.print(retriangulation_table(result.stats, result.timings))
         for w in result.stats["warnings"]:
             console.print(f"[yellow]warning:[/] {w}")

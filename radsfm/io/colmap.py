@@ -65,8 +65,15 @@ class ViewArrays:
     t: np.ndarray  # (I, 3)
 
     def core(self) -> _core.ViewSet:
-        return _core.ViewSet(self.model_ids, self.widths, self.heights, self.params,
-                             self.image_camera, self.R, self.t)
+        return _core.ViewSet(
+            self.model_ids,
+            self.widths,
+            self.heights,
+            self.params,
+            self.image_camera,
+            self.R,
+            self.t,
+        )
 
 
 @dataclass
@@ -102,7 +109,9 @@ def detect_format(path: Path) -> str:
         if any(present):
             missing = [f"{n}.{ext}" for n, p in zip(MODEL_FILES, present, strict=True) if not p]
             raise ModelError(f"{path} is an incomplete COLMAP model: missing {', '.join(missing)}")
-    raise ModelError(f"{path} is not a COLMAP model folder (no cameras/images/points3D .bin or .txt)")
+    raise ModelError(
+        f"{path} is not a COLMAP model folder (no cameras/images/points3D .bin or .txt)"
+    )
 
 
 def _check_rigs_frames(path: Path, fmt: str) -> None:
@@ -110,8 +119,10 @@ def _check_rigs_frames(path: Path, fmt: str) -> None:
     rigs, frames = (path / f"rigs.{fmt}").is_file(), (path / f"frames.{fmt}").is_file()
     if rigs != frames:
         missing = f"frames.{fmt}" if rigs else f"rigs.{fmt}"
-        raise ModelError(f"{path} is an incomplete COLMAP model: missing {missing} (COLMAP "
-                         f"4.x models have rigs.{fmt} and frames.{fmt}, 3.x models neither)")
+        raise ModelError(
+            f"{path} is an incomplete COLMAP model: missing {missing} (COLMAP "
+            f"4.x models have rigs.{fmt} and frames.{fmt}, 3.x models neither)"
+        )
 
 
 def _camera_num_params(model_id: int) -> int | None:
@@ -131,13 +142,16 @@ def _validate_cameras_bin(file: Path) -> None:
     pos = 8
     for k in range(count):
         if pos + 24 > len(data):
-            raise ModelError(f"{file} is truncated or corrupt (camera {k + 1} of {count} is "
-                             "beyond the end of the file)")
+            raise ModelError(
+                f"{file} is truncated or corrupt (camera {k + 1} of {count} is "
+                "beyond the end of the file)"
+            )
         cam_id, model_id, width, height = struct.unpack_from("<IiQQ", data, pos)
         n = _camera_num_params(model_id)
         if n is None:
-            raise ModelError(f"{file} is corrupt: camera {cam_id} has unknown camera model id "
-                             f"{model_id}")
+            raise ModelError(
+                f"{file} is corrupt: camera {cam_id} has unknown camera model id {model_id}"
+            )
         pos += 24 + 8 * n
         if pos > len(data):
             raise ModelError(f"{file} is truncated or corrupt (params of camera {cam_id})")
@@ -150,8 +164,10 @@ def _validate_binary(path: Path) -> tuple[dict, dict]:
     parsed images.bin and points3D.bin arrays."""
     _validate_cameras_bin(path / "cameras.bin")
     out = []
-    for name, reader in (("images.bin", _core.read_images_bin),
-                         ("points3D.bin", _core.read_points3D_bin)):
+    for name, reader in (
+        ("images.bin", _core.read_images_bin),
+        ("points3D.bin", _core.read_points3D_bin),
+    ):
         try:
             out.append(reader(str(path / name)))
         except RuntimeError as e:
@@ -175,8 +191,9 @@ def read_model(path: str | Path) -> Model:
         msg = str(e).strip().splitlines()[-1] if str(e).strip() else type(e).__name__
         if msg.endswith("map::at"):  # std::unordered_map::at from a dangling id
             msg = "an id referenced in the model (camera, rig, frame or image) does not exist"
-        raise ModelError(f"cannot read the COLMAP model in {path}: {msg} (corrupt or truncated?)"
-                         ) from None
+        raise ModelError(
+            f"cannot read the COLMAP model in {path}: {msg} (corrupt or truncated?)"
+        ) from None
     return Model(rec, path, fmt, arrays)
 
 
@@ -185,7 +202,7 @@ def check_model(rec: pycolmap.Reconstruction, drop_short_tracks: bool = False) -
     warnings: list[str] = []
     if rec.num_points3D() == 0:
         raise ModelError("the model has no 3D points to re-triangulate")
-    for cam_id, cam in rec.cameras.items():
+    for _cam_id, cam in rec.cameras.items():
         try:
             check_camera(cam)
         except (UnsupportedCameraModelError, InvalidCameraError) as e:
@@ -197,11 +214,15 @@ def check_model(rec: pycolmap.Reconstruction, drop_short_tracks: bool = False) -
         pose = rec.images[image_id].cam_from_world()
         m = pose.matrix()
         if not np.all(np.isfinite(m)):
-            raise ModelError(f"image {image_id} ({rec.images[image_id].name}) has a non-finite pose")
+            raise ModelError(
+                f"image {image_id} ({rec.images[image_id].name}) has a non-finite pose"
+            )
     return warnings
 
 
-def extract_arrays(model: Model, tmp_dir: str | Path | None = None) -> tuple[ViewArrays, TrackArrays]:
+def extract_arrays(
+    model: Model, tmp_dir: str | Path | None = None
+) -> tuple[ViewArrays, TrackArrays]:
     """Views and tracks as flat arrays, without a per-observation Python loop."""
     rec = model.reconstruction
     if model.binary_arrays is not None:
@@ -244,8 +265,13 @@ def extract_arrays(model: Model, tmp_dir: str | Path | None = None) -> tuple[Vie
     obs_img = points["track_image_ids"]
     obs_p2d = points["track_point2D_idxs"]
     code, bad, dense, obs_xy = _core.gather_observations(
-        np.ascontiguousarray(images["image_ids"], dtype=np.uint32), images["points2D_offsets"],
-        images["xy"], reg_ids, obs_img, obs_p2d)
+        np.ascontiguousarray(images["image_ids"], dtype=np.uint32),
+        images["points2D_offsets"],
+        images["xy"],
+        reg_ids,
+        obs_img,
+        obs_p2d,
+    )
     if code:
         img_id, p2d = int(obs_img[bad]), int(obs_p2d[bad])
         if code == 1 and img_id in rec.images and not rec.images[img_id].has_pose:
@@ -255,21 +281,34 @@ def extract_arrays(model: Model, tmp_dir: str | Path | None = None) -> tuple[Vie
         if code == 2:
             row = int(np.flatnonzero(images["image_ids"] == img_id)[0])
             n2d = int(images["points2D_offsets"][row + 1] - images["points2D_offsets"][row])
-            raise ModelError(f"a track refers to point2D {p2d} of image {img_id}, which has "
-                             f"only {n2d} points2D")
+            raise ModelError(
+                f"a track refers to point2D {p2d} of image {img_id}, which has only {n2d} points2D"
+            )
         if code == 3:
-            raise ModelError(f"3D points are observed in image {img_id} "
-                             f"({rec.images[img_id].name}), which has no pose")
+            raise ModelError(
+                f"3D points are observed in image {img_id} "
+                f"({rec.images[img_id].name}), which has no pose"
+            )
         raise ModelError("the model has non-finite 2D observations")
     tracks = TrackArrays(
-        point3D_ids=points["point3D_ids"], xyz=points["xyz"], offsets=points["track_offsets"],
-        obs_image_ids=obs_img.astype(np.int64), obs_point2D_idxs=obs_p2d.astype(np.int64),
-        obs_image_index=dense, obs_xy=obs_xy)
+        point3D_ids=points["point3D_ids"],
+        xyz=points["xyz"],
+        offsets=points["track_offsets"],
+        obs_image_ids=obs_img.astype(np.int64),
+        obs_point2D_idxs=obs_p2d.astype(np.int64),
+        obs_image_index=dense,
+        obs_xy=obs_xy,
+    )
     return views, tracks
 
 
-def apply_points(rec: pycolmap.Reconstruction, tracks: TrackArrays, xyz: np.ndarray,
-                 keep_point: np.ndarray, keep_obs: np.ndarray) -> None:
+def apply_points(
+    rec: pycolmap.Reconstruction,
+    tracks: TrackArrays,
+    xyz: np.ndarray,
+    keep_point: np.ndarray,
+    keep_obs: np.ndarray,
+) -> None:
     """Write new positions into ``rec``; delete failed points and detach outlier observations.
 
     One Python step per point (positions) and per removed observation; never per kept observation.

@@ -28,8 +28,14 @@ def _clean(obj: Any) -> Any:
     return obj
 
 
-def build_report(command: str, config: dict[str, Any], seed: int | None, stats: dict[str, Any],
-                 timings: dict[str, float], extra: dict[str, Any] | None = None) -> dict[str, Any]:
+def build_report(
+    command: str,
+    config: dict[str, Any],
+    seed: int | None,
+    stats: dict[str, Any],
+    timings: dict[str, float],
+    extra: dict[str, Any] | None = None,
+) -> dict[str, Any]:
     report: dict[str, Any] = {
         "radsfm_version": radsfm.__version__,
         "command": command,

@@ -27,8 +27,9 @@ def preload_in_background():
     return t
 
 
-def plot_error_histograms(path: Path, before: np.ndarray, after: np.ndarray,
-                          max_error: float) -> None:
+def plot_error_histograms(
+    path: Path, before: np.ndarray, after: np.ndarray, max_error: float
+) -> None:
     plt = _plt()
     b = before[np.isfinite(before)]
     a = after[np.isfinite(after)]
@@ -39,8 +40,11 @@ def plot_error_histograms(path: Path, before: np.ndarray, after: np.ndarray,
     for vals, name in ((b, "before"), (a, "after")):
         counts, _ = np.histogram(np.clip(vals, 0, hi), bins=bins)
         over = int(np.sum(vals > hi))
-        label = (f"{name}: median {np.median(vals):.3g} px, {over} above {hi:g} px (last bin)"
-                 if vals.size else name)
+        label = (
+            f"{name}: median {np.median(vals):.3g} px, {over} above {hi:g} px (last bin)"
+            if vals.size
+            else name
+        )
         ax.stairs(counts, bins, fill=True, alpha=0.5, label=label)
     ax.set_yscale("log")
     ax.axvline(max_error, color="k", ls="--", lw=1, label=f"max_error {max_error:g} px")
@@ -57,8 +61,12 @@ def plot_error_vs_radius(path: Path, rows: list[dict[str, Any]]) -> None:
     plt = _plt()
     centers = [0.5 * (r["radius_from"] + r["radius_to"]) for r in rows]
     fig, ax = plt.subplots(figsize=(7, 4), dpi=100)
-    for key, label in (("median_before_px", "median before"), ("median_after_px", "median after"),
-                       ("mean_before_px", "mean before"), ("mean_after_px", "mean after")):
+    for key, label in (
+        ("median_before_px", "median before"),
+        ("median_after_px", "median after"),
+        ("mean_before_px", "mean before"),
+        ("mean_after_px", "mean after"),
+    ):
         y = [np.nan if r[key] is None else r[key] for r in rows]
         ax.plot(centers, y, marker="o", ls="-" if "median" in key else ":", label=label)
     ax.set_xlabel("distance from the principal point / half image diagonal")
@@ -75,8 +83,11 @@ def plot_iteration_histogram(path: Path, histogram: dict[int, int], max_iteratio
     plt = _plt()
     fig, ax = plt.subplots(figsize=(7, 4), dpi=100)
     ks = sorted(int(k) for k in histogram)
-    ax.bar(ks, [histogram[k] for k in ks], color=["tab:red" if k >= max_iterations else
-                                                   "tab:blue" for k in ks])
+    ax.bar(
+        ks,
+        [histogram[k] for k in ks],
+        color=["tab:red" if k >= max_iterations else "tab:blue" for k in ks],
+    )
     ax.set_yscale("log")
     ax.set_xticks(range(1, max_iterations + 1))
     ax.set_xlabel(f"ITD iterations (Algorithm 1); red: reached max_iterations = {max_iterations}")

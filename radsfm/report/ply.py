@@ -25,12 +25,15 @@ def write_ply(path: Path, xyz: np.ndarray, rgb: np.ndarray) -> None:
     xyz = np.asarray(xyz, dtype=np.float32)
     rgb = np.asarray(rgb, dtype=np.uint8)
     n = len(xyz)
-    header = ("ply\nformat binary_little_endian 1.0\n"
-              f"element vertex {n}\n"
-              "property float x\nproperty float y\nproperty float z\n"
-              "property uchar red\nproperty uchar green\nproperty uchar blue\nend_header\n")
-    rec = np.empty(n, dtype=[("x", "<f4"), ("y", "<f4"), ("z", "<f4"),
-                             ("r", "u1"), ("g", "u1"), ("b", "u1")])
+    header = (
+        "ply\nformat binary_little_endian 1.0\n"
+        f"element vertex {n}\n"
+        "property float x\nproperty float y\nproperty float z\n"
+        "property uchar red\nproperty uchar green\nproperty uchar blue\nend_header\n"
+    )
+    rec = np.empty(
+        n, dtype=[("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("r", "u1"), ("g", "u1"), ("b", "u1")]
+    )
     rec["x"], rec["y"], rec["z"] = xyz[:, 0], xyz[:, 1], xyz[:, 2]
     rec["r"], rec["g"], rec["b"] = rgb[:, 0], rgb[:, 1], rgb[:, 2]
     with open(path, "wb") as f:
@@ -43,10 +46,14 @@ def read_ply(path: Path) -> tuple[np.ndarray, np.ndarray]:
     data = Path(path).read_bytes()
     end = data.index(b"end_header\n") + len(b"end_header\n")
     header = data[:end].decode("ascii")
-    n = int(next(line.split()[2] for line in header.splitlines()
-                 if line.startswith("element vertex")))
-    rec = np.frombuffer(data[end:], dtype=[("x", "<f4"), ("y", "<f4"), ("z", "<f4"),
-                                           ("r", "u1"), ("g", "u1"), ("b", "u1")], count=n)
+    n = int(
+        next(line.split()[2] for line in header.splitlines() if line.startswith("element vertex"))
+    )
+    rec = np.frombuffer(
+        data[end:],
+        dtype=[("x", "<f4"), ("y", "<f4"), ("z", "<f4"), ("r", "u1"), ("g", "u1"), ("b", "u1")],
+        count=n,
+    )
     xyz = np.column_stack([rec["x"], rec["y"], rec["z"]]).astype(float)
     rgb = np.column_stack([rec["r"], rec["g"], rec["b"]])
     return xyz, rgb

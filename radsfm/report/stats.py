@@ -15,19 +15,22 @@ def error_stats(errors: np.ndarray) -> dict[str, Any]:
     if finite.size == 0:
         out.update({k: None for k in ("mean", "median", "p90", "p99", "max", "rms")})
         return out
-    out.update({
-        "mean": float(finite.mean()),
-        "median": float(np.median(finite)),
-        "p90": float(np.percentile(finite, 90)),
-        "p99": float(np.percentile(finite, 99)),
-        "max": float(finite.max()),
-        "rms": float(np.sqrt(np.mean(finite ** 2))),
-    })
+    out.update(
+        {
+            "mean": float(finite.mean()),
+            "median": float(np.median(finite)),
+            "p90": float(np.percentile(finite, 90)),
+            "p99": float(np.percentile(finite, 99)),
+            "max": float(finite.max()),
+            "rms": float(np.sqrt(np.mean(finite**2))),
+        }
+    )
     return out
 
 
-def error_vs_radius(radius: np.ndarray, before: np.ndarray, after: np.ndarray,
-                    keep: np.ndarray, bins: int = 10) -> list[dict[str, Any]]:
+def error_vs_radius(
+    radius: np.ndarray, before: np.ndarray, after: np.ndarray, keep: np.ndarray, bins: int = 10
+) -> list[dict[str, Any]]:
     """Median/mean error before and after per bin of distance from the principal point.
 
     ``radius`` is normalised by the half image diagonal (0 = principal point, 1 = corner).
@@ -39,12 +42,16 @@ def error_vs_radius(radius: np.ndarray, before: np.ndarray, after: np.ndarray,
         b = before[m & keep]
         a = after[m & keep]
         b, a = b[np.isfinite(b)], a[np.isfinite(a)]
-        rows.append({
-            "radius_from": float(lo), "radius_to": float(hi),
-            "observations": int(m.sum()), "kept": int((m & keep).sum()),
-            "median_before_px": float(np.median(b)) if b.size else None,
-            "median_after_px": float(np.median(a)) if a.size else None,
-            "mean_before_px": float(np.mean(b)) if b.size else None,
-            "mean_after_px": float(np.mean(a)) if a.size else None,
-        })
+        rows.append(
+            {
+                "radius_from": float(lo),
+                "radius_to": float(hi),
+                "observations": int(m.sum()),
+                "kept": int((m & keep).sum()),
+                "median_before_px": float(np.median(b)) if b.size else None,
+                "median_after_px": float(np.median(a)) if a.size else None,
+                "mean_before_px": float(np.mean(b)) if b.size else None,
+                "mean_after_px": float(np.mean(a)) if a.size else None,
+            }
+        )
     return rows
