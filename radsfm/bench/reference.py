@@ -3,8 +3,8 @@
 min_X |pi_1(X) - x1|^2 + |pi_2(X) - x2|^2 by a vectorised Levenberg-Marquardt over all points at
 once, projecting with pycolmap (not radsfm's camera code) and differentiating by central
 differences, from several starting points; the best result per point is the reference. Used by
-the tests and the benchmark to check that ITD reaches the optimum (Problem 1 of paper 000 equals this minimum: the
-corrected points of the optimum are the projections of the optimal X).
+the tests and the benchmark to check that ITD reaches the optimum (Problem 1 of paper 000 equals
+this minimum: the corrected points of the optimum are the projections of the optimal X).
 """
 
 from __future__ import annotations
