@@ -14,6 +14,7 @@ import pytest
 from radsfm import _core
 from radsfm.bench.reference import refine_two_view, two_view_cost
 from radsfm.bench.two_view_data import default_camera, make_two_view
+from radsfm.two_view import triangulate_linear
 from tests.helpers import intersect_rays, run_itd
 
 ALL_MODELS = [
@@ -38,15 +39,8 @@ ALL_MODELS = [
 
 def _dlt_points(data):
     """Linear triangulation from the measured (noisy) points: an independent LM start."""
-    uv1 = data.camera.cam_from_img(data.px1)
-    uv2 = data.camera.cam_from_img(data.px2)
-    out = np.empty((len(uv1), 3))
-    Rs = np.stack([np.eye(3), data.R])
-    ts = np.stack([np.zeros(3), data.t])
-    for i in range(len(uv1)):
-        X = _core.triangulate_dlt(Rs, ts, np.array([[*uv1[i], 1.0], [*uv2[i], 1.0]]))
-        out[i] = X if X is not None else data.X[i]
-    return out
+    return triangulate_linear(data.camera, data.camera, data.R, data.t, data.px1, data.px2,
+                              fallback=data.X)
 
 
 def _check_optimal(data, res, min_fraction=0.999, rel=1e-6, min_front=0.98):
@@ -243,26 +237,8 @@ def test_linear_triangulation_exact_and_degenerate():
 def test_batched_itd_equals_one_by_one(model):
     """The lock-step-lane batch gives the per-call results (to round-off), statuses included."""
     data = make_two_view(777, default_camera(model), noise_px=3.0, seed=12)
-    cam = data.camera
-    p = np.asarray(cam.params, float)
-    args = (
-        int(cam.model),
-        cam.width,
-        cam.height,
-        p,
-        int(cam.model),
-        cam.width,
-        cam.height,
-        p,
-        data.E12,
-        data.px1,
-        data.px2,
-        _core.ITDOptions(),
-        False,
-        "itd",
-    )
-    a = _core.itd_cameras(*args, batch=True)
-    b = _core.itd_cameras(*args, batch=False)
+    a = run_itd(data, batch=True)
+    b = run_itd(data, batch=False)
     np.testing.assert_array_equal(a["status"], b["status"])
     np.testing.assert_array_equal(a["iterations"], b["iterations"])
     ok = a["status"] != 2

@@ -12,7 +12,7 @@ from radsfm.config import RetriangulateConfig
 from radsfm.io.colmap import Model, extract_arrays, read_model
 from radsfm.retriangulate import retriangulate
 from radsfm.synthetic import SyntheticOptions, make_synthetic_model
-from tests.helpers import intersect_rays
+from tests.helpers import correct, intersect_rays
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 
@@ -117,8 +117,6 @@ def test_threads_and_seed_give_identical_results():
 
 def test_no_refine_two_view_tracks_are_exactly_itd():
     """With two images every track has two views: --no-refine returns ITD's two-view optimum."""
-    from radsfm import _core
-
     s = make_synthetic_model(
         SyntheticOptions(num_images=2, num_points=400, noise_px=1.0, distortion_error=0.05, seed=4)
     )
@@ -132,7 +130,6 @@ def test_no_refine_two_view_tracks_are_exactly_itd():
     assert ok.mean() > 0.99
     # Recompute ITD independently of the track code for pairs in the order (image 0, image 1).
     cam = s.reconstruction.cameras[1]
-    p = np.asarray(cam.params, float)
     R0, t0, R1, t1 = views.R[0], views.t[0], views.R[1], views.t[1]
     Rr = R1 @ R0.T
     tr_ = t1 - Rr @ t0
@@ -142,20 +139,7 @@ def test_no_refine_two_view_tracks_are_exactly_itd():
     xy = tr.obs_xy.reshape(-1, 2, 2)
     a = xy[np.arange(len(xy)), first]
     b = xy[np.arange(len(xy)), 1 - first]
-    r = _core.itd_cameras(
-        int(cam.model),
-        cam.width,
-        cam.height,
-        p,
-        int(cam.model),
-        cam.width,
-        cam.height,
-        p,
-        E,
-        a,
-        b,
-        _core.ITDOptions(),
-    )
+    r = correct(cam, cam, E, a, b)
     X_cam0 = intersect_rays(Rr, tr_, r["ray1"], r["ray2"])
     X = (X_cam0 - t0) @ R0  # world = R0^T (X_cam0 - t0)
     np.testing.assert_allclose(res.xyz[ok], X[ok], rtol=1e-9, atol=1e-9)

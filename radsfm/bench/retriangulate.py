@@ -25,56 +25,24 @@ import numpy as np
 from radsfm import _core
 from radsfm.bench.reference import reference_optimum, two_view_cost
 from radsfm.bench.two_view_data import default_camera, make_two_view
+from radsfm.two_view import correct, intersect_rays, triangulate_linear
 
 PAPER_NS = {"itd_quartic": 1190, "itd_newton": 141, "itd_newton_batch": 141, "lindstrom": 52}
 
 
 def _rays_to_points(data, res) -> np.ndarray:
-    C2 = -data.R.T @ data.t
-    d1, d2 = res["ray1"], res["ray2"] @ data.R
-    a, b, c = np.sum(d1 * d1, 1), np.sum(d1 * d2, 1), np.sum(d2 * d2, 1)
-    w = -C2
-    d, e = d1 @ w, d2 @ w
-    den = a * c - b * b
-    with np.errstate(divide="ignore", invalid="ignore"):
-        s1, s2 = (b * e - c * d) / den, (a * e - b * d) / den
-    return 0.5 * (s1[:, None] * d1 + C2 + s2[:, None] * d2)
+    return intersect_rays(data.R, data.t, res["ray1"], res["ray2"])
 
 
 def _solve(data, method: str, solver: str = "newton", generic: bool = False):
-    cam = data.camera
-    p = np.asarray(cam.params, float)
-    opt = _core.ITDOptions()
-    opt.lambda_solver = solver
-    return _core.itd_cameras(
-        int(cam.model),
-        cam.width,
-        cam.height,
-        p,
-        int(cam.model),
-        cam.width,
-        cam.height,
-        p,
-        data.E12,
-        data.px1,
-        data.px2,
-        opt,
-        generic,
-        method,
-    )
+    return correct(data.camera, data.camera, data.E12, data.px1, data.px2, method=method,
+                   lambda_solver=solver, force_generic=generic)
 
 
 def _dlt_points(data) -> np.ndarray:
     """Linear triangulation of the measured points (an LM start independent of ITD)."""
-    uv1 = data.camera.cam_from_img(data.px1)
-    uv2 = data.camera.cam_from_img(data.px2)
-    Rs, ts = np.stack([np.eye(3), data.R]), np.stack([np.zeros(3), data.t])
-    out = data.X.copy()
-    for i in range(len(uv1)):
-        X = _core.triangulate_dlt(Rs, ts, np.array([[*uv1[i], 1.0], [*uv2[i], 1.0]]))
-        if X is not None:
-            out[i] = X
-    return out
+    return triangulate_linear(data.camera, data.camera, data.R, data.t, data.px1, data.px2,
+                              fallback=data.X)
 
 
 def solver_timings(seed: int, quick: bool) -> dict[str, Any]:

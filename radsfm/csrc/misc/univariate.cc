@@ -19,6 +19,25 @@ void polish(const double* c, int n, double* x) {
 }
 }  // namespace
 
+int solve_quadratic_real(double a, double b, double c, double roots[2]);
+
+namespace {
+// Real roots of y^4 + p y^2 + r (z = y^2 in a quadratic).
+int solve_biquadratic(double p, double r, double y[4]) {
+  double z[2];
+  const int nz = solve_quadratic_real(1.0, p, r, z);
+  int n = 0;
+  for (int i = 0; i < nz; ++i) {
+    if (z[i] >= 0.0) {
+      const double s = std::sqrt(z[i]);
+      y[n++] = s;
+      y[n++] = -s;
+    }
+  }
+  return n;
+}
+}  // namespace
+
 int solve_quadratic_real(double a, double b, double c, double roots[2]) {
   const double scale = std::max({std::abs(a), std::abs(b), std::abs(c)});
   if (scale == 0.0) return 0;
@@ -90,16 +109,7 @@ int solve_quartic_real(double a, double b, double c, double d, double e, double 
   int n = 0;
   double y[4];
   if (std::abs(q) <= 1e-14 * std::max({1.0, std::abs(p), std::abs(r)})) {
-    // Biquadratic: z = y^2.
-    double z[2];
-    const int nz = solve_quadratic_real(1.0, p, r, z);
-    for (int i = 0; i < nz; ++i) {
-      if (z[i] >= 0.0) {
-        const double s = std::sqrt(z[i]);
-        y[n++] = s;
-        y[n++] = -s;
-      }
-    }
+    n = solve_biquadratic(p, r, y);  // q = 0: z = y^2
   } else {
     // Ferrari: y^4 + p y^2 + q y + r = (y^2 + m)^2 - (2m - p) y^2 + q y + (r - m^2) ... pick m with
     // 2m - p > 0 making the right side a perfect square: resolvent 8m^3 - 4p m^2 - 8r m + 4pr - q^2.
@@ -109,16 +119,7 @@ int solve_quartic_real(double a, double b, double c, double d, double e, double 
     for (int i = 0; i < nm; ++i) m = std::max(m, m_roots[i]);
     const double s2 = 2.0 * m - p;
     if (s2 <= 0.0) {
-      // Only possible through round-off when q ~ 0; treat as biquadratic.
-      double z[2];
-      const int nz = solve_quadratic_real(1.0, p, r, z);
-      for (int i = 0; i < nz; ++i) {
-        if (z[i] >= 0.0) {
-          const double s = std::sqrt(z[i]);
-          y[n++] = s;
-          y[n++] = -s;
-        }
-      }
+      n = solve_biquadratic(p, r, y);  // only through round-off when q ~ 0
     } else {
       const double s = std::sqrt(s2);
       const double t = q / (2.0 * s);
