@@ -38,8 +38,8 @@ retriangulate:
   ply: true
   # ITD solver (paper 000, Algorithm 1)
   itd:
-    # root of (15): 'newton' (from lambda = 0) or 'quartic' (closed form, smallest |lambda|, eq. 18)
-    lambda_solver: newton
+    # root of (15) per iteration: 'halley' (cubic-convergent refinement, default), 'newton' (Sec. 2.3), both from lambda = 0 then warm-started, or 'quartic' (closed form, smallest |lambda|, eq. 18)
+    lambda_solver: halley
     # stop when the relative change of the cost is below this (Alg. 1)
     eps1: 1.0e-10
     # stop when the cost (squared px) is below this (Alg. 1)

@@ -30,17 +30,18 @@ def _opt(default: Any, help: str, **kw: Any) -> Any:
 @dataclass(frozen=True)
 class ITDConfig:
     lambda_solver: str = _opt(
-        "newton",
-        "root of (15): 'newton' (from lambda = 0) or 'quartic' "
-        "(closed form, smallest |lambda|, eq. 18)",
+        "halley",
+        "root of (15) per iteration: 'halley' (cubic-convergent refinement, default), 'newton' "
+        "(Sec. 2.3), both from lambda = 0 then warm-started, or 'quartic' (closed form, "
+        "smallest |lambda|, eq. 18)",
     )
     eps1: float = _opt(1e-10, "stop when the relative change of the cost is below this (Alg. 1)")
     eps2: float = _opt(1e-18, "stop when the cost (squared px) is below this (Alg. 1)")
     max_iterations: int = _opt(10, "Alg. 1 maxiter")
 
     def check(self) -> None:
-        if self.lambda_solver not in ("newton", "quartic"):
-            raise ConfigError("itd.lambda_solver must be 'newton' or 'quartic'")
+        if self.lambda_solver not in ("halley", "newton", "quartic"):
+            raise ConfigError("itd.lambda_solver must be 'halley', 'newton' or 'quartic'")
         if not self.eps1 > 0 or not self.eps2 >= 0:
             raise ConfigError("itd.eps1 must be > 0 and itd.eps2 >= 0")
         if self.max_iterations < 1:

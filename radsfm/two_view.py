@@ -24,7 +24,7 @@ def correct(
     px1: np.ndarray,
     px2: np.ndarray,
     method: str = "itd",
-    lambda_solver: str = "newton",
+    lambda_solver: str = "halley",
     force_generic: bool = False,
     batch: bool = True,
     max_iterations: int = 10,

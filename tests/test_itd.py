@@ -69,7 +69,7 @@ def _check_optimal(data, res, min_fraction=0.999, rel=1e-6, min_front=0.98):
 
 
 @pytest.mark.parametrize("noise", [0.5, 1.0, 5.0, 20.0])
-@pytest.mark.parametrize("solver", ["newton", "quartic"])
+@pytest.mark.parametrize("solver", ["halley", "newton", "quartic"])
 def test_itd_division_reaches_optimum(noise, solver):
     data = make_two_view(
         1500,
@@ -95,11 +95,13 @@ def test_itd_points_near_the_border_reach_optimum():
 
 def test_itd_quartic_and_newton_agree():
     data = make_two_view(2000, default_camera("SIMPLE_DIVISION"), noise_px=2.0, seed=11)
-    a, b = run_itd(data, "newton"), run_itd(data, "quartic")
-    ok = (a["status"] == 0) & (b["status"] == 0)
-    assert ok.mean() > 0.995
-    d = np.max(np.abs(a["x1"] - b["x1"]), 1) + np.max(np.abs(a["x2"] - b["x2"]), 1)
-    assert np.mean(d[ok] < 1e-7) > 0.999
+    q = run_itd(data, "quartic")
+    for solver in ("halley", "newton"):
+        a = run_itd(data, solver)
+        ok = (a["status"] == 0) & (q["status"] == 0)
+        assert ok.mean() > 0.995
+        d = np.max(np.abs(a["x1"] - q["x1"]), 1) + np.max(np.abs(a["x2"] - q["x2"]), 1)
+        assert np.mean(d[ok] < 1e-7) > 0.999
 
 
 def test_itd_converges_in_at_most_five_iterations_on_typical_data():

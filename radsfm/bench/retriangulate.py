@@ -28,6 +28,8 @@ from radsfm.bench.two_view_data import default_camera, make_two_view
 from radsfm.two_view import correct, intersect_rays, triangulate_linear
 
 PAPER_NS = {"itd_quartic": 1190, "itd_newton": 141, "itd_newton_batch": 141, "lindstrom": 52}
+# (the paper has no Halley or batched variant: they are compared with its Newton figure)
+PAPER_NS["itd_halley"] = PAPER_NS["itd_halley_batch"] = 141
 
 
 def _rays_to_points(data, res) -> np.ndarray:
@@ -55,7 +57,9 @@ def solver_timings(seed: int, quick: bool) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for method in (
         "itd_newton",
+        "itd_halley",
         "itd_newton_batch",
+        "itd_halley_batch",
         "itd_quartic",
         "itd_generic",
         "lindstrom",

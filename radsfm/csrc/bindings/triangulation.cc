@@ -117,11 +117,16 @@ void register_triangulation(nb::module_& m) {
       .def_rw("max_iterations", &ITDOptions::max_iterations)
       .def_prop_rw(
           "lambda_solver",
-          [](const ITDOptions& o) { return o.lambda_solver == LambdaSolver::kQuartic ? "quartic" : "newton"; },
+          [](const ITDOptions& o) {
+            return o.lambda_solver == LambdaSolver::kQuartic  ? "quartic"
+                   : o.lambda_solver == LambdaSolver::kNewton ? "newton"
+                                                              : "halley";
+          },
           [](ITDOptions& o, const std::string& s) {
-            if (s == "newton") o.lambda_solver = LambdaSolver::kNewton;
+            if (s == "halley") o.lambda_solver = LambdaSolver::kHalley;
+            else if (s == "newton") o.lambda_solver = LambdaSolver::kNewton;
             else if (s == "quartic") o.lambda_solver = LambdaSolver::kQuartic;
-            else throw std::invalid_argument("itd.lambda_solver must be 'newton' or 'quartic'");
+            else throw std::invalid_argument("itd.lambda_solver must be 'halley', 'newton' or 'quartic'");
           })
       .def_rw("max_newton_iterations", &ITDOptions::max_newton_iterations)
       .def("check", &ITDOptions::check);
@@ -420,8 +425,11 @@ void register_triangulation(nb::module_& m) {
         ITDOptions o = opt;
         double ns = 0.0;
         nb::gil_scoped_release release;
-        if (method == "itd_newton" || method == "itd_quartic" || method == "itd_generic") {
-          o.lambda_solver = method == "itd_quartic" ? LambdaSolver::kQuartic : LambdaSolver::kNewton;
+        if (method == "itd_newton" || method == "itd_halley" || method == "itd_quartic" ||
+            method == "itd_generic") {
+          o.lambda_solver = method == "itd_quartic"  ? LambdaSolver::kQuartic
+                            : method == "itd_newton" ? LambdaSolver::kNewton
+                                                     : LambdaSolver::kHalley;
           const bool generic = method == "itd_generic";
           ns = time_ns_per_call(n, repeats, [&](int64_t i) {
             const ITDResult r = itd_cameras(cam, cam, E12, a[i], b[i], o, generic);
@@ -434,8 +442,9 @@ void register_triangulation(nb::module_& m) {
             }
             sink = sink + s;
           });
-        } else if (method == "itd_newton_batch") {
-          o.lambda_solver = LambdaSolver::kNewton;
+        } else if (method == "itd_newton_batch" || method == "itd_halley_batch") {
+          o.lambda_solver =
+              method == "itd_newton_batch" ? LambdaSolver::kNewton : LambdaSolver::kHalley;
           std::vector<ITDResult> out(n);
           double best = 1e300;
           for (int r = 0; r < repeats; ++r) {
@@ -489,8 +498,9 @@ void register_triangulation(nb::module_& m) {
       nb::arg("method"), nb::arg("model"), nb::arg("width"), nb::arg("height"), nb::arg("params"),
       nb::arg("E12"), nb::arg("px1"), nb::arg("px2"), nb::arg("options"), nb::arg("repeats") = 3,
       nb::arg("with_point") = false,
-      "Single-thread ns per point of a two-view method (itd_newton, itd_newton_batch, itd_quartic, "
-      "itd_generic, lindstrom, dlt), timed in C++ (best of `repeats`).");
+      "Single-thread ns per point of a two-view method (itd_newton, itd_halley, itd_newton_batch, "
+      "itd_halley_batch, itd_quartic, itd_generic, lindstrom, dlt), timed in C++ (best of "
+      "`repeats`).");
 }
 
 }  // namespace radsfm::bindings

@@ -170,22 +170,23 @@ bool itd_division_applies(const Camera& cam) {
   return division_params(cam, &fx, &fy, &cx, &cy, &k);
 }
 
-// Halley's iteration on c4 l^4 + c3 l^3 + c2 l^2 + c1 l + c0 from *lam until a step is below
-// rel_tol |lambda| (or moves the points by < 1e-10 solver units); *last_rel = |step| / |lambda|.
+// Halley's (or, with newton, Newton's) iteration on c4 l^4 + c3 l^3 + c2 l^2 + c1 l + c0 from
+// *lam until a step is below rel_tol |lambda| (or moves the points by < 1e-10 solver units);
+// *last_rel = |step| / |lambda|.
 bool halley(double c0, double c1, double c2, double c3, double c4, double nn, double rel_tol,
-            int max_steps, double* lam_io, double* last_rel) {
+            int max_steps, double* lam_io, double* last_rel, bool newton) {
   double lam = *lam_io;
   for (int it = 0; it < max_steps; ++it) {
     const double p = (((c4 * lam + c3) * lam + c2) * lam + c1) * lam + c0;
     const double dp = ((4.0 * c4 * lam + 3.0 * c3) * lam + 2.0 * c2) * lam + c1;
     const double ddp = (12.0 * c4 * lam + 6.0 * c3) * lam + 2.0 * c2;
-    const double den = 2.0 * dp * dp - p * ddp;
+    const double den = newton ? dp : 2.0 * dp * dp - p * ddp;
     if (den == 0.0 || !std::isfinite(den)) {
       *last_rel = 0.0;
       *lam_io = lam;
       return p == 0.0;
     }
-    const double step = 2.0 * p * dp / den;
+    const double step = newton ? p / dp : 2.0 * p * dp / den;
     lam -= step;
     const double a = std::abs(step);
     *last_rel = lam != 0.0 ? a / std::abs(lam) : 0.0;
@@ -205,9 +206,9 @@ bool halley(double c0, double c1, double c2, double c3, double c4, double nn, do
 //   c2 = B1z (F u0_2)_z + A1^T F A2 + (F^T u0_1)_z B2z
 //   c3 = B1z (F A2)_z + (A1^T F e_z) B2z
 //   c4 = B1z F_zz B2z.
-// Newton (Sec. 2.3) is replaced by Halley's iteration on the same quartic (same root, cubic
-// convergence, one division per step): from lambda = 0 in the first ITD iteration and from the
-// previous lambda afterwards; a step of relative size e leaves an error of order e^3.
+// The quartic is solved by Halley's iteration (default: same root as Newton, cubic convergence, one
+// division per step) or Newton's (Sec. 2.3), from lambda = 0 in the first ITD iteration and from
+// the previous lambda afterwards, or in closed form.
 ITDResult itd_division(const Eigen::Matrix3d& F, const Eigen::Vector2d& x1,
                        const Eigen::Vector2d& x2, double a1, double b1, double a2, double b2,
                        const ITDOptions& options) {
@@ -223,6 +224,7 @@ ITDResult itd_division(const Eigen::Matrix3d& F, const Eigen::Vector2d& x1,
   Eigen::Vector2d xk1 = x1, xk2 = x2;
   double err_prev = std::numeric_limits<double>::infinity(), lam = 0.0;
   const bool quartic = options.lambda_solver == LambdaSolver::kQuartic;
+  const bool newton = options.lambda_solver == LambdaSolver::kNewton;
   double last_rel = 1.0;  // relative size of the last Halley step
   int k = 1;
   bool found = false;
@@ -255,7 +257,7 @@ ITDResult itd_division(const Eigen::Matrix3d& F, const Eigen::Vector2d& x1,
       // (15) from a new linearisation), so a step is accepted once it is below 1e-2 |lambda|: one
       // cubic step from a warm start at relative distance e leaves ~e^3. The final lambda is
       // polished below, so the returned points satisfy (15) to round-off.
-      if (!halley(c0, c1, c2, c3, c4, nn, 1e-2, options.max_newton_iterations, &lam, &last_rel))
+      if (!halley(c0, c1, c2, c3, c4, nn, 1e-2, options.max_newton_iterations, &lam, &last_rel, newton))
         return res;
     }
     if (!std::isfinite(lam)) return res;
@@ -269,7 +271,7 @@ ITDResult itd_division(const Eigen::Matrix3d& F, const Eigen::Vector2d& x1,
       found = true;
       if (!quartic && last_rel > 1e-6) {  // polish the final lambda of (15)
         if (!halley(c0, c1, c2, c3, c4, nn, 1e-12, options.max_newton_iterations, &lam,
-                    &last_rel))
+                    &last_rel, newton))
           return res;
         res.cost = lam * lam * nn;
         xk1 = x1 - lam * n1;
@@ -359,6 +361,7 @@ void itd_division_batch(const DivisionInstance* instances, int n, const ITDOptio
     return;
   }
   constexpr int W = kLanes;
+  const bool newton = options.lambda_solver == LambdaSolver::kNewton;
   for (int base = 0; base < n; base += W) {
     const int m = std::min(W, n - base);
     double F[9][W], x1[W], y1[W], x2[W], y2[W], a1[W], b1[W], a2[W], b2[W];
@@ -417,8 +420,8 @@ void itd_division_batch(const DivisionInstance* instances, int n, const ITDOptio
           const double p = (((C4[l] * L + C3[l]) * L + C2[l]) * L + C1[l]) * L + c0[l];
           const double dp = ((4.0 * C4[l] * L + 3.0 * C3[l]) * L + 2.0 * C2[l]) * L + C1[l];
           const double ddp = (12.0 * C4[l] * L + 6.0 * C3[l]) * L + 2.0 * C2[l];
-          const double den = 2.0 * dp * dp - p * ddp;
-          const double step = den != 0.0 ? 2.0 * p * dp / den : 0.0;
+          const double den = newton ? dp : 2.0 * dp * dp - p * ddp;
+          const double step = den != 0.0 ? (newton ? p : 2.0 * p * dp) / den : 0.0;
           lam[l] = L - step;
           last_rel[l] = lam[l] != 0.0 ? std::abs(step) / std::abs(lam[l]) : 0.0;
           if (std::abs(step) * std::abs(step) * nn[l] <= 1e-20) last_rel[l] = 0.0;
@@ -433,7 +436,7 @@ void itd_division_batch(const DivisionInstance* instances, int n, const ITDOptio
         iters[l] = k;
         if (k == 1 && last_rel[l] > 1e-2) {  // rare: the first solve needs more steps
           if (!halley(c0[l], C1[l], C2[l], C3[l], C4[l], nn[l], 1e-2,
-                      options.max_newton_iterations, &lam[l], &last_rel[l])) {
+                      options.max_newton_iterations, &lam[l], &last_rel[l], newton)) {
             failed[l] = true, alive[l] = false;
             continue;
           }
@@ -443,7 +446,7 @@ void itd_division_batch(const DivisionInstance* instances, int n, const ITDOptio
             (k > 1 && std::abs(err - err_prev[l]) <= options.eps1 * err) || err < options.eps2;
         if (converged && last_rel[l] > 1e-6) {  // polish the final lambda of (15)
           if (!halley(c0[l], C1[l], C2[l], C3[l], C4[l], nn[l], 1e-12,
-                      options.max_newton_iterations, &lam[l], &last_rel[l])) {
+                      options.max_newton_iterations, &lam[l], &last_rel[l], newton)) {
             failed[l] = true, alive[l] = false;
             continue;
           }

@@ -33,13 +33,17 @@
 
 namespace radsfm {
 
-enum class LambdaSolver : int { kNewton = 0, kQuartic = 1 };
+// Root of (15) in each ITD iteration (division model): Halley's iteration (cubic convergence, the
+// default), Newton's (Sec. 2.3), both from lambda = 0 in the first iteration and warm-started
+// afterwards, or the closed-form quartic with the smallest-|lambda| root (18). The generic-model
+// ITD always uses a safeguarded Newton iteration.
+enum class LambdaSolver : int { kHalley = 0, kNewton = 1, kQuartic = 2 };
 
 struct ITDOptions {
   double eps1 = 1e-10;      // stop when |err^k - err^{k-1}| / err^k < eps1 (Alg. 1 line 9)
   double eps2 = 1e-18;      // stop when err^k < eps2 (squared px)
   int max_iterations = 10;  // Alg. 1 "maxiter"
-  LambdaSolver lambda_solver = LambdaSolver::kNewton;
+  LambdaSolver lambda_solver = LambdaSolver::kHalley;
   int max_newton_iterations = 30;  // root refinement of (15), not an optimisation of the cost
   void check() const;              // throws std::invalid_argument naming the option
 };
