@@ -191,3 +191,27 @@ def test_real_model_sacre_coeur():
     assert np.median(moved) < 1e-3 * scale
     out = pycolmap.Reconstruction(res.reconstruction)
     assert out.num_points3D() == st["points_out"]
+
+
+@pytest.mark.skipif(
+    not (SHARED / "libmv-tears-of-steel" / "colmap_converted" / "problem_01").is_dir(),
+    reason="../shared/data/libmv-tears-of-steel is not available",
+)
+def test_real_video_model_long_tracks():
+    """Tears of Steel (libmv): ~200 observations per track from a slowly moving camera, so pairs
+    are sampled and many are below the angle threshold. Tracks that fail must really be below it
+    with the input's own point; kept points must not reproject worse than the input."""
+    model = read_model(SHARED / "libmv-tears-of-steel" / "colmap_converted" / "problem_01")
+    res = retriangulate(model, RetriangulateConfig(min_tri_angle=1.5))
+    st = res.stats
+    assert st["points_out"] >= 0.8 * st["tracks_in"]
+    b, a = st["reprojection_error_before_kept_px"], st["reprojection_error_after_px"]
+    assert a["mean"] <= b["mean"] * 1.001
+    rec = model.reconstruction
+    for k in np.flatnonzero(res.status != 0):
+        assert res.status[k] == 4  # small angle
+        p = rec.points3D[int(res.tracks.point3D_ids[k])]
+        C = np.array([rec.images[e.image_id].projection_center() for e in p.track.elements])
+        v = p.xyz - C
+        v /= np.linalg.norm(v, axis=1)[:, None]
+        assert np.degrees(np.arccos(np.clip(v @ v.T, -1, 1).min())) < 1.5

@@ -141,7 +141,11 @@ struct Worker {
     return false;
   }
 
-  void pick_pairs(int n, uint64_t track_seed) {
+  // All pairs for short tracks; for long ones a seeded sample of up to 3 * max_pairs distinct
+  // pairs (the caller stops at max_pairs valid hypotheses), each pair's second view the farthest
+  // (camera centre) of 3 random candidates: long tracks of slowly moving cameras (video) have many
+  // pairs below the triangulation-angle threshold, and wide baselines are the useful ones.
+  void pick_pairs(const int32_t* img, int n, uint64_t track_seed) {
     pairs.clear();
     const int64_t all = static_cast<int64_t>(n) * (n - 1) / 2;
     if (all <= opt.max_pairs) {
@@ -150,14 +154,21 @@ struct Worker {
       return;
     }
     SplitMix64 rng(track_seed);
-    // Distinct pairs by rejection (max_pairs << all here, so few rejections).
-    while (static_cast<int>(pairs.size()) < opt.max_pairs) {
-      int i = static_cast<int>(rng.uniform_int(n));
-      int j = static_cast<int>(rng.uniform_int(n - 1));
-      if (j >= i) ++j;
-      if (i > j) std::swap(i, j);
-      if (std::find(pairs.begin(), pairs.end(), std::make_pair(i, j)) == pairs.end())
-        pairs.emplace_back(i, j);
+    const int64_t want = std::min<int64_t>(3 * static_cast<int64_t>(opt.max_pairs), all);
+    for (int64_t attempt = 0; static_cast<int64_t>(pairs.size()) < want && attempt < 4 * want;
+         ++attempt) {
+      const int i0 = static_cast<int>(rng.uniform_int(n));
+      const Eigen::Vector3d Ci = views.center(img[i0]);
+      int j0 = -1;
+      double best = -1.0;
+      for (int c = 0; c < 3; ++c) {
+        int j = static_cast<int>(rng.uniform_int(n - 1));
+        if (j >= i0) ++j;
+        const double d = (views.center(img[j]) - Ci).squaredNorm();
+        if (d > best) best = d, j0 = j;
+      }
+      const std::pair<int, int> pr(std::min(i0, j0), std::max(i0, j0));
+      if (std::find(pairs.begin(), pairs.end(), pr) == pairs.end()) pairs.push_back(pr);
     }
   }
 
@@ -215,7 +226,7 @@ struct Worker {
     for (int i = 0; i < n; ++i) inlier[i] = 0, error_out[i] = kInf;
     *X_out = Eigen::Vector3d::Constant(std::numeric_limits<double>::quiet_NaN());
     if (n < 2) return TrackStatus::kTooShort;
-    pick_pairs(n, mix_seed(opt.seed, static_cast<uint64_t>(track)));
+    pick_pairs(img, n, mix_seed(opt.seed, static_cast<uint64_t>(track)));
     const double cos_min_angle = std::cos(opt.min_tri_angle_deg * M_PI / 180.0);
     auto msac = [&](const std::vector<double>& ev) {
       double score = 0.0;
@@ -231,7 +242,7 @@ struct Worker {
     // Long tracks (sampled pairs) stop adaptively, as RANSAC does: once the best hypothesis so far
     // has w = inliers / n, N = log(1 - confidence) / log(1 - w^2) pairs suffice.
     const bool sampled = static_cast<int64_t>(n) * (n - 1) / 2 > opt.max_pairs;
-    int best_unrefined_inliers = 0, drawn = 0;
+    int best_unrefined_inliers = 0, drawn = 0, angle_rejected = 0;
     // ITD hypotheses are solved kGroup pairs at a time (lock-step lanes, itd_cameras_many); the
     // other methods one by one. The adaptive stop is checked before each pair as usual.
     constexpr int kGroup = 4;
@@ -261,6 +272,10 @@ struct Worker {
       }
       for (int q = 0; q < gm; ++q) {
         const auto [i, j] = pairs[g + q];
+        if (sampled && static_cast<int>(hyps.size()) >= opt.max_pairs) {
+          g = pairs.size();  // enough valid hypotheses
+          break;
+        }
         if (sampled && drawn >= opt.min_pairs && best_unrefined_inliers > 0) {
           const double w = static_cast<double>(best_unrefined_inliers) / n;
           const double miss = 1.0 - w * w;
@@ -285,6 +300,7 @@ struct Worker {
         }
         if (angle_below(X, views.center(img[i]), views.center(img[j]), cos_min_angle)) {
           ++stats.rejected_angle;
+          ++angle_rejected;
           continue;
         }
         errors(img, xy, n, X, &err);
@@ -293,7 +309,8 @@ struct Worker {
       }
       if (g >= pairs.size()) break;
     }
-    if (hyps.empty()) return TrackStatus::kNoValidPair;
+    if (hyps.empty())  // every solvable pair below the angle threshold: report it as such
+      return angle_rejected > 0 ? TrackStatus::kSmallAngle : TrackStatus::kNoValidPair;
     // Local optimisation (LO-RANSAC): the best few hypotheses are refined on their inliers and
     // re-scored, since a two-view point's errors on the other views are not yet representative.
     const int n_lo = opt.refine ? std::min<int>(opt.lo_candidates, hyps.size()) : 1;

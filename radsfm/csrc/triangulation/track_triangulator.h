@@ -2,9 +2,9 @@
 //
 // Per track (observations x_i in images i, poses and cameras known):
 //  1. two-view hypotheses over pairs of views (all pairs when n(n-1)/2 <= max_pairs, otherwise
-//     up to max_pairs distinct pairs drawn with a per-track RNG seeded from (seed, track index), so
-//     the result does not depend on the thread count, evaluated until RANSAC's stopping bound for
-//     the best inlier ratio so far is met): ITD (paper 000), Lindstrom's niter2 on undistorted
+//     distinct pairs drawn with a per-track RNG seeded from (seed, track index), so the result does
+//     not depend on the thread count, biased to wide baselines, evaluated until max_pairs valid
+//     hypotheses or RANSAC's stopping bound for the best inlier ratio so far is met): ITD (paper 000), Lindstrom's niter2 on undistorted
 //     points, or DLT; each must be in front of both cameras with a triangulation angle >=
 //     min_tri_angle_deg;
 //  2. MSAC score of each hypothesis on all the track's observations, by the distorted reprojection
@@ -38,7 +38,7 @@ enum class TrackStatus : int8_t {
   kTooShort = 1,       // fewer than 2 observations (in distinct images)
   kNoValidPair = 2,    // no pair gave a point in front of both views with enough angle
   kTooFewInliers = 3,  // fewer than 2 observations within max_error
-  kSmallAngle = 4,     // refined inliers do not span min_tri_angle_deg
+  kSmallAngle = 4,     // no pair / no refined inlier set spans min_tri_angle_deg
   kRefineFailed = 5,   // the refined point left the domain of a camera
 };
 
