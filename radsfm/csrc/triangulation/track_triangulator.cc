@@ -91,6 +91,8 @@ struct Worker {
   };
   std::vector<Hypothesis> hyps;
   std::vector<uint64_t> seen_sets;
+  SplitMix64 rng{0};
+  int64_t sample_left = 0;
   std::vector<double> err, best_err, cand_err;
   std::vector<int> in_image;
   std::vector<Eigen::Vector2d> in_xy;
@@ -141,22 +143,28 @@ struct Worker {
     return false;
   }
 
-  // All pairs for short tracks; for long ones a seeded sample of up to 3 * max_pairs distinct
-  // pairs (the caller stops at max_pairs valid hypotheses), each pair's second view the farthest
-  // (camera centre) of 3 random candidates: long tracks of slowly moving cameras (video) have many
-  // pairs below the triangulation-angle threshold, and wide baselines are the useful ones.
-  void pick_pairs(const int32_t* img, int n, uint64_t track_seed) {
+  // All pairs for short tracks; for long ones a seeded sample of distinct pairs, drawn lazily
+  // (more_pairs) so that the common early stop costs only the pairs it uses, each pair's second
+  // view the farthest (camera centre) of 3 random candidates: long tracks of slowly moving cameras
+  // (video) have many pairs below the triangulation-angle threshold, and wide baselines are the
+  // useful ones. At most 3 * max_pairs pairs are drawn (the caller stops at max_pairs valid ones).
+  void pick_pairs(int n, uint64_t track_seed) {
     pairs.clear();
     const int64_t all = static_cast<int64_t>(n) * (n - 1) / 2;
+    sample_left = 0;
     if (all <= opt.max_pairs) {
       for (int i = 0; i < n; ++i)
         for (int j = i + 1; j < n; ++j) pairs.emplace_back(i, j);
       return;
     }
-    SplitMix64 rng(track_seed);
-    const int64_t want = std::min<int64_t>(3 * static_cast<int64_t>(opt.max_pairs), all);
-    for (int64_t attempt = 0; static_cast<int64_t>(pairs.size()) < want && attempt < 4 * want;
-         ++attempt) {
+    rng = SplitMix64(track_seed);
+    sample_left = std::min<int64_t>(3 * static_cast<int64_t>(opt.max_pairs), all);
+  }
+
+  // Appends up to k sampled pairs (see pick_pairs); false when the sample is exhausted.
+  bool more_pairs(const int32_t* img, int n, int k) {
+    bool added = false;
+    for (int tries = 0; k > 0 && sample_left > 0 && tries < 8 * k; ++tries) {
       const int i0 = static_cast<int>(rng.uniform_int(n));
       const Eigen::Vector3d Ci = views.center(img[i0]);
       int j0 = -1;
@@ -168,8 +176,12 @@ struct Worker {
         if (d > best) best = d, j0 = j;
       }
       const std::pair<int, int> pr(std::min(i0, j0), std::max(i0, j0));
-      if (std::find(pairs.begin(), pairs.end(), pr) == pairs.end()) pairs.push_back(pr);
+      if (std::find(pairs.begin(), pairs.end(), pr) != pairs.end()) continue;
+      pairs.push_back(pr);
+      --sample_left, --k;
+      added = true;
     }
+    return added;
   }
 
   void errors(const int32_t* img, const Eigen::Vector2d* xy, int n, const Eigen::Vector3d& X,
@@ -226,7 +238,7 @@ struct Worker {
     for (int i = 0; i < n; ++i) inlier[i] = 0, error_out[i] = kInf;
     *X_out = Eigen::Vector3d::Constant(std::numeric_limits<double>::quiet_NaN());
     if (n < 2) return TrackStatus::kTooShort;
-    pick_pairs(img, n, mix_seed(opt.seed, static_cast<uint64_t>(track)));
+    pick_pairs(n, mix_seed(opt.seed, static_cast<uint64_t>(track)));
     const double cos_min_angle = std::cos(opt.min_tri_angle_deg * M_PI / 180.0);
     auto msac = [&](const std::vector<double>& ev) {
       double score = 0.0;
@@ -247,7 +259,9 @@ struct Worker {
     // other methods one by one. The adaptive stop is checked before each pair as usual.
     constexpr int kGroup = 4;
     const bool grouped = opt.method == TriangulationMethod::kITD;
-    for (size_t g = 0; g < pairs.size(); g += grouped ? kGroup : 1) {
+    for (size_t g = 0;; g += grouped ? kGroup : 1) {
+      if (g + kGroup > pairs.size() && sampled) more_pairs(img, n, 2 * kGroup);
+      if (g >= pairs.size()) break;
       const int gm = grouped ? static_cast<int>(std::min<size_t>(kGroup, pairs.size() - g)) : 1;
       bool solved[kGroup] = {false, false, false, false};
       Eigen::Vector3d Xg[kGroup];
