@@ -7,6 +7,7 @@ namespace radsfm::bindings {
 void register_cameras(nb::module_& m);
 void register_triangulation(nb::module_& m);
 void register_model_io(nb::module_& m);
+void register_solvers(nb::module_& m);
 }  // namespace radsfm::bindings
 
 NB_MODULE(_core, m) {
@@ -15,4 +16,5 @@ NB_MODULE(_core, m) {
   radsfm::bindings::register_cameras(m);
   radsfm::bindings::register_triangulation(m);
   radsfm::bindings::register_model_io(m);
+  radsfm::bindings::register_solvers(m);
 }

@@ -277,9 +277,22 @@ int solve_impl(const Points2D& x_in, const Points3D& X_in, int n, bool minimal, 
       Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, 8, 8>> es(AtA);
       const auto ev = es.eigenvalues();
       if (!(std::sqrt(std::max(ev(3), 0.0)) > kRankTol * std::sqrt(ev(7)))) return 0;
-      N = es.eigenvectors().leftCols<3>();
+      // Smallest eigenvector last: it is the solution itself for exact data with N >= 7, and the
+      // conic intersection dehomogenises that coordinate to 1.
+      N.col(0) = es.eigenvectors().col(2);
+      N.col(1) = es.eigenvectors().col(1);
+      N.col(2) = es.eigenvectors().col(0);
     }
     solve_general(N, x, Y, minimal, &sols);
+    if (!minimal && n >= 7) {  // linear 7-point solution (Camposeco et al.) as an extra candidate
+      const Eigen::Matrix<double, 8, 1> p = N.col(2);
+      Eigen::Matrix<double, 2, 4> P;
+      P.row(0) = p.head<4>().transpose();
+      P.row(1) = p.tail<4>().transpose();
+      Eigen::Matrix3d R;
+      Eigen::Vector2d t;
+      if (finish_pose(P, x, Y, false, &R, &t)) sols.push_back({R, t});
+    }
   } else {
     Eigen::Matrix<double, 6, 1> p;
     if (minimal) {

@@ -17,6 +17,17 @@ constexpr double kRankTol = 1e-10;
 
 using Poly = std::vector<double>;  // ascending coefficients
 
+inline double ipow(double x, int e) {
+  if (e < 0) return 1.0 / ipow(x, -e);
+  double r = 1.0;
+  while (e > 0) {
+    if (e & 1) r *= x;
+    x *= x;
+    e >>= 1;
+  }
+  return r;
+}
+
 struct PointData {
   double s, beta, rho, z;  // beta, rho, z normalised: z -> (z - z_bar) / sigma
 };
@@ -91,13 +102,13 @@ inline double coef(const Layout& L, const PointData& p, int j) {
   if (j == L.K - 1) return p.s;
   if (j == 0) return -p.beta;
   if (L.model == RadialModel::kUndistortion) {
-    if (j <= L.nd) return -p.beta * std::pow(p.s, 2 * j);
+    if (j <= L.nd) return -p.beta * ipow(p.s, 2 * j);
     const int k = j - L.nd;
-    return std::pow(p.s, 2 * k + 1);
+    return ipow(p.s, 2 * k + 1);
   }
-  if (j <= L.nd) return p.s * std::pow(p.rho, 2 * j);
+  if (j <= L.nd) return p.s * ipow(p.rho, 2 * j);
   const int k = j - L.nd;
-  return -p.beta * std::pow(p.rho, 2 * k);
+  return -p.beta * ipow(p.rho, 2 * k);
 }
 
 // det of a q x q matrix of polynomials (row-major in `E`), Laplace along the first free row.
@@ -138,7 +149,7 @@ void recovery_system(const Layout& L, const Prepared& P, double tau, Eigen::Matr
   for (int i = 0; i < N; ++i) {
     const PointData& p = P.pts[i];
     const double d = p.z + tau;
-    for (int j = 0; j < L.K - 1; ++j) (*M)(i, j) = coef(L, p, j) * std::pow(d, L.m[j] - mc);
+    for (int j = 0; j < L.K - 1; ++j) (*M)(i, j) = coef(L, p, j) * ipow(d, L.m[j] - mc);
     (*b)(i) = -coef(L, p, L.K - 1);
   }
 }
@@ -174,7 +185,7 @@ void polish(const Layout& L, const Prepared& P, double damping, int iters, doubl
       const PointData& p = P.pts[i];
       const double d = p.z + t;
       double e = coef(L, p, K - 1);
-      for (int j = 0; j < K - 1; ++j) e += coef(L, p, j) * std::pow(d, L.m[j] - mc) * th(j);
+      for (int j = 0; j < K - 1; ++j) e += coef(L, p, j) * ipow(d, L.m[j] - mc) * th(j);
       c += e * e;
     }
     return c;
@@ -190,9 +201,9 @@ void polish(const Layout& L, const Prepared& P, double damping, int iters, doubl
       for (int j = 0; j < K - 1; ++j) {
         const double c = coef(L, p, j);
         const int ex = L.m[j] - mc;
-        J(i, 1 + j) = c * std::pow(d, ex);
+        J(i, 1 + j) = c * ipow(d, ex);
         ei += J(i, 1 + j) * theta(j);
-        if (ex != 0) de += c * ex * std::pow(d, ex - 1) * theta(j);
+        if (ex != 0) de += c * ex * ipow(d, ex - 1) * theta(j);
       }
       J(i, 0) = de;
       e(i) = ei;
@@ -275,7 +286,7 @@ int upgrade_rational(RadialModel model, int np, int nd, const Points2D& x, const
       const int m = L.m[j];
       double binom = 1.0;
       for (int k = 0; k <= m; ++k) {
-        A[k](i, j) += c * binom * std::pow(z, m - k);
+        A[k](i, j) += c * binom * ipow(z, m - k);
         binom = binom * (m - k) / (k + 1);
       }
     }
@@ -330,7 +341,15 @@ int upgrade_rational(RadialModel model, int np, int nd, const Points2D& x, const
                                   std::numeric_limits<double>::infinity(), roots.data());
   for (int r = 0; r < nr; ++r) {
     double tau = roots[r];
-    if (N > K && opt.polish_iterations > 0) polish(L, P, opt.damping, opt.polish_iterations, &tau);
+    // Non-minimal: Gauss-Newton over all points. Minimal: the same iteration is Newton on the square
+    // system and recovers digits lost in the monomial-basis polynomial (high degree for D models).
+    if (opt.polish_iterations > 0 && (N > K || L.model == RadialModel::kDistortion))
+      polish(L, P, opt.damping, N > K ? opt.polish_iterations : 2, &tau);
+    bool dup = false;  // polishing can merge roots of the compressed system
+    for (int q2 = 0; q2 < r && !dup; ++q2)
+      dup = std::abs(roots[q2] - tau) <= 1e-10 * std::max(1.0, std::abs(tau));
+    if (dup) continue;
+    roots[r] = tau;
     Eigen::VectorXd theta;
     if (!solve_recovery(L, P, tau, opt.damping, &theta)) continue;
     RadialCamera cam;

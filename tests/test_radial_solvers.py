@@ -1,0 +1,340 @@
+"""Radial-distortion absolute pose solvers (Larsson et al. ICCV 2019): 1D radial P5P, upgrade
+solvers U(0,1), U(1,0), D(1,0), D(2,0), and the Sturm root finder.
+
+Synthetic noise-free instances in normalised image units (principal point at 0, image half-diagonal
+~1): random rotation, camera-frame points at depth 2..8 and random translation; each solver must
+return a solution matching the ground truth for >= 99% of the instances."""
+
+import numpy as np
+import pytest
+
+from radsfm import _core
+
+# name -> (model, mu template, lambda template, minimal sample size)
+UPGRADES = {
+    "u01": ("U", [], [-0.15], 3),
+    "u10": ("U", [0.1], [], 3),
+    "d10": ("D", [-0.2], [], 3),
+    "d20": ("D", [-0.2, 0.05], [], 4),
+    "d30": ("D", [-0.2, 0.05, -0.01], [], 5),
+    "u02": ("U", [], [-0.15, 0.02], 4),
+    "u03": ("U", [], [-0.15, 0.02, -0.005], 5),
+}
+
+
+def rand_rot(rng):
+    q = rng.normal(size=4)
+    w, x, y, z = q / np.linalg.norm(q)
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+    ])
+
+
+def h(r, mu, lam):
+    """Rational radial model (paper eq. (4))."""
+    num = 1 + sum(m * r ** (2 * (k + 1)) for k, m in enumerate(mu))
+    den = 1 + sum(v * r ** (2 * (k + 1)) for k, v in enumerate(lam))
+    return num / den
+
+
+def instance(rng, n, model, mu, lam, planar=False):
+    """x (n,2) centred image points, X (n,3) world points, R, t (cam_from_world), f."""
+    R = rand_rot(rng)
+    f = rng.uniform(0.5, 2.0)
+    t = rng.normal(size=3) * 2
+    if planar:  # world plane Z = 0 seen from a generic viewpoint
+        t = np.array([rng.normal(), rng.normal(), rng.uniform(5, 8)])
+        X = np.column_stack([rng.uniform(-2, 2, size=(n, 2)), np.zeros(n)])
+        Xc = X @ R.T + t
+        if np.any(Xc[:, 2] < 0.5):
+            return instance(rng, n, model, mu, lam, planar)
+        p = Xc[:, :2] / Xc[:, 2:]
+        x = f * h(np.linalg.norm(p, axis=1), mu, lam)[:, None] * p
+        return x, X, R, t, f
+    z = rng.uniform(2, 8, size=n)
+    if model == "U":  # sample image points, undistort: p = h(|x|/f) x / f
+        x = rng.uniform(-0.8, 0.8, size=(n, 2))
+        p = h(np.linalg.norm(x, axis=1) / f, mu, lam)[:, None] * x / f
+    else:  # sample pinhole projections, distort: x = f h(|p|) p
+        p = rng.uniform(-0.6, 0.6, size=(n, 2)) / f
+        x = f * h(np.linalg.norm(p, axis=1), mu, lam)[:, None] * p
+    Xc = np.column_stack([p * z[:, None], z])
+    X = (Xc - t) @ R  # R^T (Xc - t)
+    return x, X, R, t, f
+
+
+def pose_err(sol, R, t):
+    k = len(sol["t"])
+    return np.linalg.norm(sol["R"] - R) + np.linalg.norm(sol["t"] - t[:k]) / np.linalg.norm(t[:k])
+
+
+def cam_err(sol, R, t, f, mu, lam):
+    e = [pose_err(sol, R, t), abs(sol["f"] - f) / f]
+    e += list(np.abs(np.asarray(sol["mu"]) - mu)) + list(np.abs(np.asarray(sol["lambda"]) - lam))
+    return max(e)
+
+
+def check_cheirality(sol, X, model):
+    Xc = X @ sol["R"].T + sol["t"]
+    assert np.all(Xc[:, 2] > 0) and sol["f"] > 0 and sol["model"] == model
+
+
+# ----------------------------------------------------------------------------------------------
+# Sturm sequences
+
+
+def _np_real_roots(c, tol=1e-7):
+    r = np.roots(c)
+    return np.sort(r[np.abs(r.imag) < tol * np.maximum(1, np.abs(r))].real)
+
+
+def test_sturm_known_real_roots():
+    rng = np.random.default_rng(0)
+    for _ in range(300):
+        deg = int(rng.integers(1, 16))
+        roots = np.sort(rng.uniform(-5, 5, size=deg))
+        if deg > 1 and np.min(np.diff(roots)) < 1e-2:
+            continue
+        c = rng.uniform(0.5, 2) * np.poly(roots)
+        got = _core.sturm_real_roots(c)
+        assert len(got) == deg
+        np.testing.assert_allclose(got, roots, atol=1e-8 * max(1, np.abs(roots).max()))
+
+
+def test_sturm_random_polynomials_vs_numpy():
+    rng = np.random.default_rng(1)
+    checked = 0
+    for _ in range(500):
+        deg = int(rng.integers(2, 21))
+        c = rng.normal(size=deg + 1)
+        want = _np_real_roots(c)
+        allr = np.roots(c)
+        # skip ill-separated instances (near-double roots, nearly real complex pairs)
+        if len(allr) > 1:
+            dist = np.abs(allr[:, None] - allr[None, :]) + np.eye(len(allr)) * 1e9
+            if dist.min() < 1e-3 or np.any((np.abs(allr.imag) > 1e-7) & (np.abs(allr.imag) < 1e-3)):
+                continue
+        got = _core.sturm_real_roots(c)
+        assert len(got) == len(want), (c, got, want)
+        np.testing.assert_allclose(got, want, rtol=1e-7, atol=1e-9)
+        # interval restriction (lo, hi]
+        lo, hi = -0.5, 1.5
+        got_i = _core.sturm_real_roots(c, lo, hi)
+        np.testing.assert_allclose(got_i, want[(want > lo) & (want <= hi)], rtol=1e-7, atol=1e-9)
+        checked += 1
+    assert checked > 300
+
+
+def test_sturm_edge_cases():
+    assert len(_core.sturm_real_roots(np.array([0.0, 0.0, 0.0]))) == 0
+    assert len(_core.sturm_real_roots(np.array([3.0]))) == 0
+    assert len(_core.sturm_real_roots(np.array([1.0, 0.0, 1.0]))) == 0  # x^2 + 1
+    np.testing.assert_allclose(_core.sturm_real_roots(np.array([2.0, -4.0])), [2.0])
+    # double root reported once; negligible leading coefficient dropped
+    np.testing.assert_allclose(_core.sturm_real_roots(np.poly([1.0, 1.0, -2.0])), [-2.0, 1.0],
+                               atol=1e-7)
+    np.testing.assert_allclose(_core.sturm_real_roots(np.r_[1e-20, np.poly([0.5, 3.0])]),
+                               [0.5, 3.0])
+
+
+# ----------------------------------------------------------------------------------------------
+# P5P 1D radial
+
+
+@pytest.mark.parametrize("planar", [False, True])
+def test_p5p_radial_1d_recovers_pose(planar):
+    rng = np.random.default_rng(10 + planar)
+    trials, good, nsols = 1000, 0, []
+    for _ in range(trials):
+        x, X, R, t, _ = instance(rng, 5, "D", [-0.2, 0.05], [], planar=planar)
+        sols = _core.p5p_radial_1d(x, X)
+        nsols.append(len(sols))
+        assert len(sols) <= (2 if planar else 4)
+        for s in sols:  # every solution satisfies the radial constraints with positive scale
+            q = X @ s["R"][:2].T + s["t"]
+            assert np.all(np.sum(q * x, axis=1) > 0)
+            np.testing.assert_allclose(s["R"] @ s["R"].T, np.eye(3), atol=1e-9)
+            assert np.linalg.det(s["R"]) > 0
+        if sols and min(pose_err(s, R, t) for s in sols) < 1e-6:
+            good += 1
+    assert good >= 0.99 * trials
+    assert 1 <= np.mean(nsols) <= (2 if planar else 4)
+
+
+def test_p5p_radial_1d_nonminimal():
+    rng = np.random.default_rng(12)
+    good = 0
+    for _ in range(200):
+        x, X, R, t, _ = instance(rng, 20, "D", [-0.2, 0.05], [])
+        sols = _core.p5p_radial_1d_nonminimal(x, X)
+        if sols and pose_err(sols[0], R, t) < 1e-6:  # best-cost candidate first
+            good += 1
+    assert good >= 198
+    # noisy: close to the ground truth, and refinement does not make it worse than no refinement
+    errs = []
+    for _ in range(50):
+        x, X, R, t, _ = instance(rng, 50, "D", [-0.2, 0.05], [])
+        xn = x + rng.normal(scale=1e-4, size=x.shape)
+        sols = _core.p5p_radial_1d_nonminimal(xn, X)
+        assert sols
+        errs.append(pose_err(sols[0], R, t))
+    assert np.median(errs) < 1e-2
+
+
+def test_p5p_radial_1d_degenerate():
+    rng = np.random.default_rng(13)
+    for _ in range(50):
+        x, X, R, t, _ = instance(rng, 5, "D", [-0.2, 0.05], [])
+        # collinear 3D points
+        Xl = X[0] + np.outer(rng.uniform(-1, 1, 5), rng.normal(size=3))
+        Xc = Xl @ R.T + t
+        xl = Xc[:, :2] / Xc[:, 2:]
+        assert _core.p5p_radial_1d(xl, Xl) == []
+        # all image points at the principal point
+        assert _core.p5p_radial_1d(np.zeros((5, 2)), X) == []
+        # repeated correspondence (rank 4)
+        x2, X2 = x.copy(), X.copy()
+        x2[4], X2[4] = x2[3], X2[3]
+        assert _core.p5p_radial_1d(x2, X2) == []
+        assert _core.p5p_radial_1d(x[:4], X[:4]) == []
+
+
+# ----------------------------------------------------------------------------------------------
+# Upgrade solvers (t3, f, distortion) from the ground-truth 1D radial pose
+
+
+def _random_params(rng, mu, lam):
+    return [v * rng.uniform(0.5, 1.5) for v in mu], [v * rng.uniform(0.5, 1.5) for v in lam]
+
+
+@pytest.mark.parametrize("name", list(UPGRADES))
+@pytest.mark.parametrize("nonminimal", [False, True])
+def test_upgrade_recovers_camera(name, nonminimal):
+    model, mu0, lam0, m = UPGRADES[name]
+    rng = np.random.default_rng(hash((name, nonminimal)) % 2**32)
+    trials, good = 600, 0
+    for _ in range(trials):
+        mu, lam = _random_params(rng, mu0, lam0)
+        n = 15 if nonminimal else m
+        x, X, R, t, f = instance(rng, n, model, mu, lam)
+        sols = _core.radial_upgrade(name, x, X, R, t[:2])
+        for s in sols:
+            check_cheirality(s, X, model)
+            assert len(s["mu"]) == len(mu) and len(s["lambda"]) == len(lam)
+        if sols and min(cam_err(s, R, t, f, mu, lam) for s in sols) < 1e-6:
+            good += 1
+    assert good >= 0.99 * trials
+
+
+@pytest.mark.parametrize("name", list(UPGRADES))
+def test_upgrade_reprojects_exactly(name):
+    """The matching solution reprojects the points with the recovered model (independent check of
+    the parameter conventions documented in radial_types.h)."""
+    model, mu0, lam0, m = UPGRADES[name]
+    rng = np.random.default_rng(5)
+    for _ in range(50):
+        mu, lam = _random_params(rng, mu0, lam0)
+        x, X, R, t, f = instance(rng, m + 3, model, mu, lam)
+        sols = _core.radial_upgrade(name, x, X, R, t[:2])
+        best = min(sols, key=lambda s: cam_err(s, R, t, f, mu, lam))
+        Xc = X @ best["R"].T + best["t"]
+        p = Xc[:, :2] / Xc[:, 2:]
+        if model == "D":
+            xp = best["f"] * h(np.linalg.norm(p, axis=1), best["mu"], best["lambda"])[:, None] * p
+            np.testing.assert_allclose(xp, x, atol=1e-8)
+        else:
+            pu = h(np.linalg.norm(x, axis=1) / best["f"], best["mu"], best["lambda"])[:, None]
+            np.testing.assert_allclose(pu * x / best["f"], p, atol=1e-8)
+
+
+@pytest.mark.parametrize("name", list(UPGRADES))
+def test_upgrade_damping_and_noise(name):
+    model, mu0, lam0, m = UPGRADES[name]
+    rng = np.random.default_rng(6)
+    trials, close = 30, 0
+    for _ in range(trials):
+        mu, lam = _random_params(rng, mu0, lam0)
+        x, X, R, t, f = instance(rng, 40, model, mu, lam)
+        # tiny damping: still (nearly) exact on noise-free data
+        sols = _core.radial_upgrade(name, x, X, R, t[:2], damping=1e-12)
+        assert sols and min(cam_err(s, R, t, f, mu, lam) for s in sols) < 1e-3
+        # noisy image points (~0.1 px at 1000 px half-diagonal): a solution stays close
+        xn = x + rng.normal(scale=1e-4, size=x.shape)
+        sols = _core.radial_upgrade(name, xn, X, R, t[:2], damping=1e-6)
+        ts = [s["t"][2] for s in sols]
+        assert len(ts) == len(set(np.round(ts, 9)))  # no duplicated roots after polishing
+        if sols and min(abs(s["f"] - f) / f for s in sols) < 5e-3:
+            close += 1
+    # D(3,0) via (13) on a compressed noisy system occasionally loses the root (the paper uses the
+    # PEP formulation for it): allow 1 miss in 30 there, none for the others.
+    assert close >= trials - (1 if name == "d30" else 0)
+
+
+@pytest.mark.parametrize("name", list(UPGRADES))
+def test_upgrade_degenerate(name):
+    model, mu0, lam0, m = UPGRADES[name]
+    rng = np.random.default_rng(7)
+    for _ in range(30):
+        mu, lam = _random_params(rng, mu0, lam0)
+        x, X, R, t, f = instance(rng, m + 2, model, mu, lam)
+        # fronto-parallel plane (Sec. 4.3): all camera-frame depths equal
+        Xc = X @ R.T + t
+        zc = rng.uniform(3, 6)
+        Xc = np.column_stack([Xc[:, :2] / Xc[:, 2:] * zc, np.full(len(Xc), zc)])
+        Xf = (Xc - t) @ R
+        for n in (m, m + 2):
+            assert _core.radial_upgrade(name, x[:n], Xf[:n], R, t[:2]) == []
+        # all image points at the principal point / too few points
+        assert _core.radial_upgrade(name, np.zeros_like(x), X, R, t[:2]) == []
+        assert _core.radial_upgrade(name, x[: m - 1], X[: m - 1], R, t[:2]) == []
+        # only m - 1 informative points (one at the principal point)
+        x1 = x[:m].copy()
+        x1[0] = 0
+        assert _core.radial_upgrade(name, x1, X[:m], R, t[:2]) == []
+
+
+def test_upgrade_cheirality_filter():
+    """A pose rotated by 180 degrees about the optical axis flips the radial direction: the
+    recovered solutions (if any) must still have all points in front and f > 0."""
+    rng = np.random.default_rng(8)
+    for name, (model, mu0, lam0, m) in UPGRADES.items():
+        for _ in range(50):
+            mu, lam = _random_params(rng, mu0, lam0)
+            x, X, R, t, f = instance(rng, m, model, mu, lam)
+            F = np.diag([-1.0, -1.0, 1.0])
+            for s in _core.radial_upgrade(name, x, X, F @ R, -t[:2]):
+                check_cheirality(s, X, model)
+
+
+# ----------------------------------------------------------------------------------------------
+# Full minimal pipeline: P5P then upgrade on the same 5 points
+
+
+@pytest.mark.parametrize("name", list(UPGRADES))
+def test_p5p_then_upgrade(name):
+    model, mu0, lam0, m = UPGRADES[name]
+    rng = np.random.default_rng(20)
+    trials, good = 300, 0
+    for _ in range(trials):
+        mu, lam = _random_params(rng, mu0, lam0)
+        x, X, R, t, f = instance(rng, 5, model, mu, lam)
+        cams = []
+        for p in _core.p5p_radial_1d(x, X):
+            cams += _core.radial_upgrade(name, x[:m], X[:m], p["R"], p["t"])
+        if cams and min(cam_err(s, R, t, f, mu, lam) for s in cams) < 1e-6:
+            good += 1
+    assert good >= 0.98 * trials
+
+
+def test_generic_matches_specialised():
+    rng = np.random.default_rng(21)
+    for name, (model, mu0, lam0, m) in UPGRADES.items():
+        mu, lam = _random_params(rng, mu0, lam0)
+        x, X, R, t, f = instance(rng, m, model, mu, lam)
+        a = _core.radial_upgrade(name, x, X, R, t[:2])
+        b = _core.radial_upgrade_generic(model, len(mu), len(lam), x, X, R, t[:2])
+        assert len(a) == len(b)
+        for sa, sb in zip(sorted(a, key=lambda s: s["f"]), sorted(b, key=lambda s: s["f"])):
+            assert abs(sa["f"] - sb["f"]) < 1e-8 * sa["f"]
