@@ -25,11 +25,13 @@ UPGRADES = {
 def rand_rot(rng):
     q = rng.normal(size=4)
     w, x, y, z = q / np.linalg.norm(q)
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ])
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
 
 
 def h(r, mu, lam):
@@ -133,10 +135,12 @@ def test_sturm_edge_cases():
     assert len(_core.sturm_real_roots(np.array([1.0, 0.0, 1.0]))) == 0  # x^2 + 1
     np.testing.assert_allclose(_core.sturm_real_roots(np.array([2.0, -4.0])), [2.0])
     # double root reported once; negligible leading coefficient dropped
-    np.testing.assert_allclose(_core.sturm_real_roots(np.poly([1.0, 1.0, -2.0])), [-2.0, 1.0],
-                               atol=1e-7)
-    np.testing.assert_allclose(_core.sturm_real_roots(np.r_[1e-20, np.poly([0.5, 3.0])]),
-                               [0.5, 3.0])
+    np.testing.assert_allclose(
+        _core.sturm_real_roots(np.poly([1.0, 1.0, -2.0])), [-2.0, 1.0], atol=1e-7
+    )
+    np.testing.assert_allclose(
+        _core.sturm_real_roots(np.r_[1e-20, np.poly([0.5, 3.0])]), [0.5, 3.0]
+    )
 
 
 # ----------------------------------------------------------------------------------------------
@@ -336,5 +340,7 @@ def test_generic_matches_specialised():
         a = _core.radial_upgrade(name, x, X, R, t[:2])
         b = _core.radial_upgrade_generic(model, len(mu), len(lam), x, X, R, t[:2])
         assert len(a) == len(b)
-        for sa, sb in zip(sorted(a, key=lambda s: s["f"]), sorted(b, key=lambda s: s["f"])):
+        for sa, sb in zip(
+            sorted(a, key=lambda s: s["f"]), sorted(b, key=lambda s: s["f"]), strict=False
+        ):
             assert abs(sa["f"] - sb["f"]) < 1e-8 * sa["f"]
