@@ -5,6 +5,8 @@ Synthetic noise-free instances in normalised image units (principal point at 0, 
 ~1): random rotation, camera-frame points at depth 2..8 and random translation; each solver must
 return a solution matching the ground truth for >= 99% of the instances."""
 
+import zlib
+
 import numpy as np
 import pytest
 
@@ -217,7 +219,7 @@ def _random_params(rng, mu, lam):
 @pytest.mark.parametrize("nonminimal", [False, True])
 def test_upgrade_recovers_camera(name, nonminimal):
     model, mu0, lam0, m = UPGRADES[name]
-    rng = np.random.default_rng(hash((name, nonminimal)) % 2**32)
+    rng = np.random.default_rng(zlib.crc32(f"{name}-{nonminimal}".encode()))
     trials, good = 600, 0
     for _ in range(trials):
         mu, lam = _random_params(rng, mu0, lam0)
