@@ -231,13 +231,11 @@ def write_outputs(
     result: RetriangulationResult,
     model_format: str,
     config: RetriangulateConfig,
-    report: dict[str, Any],
 ) -> None:
-    """Model files + report.json + plots/*.png + points.ply into ``out_dir``."""
+    """Model files + plots/*.png + points.ply into ``out_dir`` (report.json is main's)."""
     from pathlib import Path
 
     from radsfm.io.colmap import write_model
-    from radsfm.report.json_report import write_report
     from radsfm.report.ply import error_colors, write_ply
 
     out_dir = Path(out_dir)
@@ -280,8 +278,6 @@ def write_outputs(
                 config.itd.max_iterations,
             )
         result.timings["plots_s"] = time.perf_counter() - t
-    report["timings_s"] = dict(result.timings)
-    write_report(out_dir / "report.json", report)
 
 
 def main(
@@ -298,7 +294,7 @@ def main(
 
     from radsfm.config import to_dict
     from radsfm.io.colmap import atomic_output_dir, check_output, read_model
-    from radsfm.report.json_report import build_report
+    from radsfm.report.json_report import build_report, write_report
 
     input_path, output_path = Path(input_path), Path(output_path)
     config.check()
@@ -323,10 +319,8 @@ def main(
     with atomic_output_dir(output_path, overwrite) as tmp:
         if config.plots:
             preloading.join()
-        write_outputs(tmp, result, model.format, config, report)
+        write_outputs(tmp, result, model.format, config)
         result.timings["total_s"] = time.perf_counter() - t0
         report["timings_s"] = dict(result.timings)
-        from radsfm.report.json_report import write_report
-
         write_report(tmp / "report.json", report)
     return result, report
