@@ -47,6 +47,41 @@ retriangulate:
     # Alg. 1 maxiter
     max_iterations: 10
 
+# radsfm localize (pose, focal length and distortion per image)
+localize:
+  # rational model of paper 001: auto (run the candidates, pick by a BIC-like score), or one of D(1,0) D(2,0) D(3,0) U(0,1) U(1,0) U(0,2) U(0,3) (also written D10, U01, ...)
+  distortion: auto
+  # distortion: auto: the models tried per image
+  candidates: ['D(1,0)', 'D(2,0)', 'D(3,0)', 'U(0,1)', 'U(1,0)', 'U(0,2)', 'U(0,3)']
+  # distortion: auto: score = sum of min(e^2, max_error^2) / sigma^2 + auto_penalty * (distortion params) * ln(matches), sigma from the best candidate's median inlier error; the lowest score wins (1 = BIC; 2 prefers the simpler model a bit more)
+  auto_penalty: 2.0
+  # COLMAP model written per localised image; empty: D(1,0) SIMPLE_RADIAL, D(2,0) RADIAL, D(3,0) FULL_OPENCV, U(0,1) SIMPLE_DIVISION, other models refitted; any other name is refitted (least squares on a grid of rays through the inliers)
+  camera_model: ''
+  # MSAC threshold and inlier test, distorted reprojection error (px)
+  max_error: 12.0
+  # LO-RANSAC minimum iterations
+  min_iterations: 100
+  # LO-RANSAC maximum iterations
+  max_iterations: 10000
+  # LO-RANSAC confidence of the adaptive stopping rule
+  confidence: 0.9999
+  # local optimisation on every new best model (LO-RANSAC)
+  lo: true
+  # final Levenberg-Marquardt on R, t, f and the distortion
+  refine: true
+  # images with fewer 2D-3D matches are not localised
+  min_matches: 16
+  # a localisation with fewer inliers is rejected (input kept)
+  min_inliers: 12
+  # refit to a COLMAP model: grid of rays per axis
+  fit_grid: 40
+  # worker threads over images (0 = all cores)
+  threads: 0
+  # RANSAC seed (per image: seed and image id, thread-independent)
+  seed: 0
+  # write plots/*.png (per image distortion curve and residuals)
+  plots: true
+
 # radsfm demo (synthetic example)
 demo:
   # COLMAP model of the synthetic GoPro-like camera

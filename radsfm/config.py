@@ -117,6 +117,76 @@ class RetriangulateConfig:
 
 
 @dataclass(frozen=True)
+class LocalizeConfig:
+    distortion: str = _opt(
+        "auto",
+        "rational model of paper 001: auto (run the candidates, pick by a BIC-like score), or one "
+        "of D(1,0) D(2,0) D(3,0) U(0,1) U(1,0) U(0,2) U(0,3) (also written D10, U01, ...)",
+    )
+    candidates: list = _opt(
+        ["D(1,0)", "D(2,0)", "D(3,0)", "U(0,1)", "U(1,0)", "U(0,2)", "U(0,3)"],
+        "distortion: auto: the models tried per image",
+    )
+    auto_penalty: float = _opt(
+        2.0,
+        "distortion: auto: score = sum of min(e^2, max_error^2) / sigma^2 + auto_penalty * "
+        "(distortion params) * ln(matches), sigma from the best candidate's median inlier error; "
+        "the lowest score wins (1 = BIC; 2 prefers the simpler model a bit more)",
+    )
+    camera_model: str = _opt(
+        "",
+        "COLMAP model written per localised image; empty: D(1,0) SIMPLE_RADIAL, D(2,0) RADIAL, "
+        "D(3,0) FULL_OPENCV, U(0,1) SIMPLE_DIVISION, other models refitted; any other name is "
+        "refitted (least squares on a grid of rays through the inliers)",
+    )
+    max_error: float = _opt(
+        12.0, "MSAC threshold and inlier test, distorted reprojection error (px)"
+    )
+    min_iterations: int = _opt(100, "LO-RANSAC minimum iterations")
+    max_iterations: int = _opt(10000, "LO-RANSAC maximum iterations")
+    confidence: float = _opt(0.9999, "LO-RANSAC confidence of the adaptive stopping rule")
+    lo: bool = _opt(True, "local optimisation on every new best model (LO-RANSAC)")
+    refine: bool = _opt(True, "final Levenberg-Marquardt on R, t, f and the distortion")
+    min_matches: int = _opt(16, "images with fewer 2D-3D matches are not localised")
+    min_inliers: int = _opt(12, "a localisation with fewer inliers is rejected (input kept)")
+    fit_grid: int = _opt(40, "refit to a COLMAP model: grid of rays per axis")
+    threads: int = _opt(0, "worker threads over images (0 = all cores)")
+    seed: int = _opt(0, "RANSAC seed (per image: seed and image id, thread-independent)")
+    plots: bool = _opt(True, "write plots/*.png (per image distortion curve and residuals)")
+
+    def check(self) -> None:
+        from radsfm.localize import check_camera_model, parse_distortion
+
+        parse_distortion(self.distortion, "localize.distortion")
+        if not isinstance(self.candidates, list) or not self.candidates:
+            raise ConfigError("localize.candidates must be a non-empty list of models")
+        for c in self.candidates:
+            if str(c).strip().lower() == "auto":
+                raise ConfigError("localize.candidates cannot contain 'auto'")
+            parse_distortion(c, "localize.candidates")
+        if not 0 <= self.auto_penalty < float("inf"):
+            raise ConfigError("localize.auto_penalty must be a finite number >= 0")
+        if self.camera_model:
+            check_camera_model(self.camera_model, "localize.camera_model")
+        if not 0 < self.max_error < float("inf"):
+            raise ConfigError("localize.max_error must be a finite number > 0 px")
+        if self.min_iterations < 1 or self.max_iterations < self.min_iterations:
+            raise ConfigError(
+                "localize.min_iterations must be >= 1 and max_iterations >= min_iterations"
+            )
+        if not 0.0 < self.confidence < 1.0:
+            raise ConfigError("localize.confidence must be in (0, 1)")
+        if self.min_matches < 5 or self.min_inliers < 5:
+            raise ConfigError("localize.min_matches and min_inliers must be >= 5")
+        if self.fit_grid < 4:
+            raise ConfigError("localize.fit_grid must be >= 4")
+        if self.threads < 0:
+            raise ConfigError("localize.threads must be >= 0")
+        if self.seed < 0:
+            raise ConfigError("localize.seed must be >= 0")
+
+
+@dataclass(frozen=True)
 class DemoConfig:
     camera_model: str = _opt("SIMPLE_DIVISION", "COLMAP model of the synthetic GoPro-like camera")
     num_images: int = _opt(10, "synthetic images")
@@ -147,10 +217,14 @@ class DemoConfig:
 @dataclass(frozen=True)
 class Config:
     retriangulate: RetriangulateConfig = _opt(RetriangulateConfig(), "radsfm retriangulate")
+    localize: LocalizeConfig = _opt(
+        LocalizeConfig(), "radsfm localize (pose, focal length and distortion per image)"
+    )
     demo: DemoConfig = _opt(DemoConfig(), "radsfm demo (synthetic example)")
 
     def check(self) -> None:
         self.retriangulate.check()
+        self.localize.check()
         self.demo.check()
 
 

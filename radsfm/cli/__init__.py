@@ -35,15 +35,17 @@ def cli() -> None:
     \b
     Commands:
       retriangulate  re-triangulate every track with ITD, optimal in the distorted image
+      localize       pose, focal length and distortion of images from their 2D-3D matches
       demo           synthesise a GoPro-like model and re-triangulate it
       bench          benchmarks against the papers' figures and COLMAP
     """
 
 
 def _register() -> None:
-    from radsfm.cli import bench, demo, retriangulate
+    from radsfm.cli import bench, demo, localize, retriangulate
 
     cli.add_command(retriangulate.command)
+    cli.add_command(localize.command)
     cli.add_command(demo.command)
     cli.add_command(bench.command)
 

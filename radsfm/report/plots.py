@@ -96,3 +96,65 @@ def plot_iteration_histogram(path: Path, histogram: dict[int, int], max_iteratio
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)
+
+
+def plot_distortion_curve(path: Path, curves: dict[str, Any], title: str) -> None:
+    """Distorted radius (px from the principal point) against the pinhole radius |X.xy / X.z|.
+
+    ``curves``: 'r_u' (the abscissa), one entry per labelled curve (same length), and optionally
+    'inliers_r_u' / 'inliers_r_d' drawn as points."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(7, 4), dpi=100)
+    r_u = np.asarray(curves["r_u"])
+    if "inliers_r_u" in curves:
+        ax.plot(
+            curves["inliers_r_u"],
+            curves["inliers_r_d"],
+            ".",
+            ms=3,
+            color="0.3",
+            zorder=3,
+            label="inliers",
+        )
+    styles = iter(["-", "--", ":", "-."])
+    for label, r_d in curves.items():
+        if label in ("r_u", "inliers_r_u", "inliers_r_d"):
+            continue
+        ax.plot(r_u, np.asarray(r_d), next(styles, "-"), lw=1.5, label=label)
+    ax.set_xlabel("undistorted (pinhole) radius r_u = |X.xy / X.z|")
+    ax.set_ylabel("distorted radius r_d (px from the principal point)")
+    ax.set_xlim(left=0)
+    ax.set_ylim(bottom=0)
+    ax.set_title(f"Distortion curve: {title}")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def plot_residual_histogram(
+    path: Path, before: np.ndarray, after: np.ndarray, max_error: float, title: str
+) -> None:
+    """Per-image reprojection errors: input pose and camera (all matches) and the localisation's
+    written camera (inliers)."""
+    plt = _plt()
+    b = np.asarray(before, dtype=float)
+    a = np.asarray(after, dtype=float)
+    b, a = b[np.isfinite(b)], a[np.isfinite(a)]
+    hi = 2.0 * max_error
+    bins = np.linspace(0.0, hi, 49)
+    fig, ax = plt.subplots(figsize=(7, 4), dpi=100)
+    for vals, name in ((b, "before (input pose and camera, all matches)"), (a, "after (inliers)")):
+        if not vals.size:
+            continue
+        counts, _ = np.histogram(np.clip(vals, 0, hi), bins=bins)
+        label = f"{name}: median {np.median(vals):.3g} px, {int(np.sum(vals > hi))} above {hi:g}"
+        ax.stairs(counts, bins, fill=True, alpha=0.5, label=label)
+    ax.axvline(max_error, color="k", ls="--", lw=1, label=f"max_error {max_error:g} px")
+    ax.set_xlabel("reprojection error (px); the last bin holds the overflow")
+    ax.set_ylabel("matches")
+    ax.set_title(f"Residuals: {title}")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)

@@ -8,6 +8,7 @@ void register_cameras(nb::module_& m);
 void register_triangulation(nb::module_& m);
 void register_model_io(nb::module_& m);
 void register_solvers(nb::module_& m);
+void register_localize(nb::module_& m);
 }  // namespace radsfm::bindings
 
 NB_MODULE(_core, m) {
@@ -17,4 +18,5 @@ NB_MODULE(_core, m) {
   radsfm::bindings::register_triangulation(m);
   radsfm::bindings::register_model_io(m);
   radsfm::bindings::register_solvers(m);
+  radsfm::bindings::register_localize(m);
 }

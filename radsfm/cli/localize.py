@@ -1,0 +1,172 @@
+"""``radsfm localize INPUT OUTPUT``."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import click
+
+from radsfm.cli.common import config_options, flag_overrides, user_errors
+
+DISTORTION_CHOICES = (
+    "auto",
+    "D(1,0)",
+    "D(2,0)",
+    "D(3,0)",
+    "D(3,3)",
+    "U(0,1)",
+    "U(1,0)",
+    "U(0,2)",
+    "U(0,3)",
+)
+
+
+def localization_table(stats: dict[str, Any], timings: dict[str, float]):
+    from rich.table import Table
+
+    t = Table(title="radsfm localize", show_header=True, header_style="bold")
+    t.add_column("image", no_wrap=True, overflow="ellipsis", max_width=28)
+    t.add_column("model -> camera / why not localised", overflow="fold")
+    t.add_column("inliers", justify="right")
+    t.add_column("f (px)", justify="right")
+    t.add_column("median error (px)", justify="right")
+    t.add_column("s", justify="right")
+
+    def med(e):
+        return "-" if not e or e.get("median") is None else f"{e['median']:.3g}"
+
+    for r in stats["images"]:
+        before = med(r.get("reprojection_error_before_px"))
+        if r["localized"]:
+            t.add_row(
+                r["name"],
+                f"{r['distortion']} -> {r['camera_model']}",
+                f"{r['inliers']}/{r['matches']}",
+                f"{r['f']:.1f}",
+                f"{before} -> {med(r.get('reprojection_error_after_px'))}",
+                f"{r['time_s']:.2f}",
+            )
+        else:
+            t.add_row(r["name"], f"[red]{r['reason']}[/]", f"-/{r['matches']}", "", before, "")
+    t.add_section()
+    t.add_row(
+        f"{stats['images_localized']}/{stats['images_selected']} localised",
+        "",
+        "",
+        "",
+        f"{med(stats['reprojection_error_before_px'])} -> "
+        f"{med(stats['reprojection_error_after_inliers_px'])}",
+        f"{sum(v for k, v in timings.items() if k != 'total_s'):.2f}",
+    )
+    return t
+
+
+@click.command("localize")
+@click.argument("input_path", metavar="INPUT", type=click.Path(path_type=str))
+@click.argument("output_path", metavar="OUTPUT", type=click.Path(path_type=str))
+@click.option(
+    "--images",
+    "images",
+    multiple=True,
+    metavar="NAME",
+    help="Localise only this image (repeatable) [default: every registered image].",
+)
+@click.option(
+    "--distortion",
+    type=click.Choice(DISTORTION_CHOICES, case_sensitive=False),
+    default=None,
+    help="Rational distortion model (paper 001): auto (try them all, pick by inliers and "
+    "residual with a penalty per parameter, default) or a D(np,nd) / U(np,nd) model.",
+)
+@click.option(
+    "--camera-model",
+    default=None,
+    metavar="COLMAP_MODEL",
+    help="COLMAP camera model to write (refitted when it is not the model's exact counterpart) "
+    "[default: SIMPLE_RADIAL for D(1,0), RADIAL for D(2,0), FULL_OPENCV for D(3,0), "
+    "SIMPLE_DIVISION for U(0,1), the better refit of FULL_OPENCV / OPENCV_FISHEYE otherwise].",
+)
+@click.option(
+    "--max-error",
+    type=float,
+    default=None,
+    metavar="PX",
+    help="Inlier threshold on the distorted reprojection error [default: 12].",
+)
+@click.option(
+    "--min-iterations", type=int, default=None, metavar="N", help="LO-RANSAC [default: 100]."
+)
+@click.option(
+    "--max-iterations", type=int, default=None, metavar="N", help="LO-RANSAC [default: 10000]."
+)
+@click.option("--seed", type=int, default=None, help="RANSAC seed [default: 0].")
+@click.option(
+    "--threads", type=int, default=None, metavar="N", help="Worker threads [default: all cores]."
+)
+@config_options
+@click.option("--overwrite", is_flag=True, help="Replace OUTPUT if it exists.")
+@click.option("--quiet", "-q", is_flag=True, help="No progress bar or table.")
+@user_errors
+def command(
+    input_path,
+    output_path,
+    images,
+    distortion,
+    camera_model,
+    max_error,
+    min_iterations,
+    max_iterations,
+    seed,
+    threads,
+    config_file,
+    set_,
+    overwrite,
+    quiet,
+):
+    """Estimate pose, focal length and lens distortion of images from their 2D-3D matches.
+
+    INPUT is a COLMAP sparse model folder. For every selected registered image, its points2D linked
+    to 3D points are its matches; its pose, focal length and distortion are ignored (only the
+    principal point is kept), and LO-RANSAC over the 1D radial P5P and upgrade solvers of paper 001
+    estimates them again. OUTPUT is a new folder holding the model in the input's format, where each
+    localised image has its own new camera, report.json (per image: model chosen, inliers,
+    iterations, f, distortion, errors before/after, time) and plots/*.png. Images with too few
+    matches, or that fail, keep their input pose and camera. INPUT is never modified.
+    """
+    from radsfm.cli.render import console, progress_bar
+    from radsfm.config import load_config, to_dict
+    from radsfm.localize import main
+
+    overrides = list(set_) + flag_overrides(
+        max_error=max_error,
+        min_iterations=min_iterations,
+        max_iterations=max_iterations,
+        seed=seed,
+        threads=threads,
+    )
+    # Strings go through a quoted YAML scalar (a name like 'D(2,0)' or 'NO' stays a string).
+    if distortion is not None:
+        overrides.append(f"distortion='{distortion}'")
+    if camera_model is not None:
+        overrides.append(f"camera_model='{camera_model.upper()}'")
+    cfg = load_config(config_file, overrides, section="localize")
+    names = list(images) or None
+    if quiet:
+        result, report = main(
+            input_path, output_path, cfg.localize, overwrite, full_config=to_dict(cfg), images=names
+        )
+    else:
+        with progress_bar("localising images") as progress:
+            result, report = main(
+                input_path,
+                output_path,
+                cfg.localize,
+                overwrite,
+                progress=progress,
+                full_config=to_dict(cfg),
+                images=names,
+            )
+        console.print(localization_table(result.stats, result.timings))
+        for w in result.stats["warnings"]:
+            console.print(f"[yellow]warning:[/] {w}")
+        console.print(f"wrote {output_path} (model, report.json, plots/)")

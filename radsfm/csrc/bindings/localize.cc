@@ -1,0 +1,271 @@
+// Per-image localisation with unknown focal length and rational radial distortion (paper 001):
+// LO-RANSAC over 1D radial P5P + upgrade (robust/absolute_pose_radial.h), projection with the
+// rational model (solvers/rational_model.h), and a test-only LO-RANSAC line fit.
+#include <nanobind/stl/string.h>
+#include <nanobind/stl/vector.h>
+
+#include <cmath>
+#include <limits>
+#include <memory>
+
+#include "bindings/common.h"
+#include "robust/absolute_pose_radial.h"
+#include "robust/line_estimator.h"
+#include "robust/lo_ransac.h"
+#include "solvers/rational_model.h"
+
+namespace radsfm::bindings {
+namespace {
+
+using radial::RadialCamera;
+using radial::RadialModel;
+
+NpArray<bool> bool_array(const std::vector<char>& v) {
+  const size_t n = v.size();
+  bool* p = new bool[n > 0 ? n : 1];
+  for (size_t i = 0; i < n; ++i) p[i] = v[i] != 0;
+  nb::capsule owner(p, [](void* q) noexcept { delete[] static_cast<bool*>(q); });
+  size_t shape[1] = {n};
+  return NpArray<bool>(p, 1, shape, owner);
+}
+
+std::vector<Eigen::Vector2d> read_points2(const CArray<double>& a, const char* name) {
+  check_shape(a, {-1, 2}, name);
+  std::vector<Eigen::Vector2d> p(a.shape(0));
+  for (size_t i = 0; i < p.size(); ++i) p[i] << a.data()[2 * i], a.data()[2 * i + 1];
+  return p;
+}
+
+radial::Points3D read_points3(const CArray<double>& a, const char* name) {
+  check_shape(a, {-1, 3}, name);
+  radial::Points3D p(a.shape(0));
+  for (size_t i = 0; i < p.size(); ++i)
+    p[i] << a.data()[3 * i], a.data()[3 * i + 1], a.data()[3 * i + 2];
+  return p;
+}
+
+NpArray<double> mat3_np(const Eigen::Matrix3d& R) {
+  std::vector<double> v(9);
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 3; ++c) v[3 * r + c] = R(r, c);
+  return to_numpy(std::move(v), {3, 3});
+}
+
+// "D"/"U" or a full name such as "D20" (then the parameter counts are checked).
+RadialModel model_kind(const std::string& name, size_t nmu, size_t nlam) {
+  if (name.empty()) throw std::invalid_argument("model must be 'D', 'U' or e.g. 'D20'");
+  const char k = static_cast<char>(std::toupper(static_cast<unsigned char>(name[0])));
+  if (k != 'D' && k != 'U') throw std::invalid_argument("model must start with 'D' or 'U'");
+  if (name.size() > 1) {
+    robust::RadialModelSpec spec;
+    if (!robust::parse_radial_model_name(name, &spec))
+      throw std::invalid_argument("unknown model '" + name + "'");
+    if (static_cast<size_t>(spec.np) != nmu || static_cast<size_t>(spec.nd) != nlam)
+      throw std::invalid_argument("model " + spec.name + " takes " + std::to_string(spec.np) +
+                                  " mu and " + std::to_string(spec.nd) + " lambda values");
+  }
+  return k == 'D' ? RadialModel::kDistortion : RadialModel::kUndistortion;
+}
+
+template <class F>
+nb::tuple radius_map(const CArray<double>& r, F&& f) {
+  const size_t n = r.size();
+  std::vector<double> out(n);
+  std::vector<char> ok(n);
+  for (size_t i = 0; i < n; ++i) {
+    double v;
+    ok[i] = f(r.data()[i], &v);
+    out[i] = ok[i] ? v : std::numeric_limits<double>::quiet_NaN();
+  }
+  return nb::make_tuple(to_numpy(std::move(out), {n}), bool_array(ok));
+}
+
+}  // namespace
+
+void register_localize(nb::module_& m) {
+  m.def(
+      "localize_radial",
+      [](const CArray<double>& points2D, const CArray<double>& points3D,
+         const CArray<double>& principal_point, double scale, const std::string& model,
+         double max_error, int min_iterations, int max_iterations, double confidence,
+         uint64_t seed, bool lo, bool refine) {
+        const auto px = read_points2(points2D, "points2D");
+        const auto X = read_points3(points3D, "points3D");
+        if (principal_point.size() != 2)
+          throw std::invalid_argument("principal_point must have 2 values");
+        const Eigen::Vector2d pp(principal_point.data()[0], principal_point.data()[1]);
+        robust::RadialLocalizeOptions opt;
+        opt.ransac.max_error = max_error;
+        opt.ransac.min_iterations = min_iterations;
+        opt.ransac.max_iterations = max_iterations;
+        opt.ransac.confidence = confidence;
+        opt.ransac.seed = seed;
+        opt.ransac.lo = lo;
+        opt.ransac.final_refinement = refine;
+        opt.ransac.check();
+        robust::RadialLocalizeResult res;
+        {
+          nb::gil_scoped_release release;
+          res = robust::localize_radial(px, X, pp, scale, model, opt);
+        }
+        nb::dict d;
+        d["success"] = res.success;
+        d["R"] = mat3_np(res.camera.R);
+        d["t"] = to_numpy(std::vector<double>{res.camera.t(0), res.camera.t(1), res.camera.t(2)},
+                          {3});
+        d["f"] = res.camera.f;
+        d["mu"] = nb::cast(res.camera.mu);
+        d["lambda"] = nb::cast(res.camera.lambda);
+        robust::RadialModelSpec spec;
+        d["model"] = robust::parse_radial_model_name(model, &spec) ? spec.name : model;
+        d["inliers"] = bool_array(res.inlier_mask);
+        d["num_inliers"] = res.stats.num_inliers;
+        d["iterations"] = res.stats.iterations;
+        d["lo_runs"] = res.stats.lo_runs;
+        d["models_evaluated"] = res.stats.models_evaluated;
+        d["best_score"] = res.stats.best_score;
+        d["mean_error_px"] = res.mean_error_px;
+        d["message"] = res.message;
+        return d;
+      },
+      nb::arg("points2D"), nb::arg("points3D"), nb::arg("principal_point"), nb::arg("scale"),
+      nb::arg("model"), nb::arg("max_error") = 12.0, nb::arg("min_iterations") = 100,
+      nb::arg("max_iterations") = 10000, nb::arg("confidence") = 0.9999, nb::arg("seed") = 0,
+      nb::arg("lo") = true, nb::arg("refine") = true,
+      "Localise one image from 2D-3D matches with unknown focal length and rational radial\n"
+      "distortion (Larsson et al. ICCV 2019): LO-RANSAC over 1D radial P5P + upgrade solver,\n"
+      "MSAC on the distorted pixel reprojection error, LO = non-minimal P5P + damped upgrade +\n"
+      "Levenberg-Marquardt on (R, t, f, mu, lambda).\n\n"
+      "points2D (N,2) pixels, points3D (N,3) world, principal_point (2,) pixels (= distortion\n"
+      "centre), scale: normalisation in pixels (e.g. image half-diagonal), model in D10, D20,\n"
+      "D30, U01, U10, U02, U03. max_error: inlier threshold in pixels. lo: local optimisation\n"
+      "on each new best model; refine: final refinement of the best model.\n\n"
+      "Returns a dict: success, R (3,3), t (3,) (cam_from_world, world units), f (PIXELS), mu,\n"
+      "lambda (lists), model, inliers (N,) bool, num_inliers, iterations, lo_runs,\n"
+      "models_evaluated, best_score (MSAC, px^2), mean_error_px (over inliers), message (why it\n"
+      "failed). Pixel convention of the distortion: h(r) = (1 + sum mu_k r^2k) / (1 + sum\n"
+      "lambda_k r^2k) takes r = |p| (D: x - pp = f h(|p|) p, p pinhole projection) or\n"
+      "r = |x - pp| / f (U: p = h(r) (x - pp) / f), i.e. radii in units of f pixels; these are\n"
+      "scale-free, so mu and lambda are the same in normalised and pixel units and only f\n"
+      "carries the scale.");
+
+  m.def(
+      "project_radial",
+      [](const CArray<double>& points3D, const CArray<double>& R, const CArray<double>& t,
+         double f, const std::vector<double>& mu, const std::vector<double>& lambda,
+         const std::string& model, const CArray<double>& principal_point) {
+        const auto X = read_points3(points3D, "points3D");
+        check_shape(R, {3, 3}, "R");
+        if (t.size() != 3) throw std::invalid_argument("t must have 3 values");
+        if (principal_point.size() != 2)
+          throw std::invalid_argument("principal_point must have 2 values");
+        RadialCamera cam;
+        cam.model = model_kind(model, mu.size(), lambda.size());
+        for (int r = 0; r < 3; ++r)
+          for (int c = 0; c < 3; ++c) cam.R(r, c) = R.data()[3 * r + c];
+        cam.t << t.data()[0], t.data()[1], t.data()[2];
+        cam.f = f;
+        cam.mu = mu;
+        cam.lambda = lambda;
+        const Eigen::Vector2d pp(principal_point.data()[0], principal_point.data()[1]);
+        const size_t n = X.size();
+        std::vector<double> out(2 * n);
+        std::vector<char> ok(n);
+        {
+          nb::gil_scoped_release release;
+          Eigen::Vector2d x;
+          for (size_t i = 0; i < n; ++i) {
+            ok[i] = radial::project_world_point(cam, X[i], &x);
+            if (!ok[i]) x.setConstant(std::numeric_limits<double>::quiet_NaN());
+            else x += pp;
+            out[2 * i] = x(0);
+            out[2 * i + 1] = x(1);
+          }
+        }
+        return nb::make_tuple(to_numpy(std::move(out), {n, 2}), bool_array(ok));
+      },
+      nb::arg("points3D"), nb::arg("R"), nb::arg("t"), nb::arg("f"), nb::arg("mu"),
+      nb::arg("lambda"), nb::arg("model"), nb::arg("principal_point"),
+      "Project world points (N,3) with a rational radial camera (cam_from_world R, t; f in\n"
+      "pixels; model 'D'/'U' or e.g. 'D20'; mu, lambda in the scale-free convention of\n"
+      "localize_radial).\n"
+      "Returns (pixels (N,2), valid (N,) bool); invalid (behind the camera or outside the\n"
+      "invertible region of the model) points get NaN.");
+
+  m.def(
+      "distort_radius",
+      [](const CArray<double>& r, const std::vector<double>& mu, const std::vector<double>& lambda,
+         const std::string& model) {
+        const RadialModel k = model_kind(model, mu.size(), lambda.size());
+        return radius_map(r, [&](double v, double* o) {
+          return radial::distort_radius(k, mu, lambda, v, o);
+        });
+      },
+      nb::arg("r"), nb::arg("mu"), nb::arg("lambda"), nb::arg("model"),
+      "Pinhole radius |p| -> distorted radius |x| / f (D: r h(r); U: 1D Newton inverse of\n"
+      "r h(r)). Returns (radii, valid).");
+
+  m.def(
+      "undistort_radius",
+      [](const CArray<double>& r, const std::vector<double>& mu, const std::vector<double>& lambda,
+         const std::string& model) {
+        const RadialModel k = model_kind(model, mu.size(), lambda.size());
+        return radius_map(r, [&](double v, double* o) {
+          return radial::undistort_radius(k, mu, lambda, v, o);
+        });
+      },
+      nb::arg("r"), nb::arg("mu"), nb::arg("lambda"), nb::arg("model"),
+      "Distorted radius |x| / f -> pinhole radius |p| (U: r h(r); D: 1D Newton inverse).\n"
+      "Returns (radii, valid).");
+
+  m.def("ransac_required_iterations", &robust::ransac_required_iterations,
+        nb::arg("inlier_ratio"), nb::arg("sample_size"), nb::arg("confidence"),
+        nb::arg("min_iterations") = 0, nb::arg("max_iterations") = 1000000,
+        "Adaptive RANSAC iteration count ceil(log(1 - confidence) / log(1 - w^s)), clamped.");
+
+  m.def(
+      "ransac_line_fit",
+      [](const CArray<double>& points, double threshold, uint64_t seed, int min_iterations,
+         int max_iterations, double confidence, bool lo, bool final_refinement) {
+        const auto pts = read_points2(points, "points");
+        robust::RansacOptions opt;
+        opt.max_error = threshold;
+        opt.seed = seed;
+        opt.min_iterations = min_iterations;
+        opt.max_iterations = max_iterations;
+        opt.confidence = confidence;
+        opt.lo = lo;
+        opt.final_refinement = final_refinement;
+        opt.check();
+        robust::LineEstimator est(pts);
+        Eigen::Vector3d line = Eigen::Vector3d::Zero();
+        std::vector<int> inl;
+        robust::RansacStats st;
+        {
+          nb::gil_scoped_release release;
+          st = robust::lo_ransac(est, opt, &line, &inl);
+        }
+        std::vector<char> mask(pts.size(), 0);
+        for (int i : inl) mask[i] = 1;
+        nb::dict d;
+        d["success"] = st.found;
+        d["line"] = to_numpy(std::vector<double>{line(0), line(1), line(2)}, {3});
+        d["inliers"] = bool_array(mask);
+        d["num_inliers"] = st.num_inliers;
+        d["inlier_ratio"] = st.inlier_ratio;
+        d["iterations"] = st.iterations;
+        d["lo_runs"] = st.lo_runs;
+        d["refinements"] = st.refinements;
+        d["models_evaluated"] = st.models_evaluated;
+        d["best_score"] = st.best_score;
+        return d;
+      },
+      nb::arg("points"), nb::arg("threshold"), nb::arg("seed") = 0, nb::arg("min_iterations") = 0,
+      nb::arg("max_iterations") = 10000, nb::arg("confidence") = 0.99, nb::arg("lo") = true,
+      nb::arg("final_refinement") = true,
+      "Test-only: LO-RANSAC 2D line fit (a x + b y + c = 0, a^2 + b^2 = 1; MSAC on the point-line\n"
+      "distance; LO = total least squares on the inliers). Returns a dict with line, inliers,\n"
+      "num_inliers, inlier_ratio, iterations, lo_runs, refinements, models_evaluated, best_score.");
+}
+
+}  // namespace radsfm::bindings

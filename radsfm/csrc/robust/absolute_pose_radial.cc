@@ -1,0 +1,349 @@
+#include "robust/absolute_pose_radial.h"
+
+#include <Eigen/Dense>
+#include <Eigen/Geometry>
+#include <algorithm>
+#include <cctype>
+#include <cmath>
+#include <limits>
+
+#include "solvers/p5p_radial_1d.h"
+#include "solvers/rational_model.h"
+#include "solvers/upgrade_d10.h"
+#include "solvers/upgrade_d20.h"
+#include "solvers/upgrade_d30.h"
+#include "solvers/upgrade_u01.h"
+#include "solvers/upgrade_u02.h"
+#include "solvers/upgrade_u03.h"
+#include "solvers/upgrade_u10.h"
+
+namespace radsfm::robust {
+
+using radial::Points2D;
+using radial::Points3D;
+using radial::RadialCamera;
+using radial::RadialModel;
+using radial::RadialPose1D;
+
+bool parse_radial_model_name(const std::string& name, RadialModelSpec* spec) {
+  std::string n = name;
+  for (char& c : n) c = static_cast<char>(std::toupper(static_cast<unsigned char>(c)));
+  static const char* kNames[] = {"D10", "D20", "D30", "U01", "U10", "U02", "U03"};
+  if (std::find_if(std::begin(kNames), std::end(kNames),
+                   [&](const char* k) { return n == k; }) == std::end(kNames))
+    return false;
+  spec->name = n;
+  spec->model = n[0] == 'D' ? RadialModel::kDistortion : RadialModel::kUndistortion;
+  spec->np = n[1] - '0';
+  spec->nd = n[2] - '0';
+  spec->upgrade_minimal = 2 + spec->np + spec->nd;
+  return true;
+}
+
+int run_radial_upgrade(const RadialModelSpec& spec, const Points2D& x, const Points3D& X,
+                       const RadialPose1D& pose, std::vector<RadialCamera>* out,
+                       const radial::UpgradeOptions& opt) {
+  const std::string& n = spec.name;
+  if (n == "U01") return radial::upgrade_u01(x, X, pose, out, opt.damping);
+  if (n == "U10") return radial::upgrade_u10(x, X, pose, out, opt);
+  if (n == "U02") return radial::upgrade_u02(x, X, pose, out, opt);
+  if (n == "U03") return radial::upgrade_u03(x, X, pose, out, opt);
+  if (n == "D10") return radial::upgrade_d10(x, X, pose, out, opt);
+  if (n == "D20") return radial::upgrade_d20(x, X, pose, out, opt);
+  if (n == "D30") return radial::upgrade_d30(x, X, pose, out, opt);
+  out->clear();
+  return 0;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Levenberg-Marquardt
+
+namespace {
+
+// Sum of squared residuals f S(|p|) p - x over idx; false if a point is not projectable.
+bool lm_cost(const Points2D& x, const Points3D& X, const std::vector<int>& idx,
+             const RadialCamera& cam, double* cost) {
+  double c = 0;
+  Eigen::Vector2d xp;
+  for (int i : idx) {
+    if (!radial::project_world_point(cam, X[i], &xp)) return false;
+    c += (xp - x[i]).squaredNorm();
+  }
+  *cost = c;
+  return std::isfinite(c);
+}
+
+// Normal equations J^T J, J^T r for parameters (dw, t, f, mu, lambda).
+bool lm_normal_equations(const Points2D& x, const Points3D& X, const std::vector<int>& idx,
+                         const RadialCamera& cam, Eigen::MatrixXd* H, Eigen::VectorXd* g) {
+  const int np = static_cast<int>(cam.mu.size()), nd = static_cast<int>(cam.lambda.size());
+  const int P = 7 + np + nd;
+  H->setZero(P, P);
+  g->setZero(P);
+  Eigen::Matrix<double, 2, Eigen::Dynamic> J(2, P);
+  std::vector<double> dmu(np), dlam(nd);
+  for (int i : idx) {
+    const Eigen::Vector3d Y = cam.R * X[i];
+    const Eigen::Vector3d Xc = Y + cam.t;
+    if (!(Xc(2) > 0)) return false;
+    const double iz = 1.0 / Xc(2);
+    const Eigen::Vector2d p = Xc.head<2>() * iz;
+    const double r = p.norm();
+    double S, dS;
+    if (!radial::radial_scale(cam.model, cam.mu, cam.lambda, r, &S, &dS, dmu.data(), dlam.data()))
+      return false;
+    const Eigen::Vector2d res = cam.f * S * p - x[i];
+    // dx/dp = f (S I + (S_r / r) p p^T)
+    Eigen::Matrix2d dxdp = cam.f * S * Eigen::Matrix2d::Identity();
+    if (r > 1e-12) dxdp += (cam.f * dS / r) * (p * p.transpose());
+    Eigen::Matrix<double, 2, 3> dpdX;
+    dpdX << iz, 0, -p(0) * iz, 0, iz, -p(1) * iz;
+    const Eigen::Matrix<double, 2, 3> dxdX = dxdp * dpdX;
+    // Left update R <- exp([dw]x) R: dXc/ddw = -[Y]x, dXc/dt = I.
+    Eigen::Matrix3d Yx;
+    Yx << 0, -Y(2), Y(1), Y(2), 0, -Y(0), -Y(1), Y(0), 0;
+    J.block<2, 3>(0, 0) = -dxdX * Yx;
+    J.block<2, 3>(0, 3) = dxdX;
+    J.col(6) = S * p;
+    for (int k = 0; k < np; ++k) J.col(7 + k) = cam.f * dmu[k] * p;
+    for (int k = 0; k < nd; ++k) J.col(7 + np + k) = cam.f * dlam[k] * p;
+    H->noalias() += J.transpose() * J;
+    g->noalias() += J.transpose() * res;
+  }
+  return H->allFinite() && g->allFinite();
+}
+
+RadialCamera lm_apply(const RadialCamera& cam, const Eigen::VectorXd& d) {
+  RadialCamera out = cam;
+  const Eigen::Vector3d w = d.head<3>();
+  const double a = w.norm();
+  if (a > 0) out.R = Eigen::AngleAxisd(a, w / a).toRotationMatrix() * cam.R;
+  out.t += d.segment<3>(3);
+  out.f += d(6);
+  const int np = static_cast<int>(cam.mu.size());
+  for (int k = 0; k < np; ++k) out.mu[k] += d(7 + k);
+  for (size_t k = 0; k < cam.lambda.size(); ++k) out.lambda[k] += d(7 + np + k);
+  return out;
+}
+
+}  // namespace
+
+double refine_radial_camera_lm(const Points2D& x, const Points3D& X, const std::vector<int>& idx_in,
+                               RadialCamera* cam, int max_iterations) {
+  // Points projectable at the start.
+  std::vector<int> idx;
+  const size_t n = std::min(x.size(), X.size());
+  Eigen::Vector2d xp;
+  if (idx_in.empty()) {
+    for (size_t i = 0; i < n; ++i)
+      if (radial::project_world_point(*cam, X[i], &xp)) idx.push_back(static_cast<int>(i));
+  } else {
+    for (int i : idx_in)
+      if (i >= 0 && static_cast<size_t>(i) < n && radial::project_world_point(*cam, X[i], &xp))
+        idx.push_back(i);
+  }
+  double cost;
+  if (idx.empty() || !lm_cost(x, X, idx, *cam, &cost))
+    return std::numeric_limits<double>::infinity();
+  const int P = 7 + static_cast<int>(cam->mu.size() + cam->lambda.size());
+  if (static_cast<int>(idx.size()) * 2 < P) return cost;
+
+  Eigen::MatrixXd H;
+  Eigen::VectorXd g;
+  double lm = 1e-4;
+  bool need_jac = true;
+  for (int it = 0; it < max_iterations; ++it) {
+    if (need_jac && !lm_normal_equations(x, X, idx, *cam, &H, &g)) break;
+    need_jac = false;
+    Eigen::MatrixXd A = H;
+    for (int k = 0; k < P; ++k) A(k, k) += lm * std::max(H(k, k), 1e-12);
+    const Eigen::VectorXd d = A.ldlt().solve(-g);
+    bool accepted = false;
+    if (d.allFinite()) {
+      const RadialCamera cand = lm_apply(*cam, d);
+      double c2;
+      if (cand.f > 0 && lm_cost(x, X, idx, cand, &c2) && c2 < cost) {
+        const double rel = (cost - c2) / std::max(cost, 1e-300);
+        *cam = cand;
+        cost = c2;
+        accepted = true;
+        need_jac = true;
+        lm = std::max(lm * 0.1, 1e-10);
+        if (rel < 1e-10) break;
+      }
+    }
+    if (!accepted) {
+      lm *= 10;
+      if (lm > 1e8) break;
+    }
+    // Converged if the step is negligible relative to the parameters.
+    if (d.allFinite() && d.norm() < 1e-12 * (1.0 + cam->t.norm() + cam->f)) break;
+  }
+  return cost;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Estimator
+
+AbsolutePoseRadialEstimator::AbsolutePoseRadialEstimator(const Points2D& x, const Points3D& X,
+                                                         double scale, const RadialModelSpec& spec,
+                                                         const RadialRefineOptions& refine)
+    : x_(x), X_(X), scale_(scale), spec_(spec), refine_(refine) {
+  sample_size_ = std::max(5, spec.upgrade_minimal);
+}
+
+void AbsolutePoseRadialEstimator::generate_models(const std::vector<int>& sample,
+                                                  std::vector<Model>* models) {
+  xs_.resize(sample.size());
+  Xs_.resize(sample.size());
+  for (size_t k = 0; k < sample.size(); ++k) {
+    xs_[k] = x_[sample[k]];
+    Xs_[k] = X_[sample[k]];
+  }
+  radial::p5p_radial_1d(xs_, Xs_, &poses_);
+  for (const RadialPose1D& pose : poses_) {
+    run_radial_upgrade(spec_, xs_, Xs_, pose, &cams_);
+    for (const RadialCamera& c : cams_) models->push_back(c);
+  }
+}
+
+double AbsolutePoseRadialEstimator::score_model(const Model& m, double thr_px, double best_score,
+                                                int* num_inliers) const {
+  const double thr = thr_px / scale_;  // normalised units
+  const double thr2 = thr * thr;
+  const double best_n = best_score / (scale_ * scale_);
+  double score = 0;
+  int ni = 0;
+  Eigen::Vector2d xp;
+  const size_t n = x_.size();
+  for (size_t i = 0; i < n; ++i) {
+    double e2 = thr2;
+    if (radial::project_world_point(m, X_[i], &xp)) e2 = std::min((xp - x_[i]).squaredNorm(), thr2);
+    if (e2 < thr2) ++ni;
+    score += e2;
+    if (score > best_n) break;  // cannot beat the best model
+  }
+  *num_inliers = ni;
+  return score * scale_ * scale_;
+}
+
+void AbsolutePoseRadialEstimator::inliers(const Model& m, double thr_px,
+                                          std::vector<int>* idx) const {
+  const double thr = thr_px / scale_;
+  const double thr2 = thr * thr;
+  idx->clear();
+  Eigen::Vector2d xp;
+  for (size_t i = 0; i < x_.size(); ++i)
+    if (radial::project_world_point(m, X_[i], &xp) && (xp - x_[i]).squaredNorm() < thr2)
+      idx->push_back(static_cast<int>(i));
+}
+
+void AbsolutePoseRadialEstimator::squared_errors_px(const Model& m, std::vector<double>* e2) const {
+  e2->resize(x_.size());
+  Eigen::Vector2d xp;
+  for (size_t i = 0; i < x_.size(); ++i)
+    (*e2)[i] = radial::project_world_point(m, X_[i], &xp)
+                   ? (xp - x_[i]).squaredNorm() * scale_ * scale_
+                   : std::numeric_limits<double>::infinity();
+}
+
+void AbsolutePoseRadialEstimator::refine_model(const std::vector<int>& idx, Model* m) {
+  // Candidates: the current model and the non-minimal fits on the inliers; the one with the lowest
+  // cost on the inliers (unprojectable points count as large errors) is refined by LM.
+  if (refine_.nonminimal && static_cast<int>(idx.size()) > sample_size_) {
+    xs_.resize(idx.size());
+    Xs_.resize(idx.size());
+    for (size_t k = 0; k < idx.size(); ++k) {
+      xs_[k] = x_[idx[k]];
+      Xs_[k] = X_[idx[k]];
+    }
+    radial::p5p_radial_1d_nonminimal(xs_, Xs_, &poses_);
+    radial::UpgradeOptions uopt;
+    uopt.damping = refine_.damping;
+    // Cost on the inliers with errors capped at a large value (robust to the odd bad point).
+    auto capped_cost = [&](const RadialCamera& c) {
+      const double cap2 = 1.0;  // (scale)^2 px^2: half-diagonal
+      double s = 0;
+      Eigen::Vector2d xp;
+      for (size_t k = 0; k < xs_.size(); ++k)
+        s += radial::project_world_point(c, Xs_[k], &xp)
+                 ? std::min((xp - xs_[k]).squaredNorm(), cap2)
+                 : cap2;
+      return s;
+    };
+    double best = capped_cost(*m);
+    for (size_t p = 0; p < poses_.size() && p < 2; ++p) {
+      run_radial_upgrade(spec_, xs_, Xs_, poses_[p], &cams_, uopt);
+      for (const RadialCamera& c : cams_) {
+        const double s = capped_cost(c);
+        if (s < best) {
+          best = s;
+          *m = c;
+        }
+      }
+    }
+  }
+  if (refine_.nonlinear) refine_radial_camera_lm(x_, X_, idx, m, refine_.max_lm_iterations);
+}
+
+// ---------------------------------------------------------------------------------------------
+
+RadialLocalizeResult localize_radial(const std::vector<Eigen::Vector2d>& pixels,
+                                     const Points3D& X, const Eigen::Vector2d& pp, double scale,
+                                     const std::string& model, const RadialLocalizeOptions& opt) {
+  RadialLocalizeResult res;
+  RadialModelSpec spec;
+  if (!parse_radial_model_name(model, &spec)) {
+    res.message = "unknown model '" + model + "' (use D10, D20, D30, U01, U10, U02, U03)";
+    return res;
+  }
+  res.camera.model = spec.model;
+  res.camera.mu.assign(spec.np, 0.0);
+  res.camera.lambda.assign(spec.nd, 0.0);
+  if (!(scale > 0) || !std::isfinite(scale)) {
+    res.message = "scale must be positive";
+    return res;
+  }
+  const size_t n = pixels.size();
+  res.inlier_mask.assign(n, 0);
+  if (X.size() != n) {
+    res.message = "points2D and points3D differ in length";
+    return res;
+  }
+  Points2D x(n);
+  for (size_t i = 0; i < n; ++i) x[i] = (pixels[i] - pp) / scale;
+  AbsolutePoseRadialEstimator est(x, X, scale, spec, opt.refine);
+  if (static_cast<int>(n) < est.sample_size()) {
+    res.message = "fewer than " + std::to_string(est.sample_size()) + " matches (got " +
+                  std::to_string(n) + ")";
+    return res;
+  }
+  RadialCamera best;
+  std::vector<int> inl;
+  res.stats = lo_ransac(est, opt.ransac, &best, &inl);
+  if (!res.stats.found) {
+    res.message = "no model found (degenerate data or all samples failed)";
+    return res;
+  }
+  if (static_cast<int>(inl.size()) < est.sample_size()) {
+    res.message = "too few inliers (" + std::to_string(inl.size()) + ")";
+    // Still report the best model found.
+  } else {
+    res.success = true;
+  }
+  res.stats.num_inliers = static_cast<int>(inl.size());
+  res.stats.inlier_ratio = static_cast<double>(inl.size()) / n;
+  std::vector<double> e2;
+  est.squared_errors_px(best, &e2);
+  double sum = 0;
+  for (int i : inl) {
+    res.inlier_mask[i] = 1;
+    sum += std::sqrt(e2[i]);
+  }
+  res.mean_error_px = inl.empty() ? 0.0 : sum / inl.size();
+  res.camera = best;
+  res.camera.f = best.f * scale;
+  return res;
+}
+
+}  // namespace radsfm::robust

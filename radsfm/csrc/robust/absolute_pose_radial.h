@@ -1,0 +1,106 @@
+// Per-image localisation with unknown focal length and rational radial distortion (paper 001,
+// Larsson et al. ICCV 2019): LO-RANSAC (robust/lo_ransac.h) over the two-stage minimal solver
+// (1D radial P5P, then an upgrade solver for t3, f, mu, lambda), scored by the distorted pixel
+// reprojection error, with local optimisation = non-minimal P5P + damped upgrade (eq. (19)) on the
+// inliers followed by Levenberg-Marquardt on (R, t, f, mu, lambda).
+//
+// Units: pixels are centred on the principal point and divided by `scale` (e.g. the image
+// half-diagonal) before solving; the estimator works in these normalised units and reports the
+// error in pixels (times scale). The distortion parameters are scale-free (h takes |p| or |x|/f),
+// so only f changes between normalised (f_n) and pixel (f_n * scale) units.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "robust/lo_ransac.h"
+#include "solvers/radial_types.h"
+#include "solvers/radial_upgrade.h"
+
+namespace radsfm::robust {
+
+// One of "D10", "D20", "D30", "U01", "U10", "U02", "U03" (case-insensitive).
+struct RadialModelSpec {
+  std::string name;
+  radial::RadialModel model = radial::RadialModel::kDistortion;
+  int np = 0, nd = 0;
+  int upgrade_minimal = 0;  // minimal sample of the upgrade solver (2 + np + nd)
+};
+bool parse_radial_model_name(const std::string& name, RadialModelSpec* spec);
+
+// Runs the upgrade solver of `spec` on the given (normalised) points.
+int run_radial_upgrade(const RadialModelSpec& spec, const radial::Points2D& x,
+                       const radial::Points3D& X, const radial::RadialPose1D& pose,
+                       std::vector<radial::RadialCamera>* out,
+                       const radial::UpgradeOptions& opt = radial::UpgradeOptions());
+
+struct RadialRefineOptions {
+  double damping = 1e-6;        // relative eps of eq. (19) in the non-minimal upgrade
+  int max_lm_iterations = 30;
+  bool nonminimal = true;       // non-minimal P5P + upgrade before LM
+  bool nonlinear = true;        // LM
+};
+
+// Levenberg-Marquardt on (rotation-vector update of R, t, f, mu, lambda) minimising the squared
+// reprojection error (normalised units) of the points `idx` (all if empty). Points not projectable
+// at the start are ignored; steps that increase the cost, make f <= 0 or make a used point
+// unprojectable are rejected. Returns the final cost (sum of squared residuals).
+double refine_radial_camera_lm(const radial::Points2D& x, const radial::Points3D& X,
+                               const std::vector<int>& idx, radial::RadialCamera* cam,
+                               int max_iterations = 30);
+
+class AbsolutePoseRadialEstimator {
+ public:
+  using Model = radial::RadialCamera;
+
+  // x: normalised image points ((pixel - pp) / scale); X world points; scale converts the
+  // normalised errors to pixels.
+  AbsolutePoseRadialEstimator(const radial::Points2D& x, const radial::Points3D& X, double scale,
+                              const RadialModelSpec& spec,
+                              const RadialRefineOptions& refine = RadialRefineOptions());
+
+  int sample_size() const { return sample_size_; }
+  int num_data() const { return static_cast<int>(x_.size()); }
+  void generate_models(const std::vector<int>& sample, std::vector<Model>* models);
+  double score_model(const Model& m, double thr_px, double best_score, int* num_inliers) const;
+  void inliers(const Model& m, double thr_px, std::vector<int>* idx) const;
+  void refine_model(const std::vector<int>& idx, Model* m);
+
+  // Per-point squared pixel errors (infinity where not projectable).
+  void squared_errors_px(const Model& m, std::vector<double>* e2) const;
+
+ private:
+  const radial::Points2D& x_;
+  const radial::Points3D& X_;
+  double scale_;
+  RadialModelSpec spec_;
+  RadialRefineOptions refine_;
+  int sample_size_;
+  // scratch
+  radial::Points2D xs_;
+  radial::Points3D Xs_;
+  std::vector<radial::RadialPose1D> poses_;
+  std::vector<radial::RadialCamera> cams_;
+};
+
+struct RadialLocalizeOptions {
+  RansacOptions ransac;
+  RadialRefineOptions refine;
+};
+
+struct RadialLocalizeResult {
+  bool success = false;
+  std::string message;
+  radial::RadialCamera camera;  // f in PIXELS; R, t cam_from_world; mu, lambda scale-free
+  std::vector<char> inlier_mask;
+  RansacStats stats;
+  double mean_error_px = 0;  // over the inliers
+};
+
+// pixels (N), world points (N), principal point and scale in pixels, model name as above.
+RadialLocalizeResult localize_radial(const std::vector<Eigen::Vector2d>& pixels,
+                                     const radial::Points3D& X, const Eigen::Vector2d& pp,
+                                     double scale, const std::string& model,
+                                     const RadialLocalizeOptions& opt = RadialLocalizeOptions());
+
+}  // namespace radsfm::robust
