@@ -13,8 +13,8 @@ namespace radsfm {
 
 struct PointRefinementOptions {
   int max_iterations = 20;
-  double step_tolerance = 1e-12;  // relative |dX| / |X| to stop
-  double cost_tolerance = 1e-14;  // relative cost decrease to stop
+  double step_tolerance = 1e-10;  // relative |dX| / |X| to stop (1e-10 of 10 m = 1 nm)
+  double cost_tolerance = 1e-12;  // relative cost decrease to stop
 };
 
 // obs_image[i], obs_xy[i] for the n observations to use.
