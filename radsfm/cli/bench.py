@@ -6,7 +6,7 @@ import click
 
 from radsfm.cli.common import user_errors
 
-BENCHMARKS = ("retriangulate",)
+BENCHMARKS = ("retriangulate", "localize")
 
 
 @click.command("bench")
@@ -29,6 +29,10 @@ def command(name, quick, seed, json_out):
                    fraction of points within 1e-6 of the two-view optimum; IT/ITD 3D-error ratio
                    for the 20% of points nearest the border (paper 000 Fig. 2); end to end CLI on a
                    large synthetic model against COLMAP's way on the same input.
+    localize       us/call of 1D radial P5P and each upgrade solver against paper 001 Table 2;
+                   per-image LO-RANSAC localisation (500 matches, 30% outliers, strong distortion)
+                   against pycolmap.estimate_and_refine_absolute_pose on the same matches; the real
+                   fisheye chessboard (localised / 24) against COLMAP's way.
     """
     import json
 
@@ -36,6 +40,10 @@ def command(name, quick, seed, json_out):
 
     if name == "retriangulate":
         from radsfm.bench.retriangulate import run
+
+        figures = run(quick=quick, seed=seed, console=console)
+    elif name == "localize":
+        from radsfm.bench.localize import run
 
         figures = run(quick=quick, seed=seed, console=console)
     if json_out:
