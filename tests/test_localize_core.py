@@ -280,3 +280,26 @@ def test_division_model_inverse_near_the_pole():
     uv, valid = _core.project_radial(rays, np.eye(3), np.zeros(3), F, [], [lam], "U01", PP)
     assert valid.all()
     np.testing.assert_allclose(uv[:, 0] - PP[0], F * s, rtol=1e-9)
+
+
+# D(3,3) (OpenCV rational model, upgrade via the polynomial eigenvalue problem; sample of 8 points)
+TRUE_D33 = ([-0.15, 0.03, -0.005], [0.05, 0.01, 0.002])
+
+
+def test_localize_d33_with_outliers(monkeypatch):
+    monkeypatch.setitem(TRUE, "D33", TRUE_D33)
+    for seed in range(2):
+        rng = np.random.default_rng(4242 + seed)
+        s = scene(rng, "D33", outlier_ratio=0.3)
+        r = _core.localize_radial(s["x"], s["X"], PP, SCALE, "D33", seed=seed)
+        assert r["success"], r["message"]
+        assert r["model"] == "D33" and len(r["mu"]) == 3 and len(r["lambda"]) == 3
+        assert rot_err_deg(r["R"], s["R"]) < 0.5
+        assert abs(r["f"] - F) / F < 0.01
+        inl = r["inliers"]
+        assert (inl & s["inl"]).sum() > 0.95 * s["inl"].sum()
+        assert (inl & ~s["inl"]).sum() <= 0.05 * (~s["inl"]).sum() + 2
+        assert 0.8 < r["mean_error_px"] < 1.6
+        rms, mx = projection_grid_error(s, r, "D33")
+        assert rms < 1.0 and mx < 2.5, (rms, mx)
+        assert np.linalg.norm(r["t"] - s["t"]) < 0.02 * (1 + np.linalg.norm(s["t"]))

@@ -346,3 +346,171 @@ def test_generic_matches_specialised():
             sorted(a, key=lambda s: s["f"]), sorted(b, key=lambda s: s["f"]), strict=False
         ):
             assert abs(sa["f"] - sb["f"]) < 1e-8 * sa["f"]
+
+
+# ----------------------------------------------------------------------------------------------
+# Polynomial eigenvalue problem (solvers/pep.h) and the D(3,3) upgrade (PEP formulation (14))
+
+
+def _pep_residual(A, t, v):
+    M = sum(t**k * Ak for k, Ak in enumerate(A))
+    return np.linalg.norm(M @ v) / max(
+        np.linalg.norm(Ak) * max(1.0, abs(t)) ** k for k, Ak in enumerate(A)
+    )
+
+
+@pytest.mark.parametrize("K,deg", [(1, 5), (3, 1), (3, 3), (5, 2), (4, 4)])
+def test_pep_random_known_roots(K, deg):
+    """Random dense matrix polynomials: the real solutions equal the real eigenvalues of the
+    textbook block companion matrix (numpy), and each v is a unit null vector of A(t)."""
+    rng = np.random.default_rng(zlib.crc32(f"pep-{K}-{deg}".encode()))
+    for _ in range(50):
+        A = [rng.normal(size=(K, K)) for _ in range(deg + 1)]
+        t, vs, size, path = _core.solve_pep_real(A)
+        assert size == K * deg and path == 0
+        # reference: block companion of A_n^-1 A(t)
+        An_inv = np.linalg.inv(A[-1])
+        C = np.zeros((K * deg, K * deg))
+        C[: K * (deg - 1), K:] = np.eye(K * (deg - 1))
+        for k in range(deg):
+            C[K * (deg - 1) :, K * k : K * (k + 1)] = -An_inv @ A[k]
+        ev = np.linalg.eigvals(C)
+        ref = np.sort(ev[np.abs(ev.imag) < 1e-8 * np.maximum(1, np.abs(ev))].real)
+        assert len(t) == len(ref)
+        np.testing.assert_allclose(t, ref, rtol=1e-7, atol=1e-7)
+        for ti, vi in zip(t, vs, strict=True):
+            assert abs(np.linalg.norm(vi) - 1) < 1e-12
+            assert _pep_residual(A, ti, vi) < 1e-8
+
+
+def test_pep_planted_roots_and_singular_leading():
+    """Diagonal-in-a-random-basis PEPs with planted real roots, including zero / constant columns
+    (singular leading coefficient: deflated) and a singular pencil (degenerate -> nothing)."""
+    rng = np.random.default_rng(zlib.crc32(b"pep-planted"))
+    for _ in range(50):
+        K = 4
+        roots = [rng.uniform(-3, 3, size=rng.integers(0, 4)) for _ in range(K)]
+        # column j: scalar polynomial prod (t - r) (degree may be 0 -> constant column)
+        polys = [np.poly(r)[::-1] if len(r) else np.array([1.0]) for r in roots]
+        deg = max(len(p) for p in polys) - 1
+        U = rng.normal(size=(K, K))
+        A = []
+        for k in range(deg + 1):
+            D = np.diag([p[k] if k < len(p) else 0.0 for p in polys])
+            A.append(U @ D)
+        t, vs, size, path = _core.solve_pep_real(A)
+        expected = np.sort(np.concatenate(roots))
+        assert size == sum(len(p) - 1 for p in polys)
+        # distinct planted roots (double roots across columns are fine: both returned)
+        np.testing.assert_allclose(t, expected, atol=1e-7)
+    # singular pencil: a zero column -> every t solves it -> degenerate, nothing returned
+    A = [rng.normal(size=(3, 3)) for _ in range(3)]
+    for Ak in A:
+        Ak[:, 1] = 0
+    assert len(_core.solve_pep_real(A)[0]) == 0
+    # leading coefficient of rank 1 (not column-structured): the reversed / QZ path
+    A = [rng.normal(size=(3, 3)) for _ in range(3)]
+    A[2] = np.outer(rng.normal(size=3), rng.normal(size=3))
+    t, vs, size, path = _core.solve_pep_real(A)
+    assert path in (1, 2)
+    for ti, vi in zip(t, vs, strict=True):
+        assert _pep_residual(A, ti, vi) < 1e-8
+
+
+D33_MU, D33_LAM = [-0.3, 0.08, -0.01], [0.2, 0.05, 0.01]
+
+
+def d33_instance(rng, n, mu, lam, rmax=1.0):
+    """Wide-angle (|p| up to rmax = 1, i.e. 90 deg FOV) FULL_OPENCV-rational instance."""
+    R = rand_rot(rng)
+    f = rng.uniform(0.8, 1.5)
+    t = rng.normal(size=3) * 2
+    z = rng.uniform(2, 8, size=n)
+    r = np.sqrt(rng.uniform(0.01, 1.0, size=n)) * rmax
+    a = rng.uniform(0, 2 * np.pi, size=n)
+    p = np.column_stack([r * np.cos(a), r * np.sin(a)])
+    x = f * h(r, mu, lam)[:, None] * p
+    Xc = np.column_stack([p * z[:, None], z])
+    return x, (Xc - t) @ R, R, t, f
+
+
+def d33_err(s, R, t, f, mu, lam, rmax=1.0):
+    """Pose, focal and distortion-function error. The 6 coefficients themselves are poorly
+    identifiable from 8 points (numerator/denominator trade-off of the rational function, cf. Pade
+    approximants), so the distortion is compared as the function h on [0, rmax]."""
+    rr = np.linspace(0, rmax, 50)
+    return max(
+        pose_err(s, R, t),
+        abs(s["f"] - f) / f,
+        np.abs(h(rr, s["mu"], s["lambda"]) - h(rr, mu, lam)).max(),
+    )
+
+
+@pytest.mark.parametrize("n", [8, 15])
+def test_upgrade_d33_recovers_camera(n):
+    rng = np.random.default_rng(zlib.crc32(f"d33-{n}".encode()))
+    trials, good = 300, 0
+    for _ in range(trials):
+        mu, lam = _random_params(rng, D33_MU, D33_LAM)
+        x, X, R, t, f = d33_instance(rng, n, mu, lam)
+        sols = _core.radial_upgrade("d33", x, X, R, t[:2])
+        assert len(sols) <= 28  # Table 1
+        for s in sols:
+            check_cheirality(s, X, "D")
+            assert len(s["mu"]) == 3 and len(s["lambda"]) == 3
+            if n > 8:  # spurious roots of the compressed system need not reproject
+                continue
+            # every returned solution explains the minimal sample (exact on noise-free data)
+            Xc = X @ s["R"].T + s["t"]
+            p = Xc[:, :2] / Xc[:, 2:]
+            xp = s["f"] * h(np.linalg.norm(p, axis=1), s["mu"], s["lambda"])[:, None] * p
+            assert np.abs(xp - x).max() < 1e-6
+        tol = 1e-4 if n == 8 else 1e-8
+        if sols and min(d33_err(s, R, t, f, mu, lam) for s in sols) < tol:
+            good += 1
+    assert good >= 0.99 * trials
+
+
+def test_upgrade_d33_degenerate():
+    rng = np.random.default_rng(zlib.crc32(b"d33-degenerate"))
+    m = 8
+    for _ in range(30):
+        mu, lam = _random_params(rng, D33_MU, D33_LAM)
+        x, X, R, t, f = d33_instance(rng, m + 2, mu, lam)
+        Xc = X @ R.T + t
+        zc = rng.uniform(3, 6)
+        Xc = np.column_stack([Xc[:, :2] / Xc[:, 2:] * zc, np.full(len(Xc), zc)])
+        Xf = (Xc - t) @ R
+        for n in (m, m + 2):  # fronto-parallel plane (Sec. 4.3)
+            assert _core.radial_upgrade("d33", x[:n], Xf[:n], R, t[:2]) == []
+        assert _core.radial_upgrade("d33", np.zeros_like(x), X, R, t[:2]) == []
+        assert _core.radial_upgrade("d33", x[: m - 1], X[: m - 1], R, t[:2]) == []
+        x1 = x[:m].copy()
+        x1[0] = 0
+        assert _core.radial_upgrade("d33", x1, X[:m], R, t[:2]) == []
+
+
+def test_upgrade_d30_pep_matches_sturm():
+    """The PEP route for D(3,0) finds the same solutions as det + Sturm on minimal samples and is
+    at least as accurate on non-minimal ones."""
+    model, mu0, lam0, m = UPGRADES["d30"]
+    rng = np.random.default_rng(zlib.crc32(b"d30-pep"))
+    good = {"d30": 0, "d30_pep": 0}
+    same = 0
+    for _ in range(200):
+        mu, lam = _random_params(rng, mu0, lam0)
+        x, X, R, t, f = instance(rng, m, model, mu, lam)
+        a = _core.radial_upgrade("d30", x, X, R, t[:2])
+        b = _core.radial_upgrade("d30_pep", x, X, R, t[:2])
+        fa = sorted(s["f"] for s in a)
+        fb = sorted(s["f"] for s in b)
+        # (ill-conditioned, near-double roots may differ between the two routes)
+        if len(fa) == len(fb) and np.allclose(fa, fb, rtol=1e-6):
+            same += 1
+        x, X, R, t, f = instance(rng, 15, model, mu, lam)
+        for name in good:
+            sols = _core.radial_upgrade(name, x, X, R, t[:2])
+            if sols and min(cam_err(s, R, t, f, mu, lam) for s in sols) < 1e-6:
+                good[name] += 1
+    assert same >= 0.97 * 200
+    assert good["d30_pep"] >= good["d30"] - 1 and good["d30_pep"] >= 198

@@ -138,7 +138,7 @@ void register_localize(nb::module_& m) {
       "Levenberg-Marquardt on (R, t, f, mu, lambda).\n\n"
       "points2D (N,2) pixels, points3D (N,3) world, principal_point (2,) pixels (= distortion\n"
       "centre), scale: normalisation in pixels (e.g. image half-diagonal), model in D10, D20,\n"
-      "D30, U01, U10, U02, U03. max_error: inlier threshold in pixels. lo: local optimisation\n"
+      "D30, D33 (sample of 8), U01, U10, U02, U03. max_error: inlier threshold in pixels. lo: local optimisation\n"
       "on each new best model; refine: final refinement of the best model.\n\n"
       "Returns a dict: success, R (3,3), t (3,) (cam_from_world, world units), f (PIXELS), mu,\n"
       "lambda (lists), model, inliers (N,) bool, num_inliers, iterations, lo_runs,\n"

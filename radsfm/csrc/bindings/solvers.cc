@@ -13,6 +13,8 @@
 #include "solvers/upgrade_d10.h"
 #include "solvers/upgrade_d20.h"
 #include "solvers/upgrade_d30.h"
+#include "solvers/upgrade_d33.h"
+#include "solvers/pep.h"
 #include "solvers/upgrade_u01.h"
 #include "solvers/upgrade_u02.h"
 #include "solvers/upgrade_u03.h"
@@ -98,6 +100,12 @@ int run_upgrade(const std::string& name, const Points2D& x, const Points3D& X,
   if (name == "d10") return radial::upgrade_d10(x, X, pose, out, opt);
   if (name == "d20") return radial::upgrade_d20(x, X, pose, out, opt);
   if (name == "d30") return radial::upgrade_d30(x, X, pose, out, opt);
+  if (name == "d30_pep") {
+    radial::UpgradeOptions o = opt;
+    o.use_pep = true;
+    return radial::upgrade_d30(x, X, pose, out, o);
+  }
+  if (name == "d33") return radial::upgrade_d33(x, X, pose, out, opt);
   if (name == "u02") return radial::upgrade_u02(x, X, pose, out, opt);
   if (name == "u03") return radial::upgrade_u03(x, X, pose, out, opt);
   throw std::invalid_argument("unknown upgrade solver " + name);
@@ -164,7 +172,7 @@ void register_solvers(nb::module_& m) {
       nb::arg("solver"), nb::arg("x"), nb::arg("X"), nb::arg("R"), nb::arg("t"),
       nb::arg("damping") = 0.0, nb::arg("polish_iterations") = 5,
       "Upgrade a 1D radial pose (R, t1, t2) to a full camera: solver in {'u01', 'u02', 'u03', "
-      "'u10', 'd10', 'd20', 'd30'}. Returns a list of {R, t (3,), f, model, mu, lambda}.");
+      "'u10', 'd10', 'd20', 'd30', 'd30_pep' (D(3,0) via the PEP (14)), 'd33' (PEP)}. Returns a list of {R, t (3,), f, model, mu, lambda}.");
 
   m.def(
       "radial_upgrade_generic",
@@ -185,6 +193,38 @@ void register_solvers(nb::module_& m) {
       nb::arg("t"), nb::arg("damping") = 0.0, nb::arg("polish_iterations") = 5,
       "Generic univariate hidden-variable upgrade for U(np, nd) / D(np, nd) (eliminated matrix at "
       "most 4x4).");
+
+  m.def(
+      "solve_pep_real",
+      [](const std::vector<CArray<double>>& coeffs, double imag_tol) {
+        std::vector<Eigen::MatrixXd> A;
+        for (const auto& c : coeffs) {
+          if (c.ndim() != 2 || c.shape(0) != c.shape(1))
+            throw std::invalid_argument("coefficients must be square 2-D arrays");
+          Eigen::MatrixXd M(c.shape(0), c.shape(1));
+          const size_t nn = c.shape(1);
+          for (size_t i = 0; i < c.shape(0); ++i)
+            for (size_t j = 0; j < nn; ++j) M(i, j) = c.data()[i * nn + j];
+          A.push_back(M);
+        }
+        PepOptions opt;
+        opt.imag_tol = imag_tol;
+        std::vector<double> t;
+        std::vector<Eigen::VectorXd> v;
+        PepStats st;
+        solve_pep_real(A, &t, &v, opt, &st);
+        nb::list vs;
+        for (const auto& vi : v) {
+          std::vector<double> vv(vi.data(), vi.data() + vi.size());
+          const size_t k = vv.size();
+          vs.append(to_numpy(std::move(vv), {k}));
+        }
+        const size_t nt = t.size();
+        return nb::make_tuple(to_numpy(std::move(t), {nt}), vs, st.size, st.path);
+      },
+      nb::arg("coeffs"), nb::arg("imag_tol") = 1e-8,
+      "Real solutions of sum_k t^k A_k v = 0 (coeffs = [A_0, A_1, ...], square): returns (t sorted, "
+      "list of unit v, size of the linearisation, path: 0 eig, 1 reversed eig, 2 QZ).");
 
   m.def(
       "bench_radial_solver",

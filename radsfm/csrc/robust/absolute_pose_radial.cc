@@ -12,6 +12,7 @@
 #include "solvers/upgrade_d10.h"
 #include "solvers/upgrade_d20.h"
 #include "solvers/upgrade_d30.h"
+#include "solvers/upgrade_d33.h"
 #include "solvers/upgrade_u01.h"
 #include "solvers/upgrade_u02.h"
 #include "solvers/upgrade_u03.h"
@@ -28,7 +29,7 @@ using radial::RadialPose1D;
 bool parse_radial_model_name(const std::string& name, RadialModelSpec* spec) {
   std::string n = name;
   for (char& c : n) c = static_cast<char>(std::toupper(static_cast<unsigned char>(c)));
-  static const char* kNames[] = {"D10", "D20", "D30", "U01", "U10", "U02", "U03"};
+  static const char* kNames[] = {"D10", "D20", "D30", "D33", "U01", "U10", "U02", "U03"};
   if (std::find_if(std::begin(kNames), std::end(kNames),
                    [&](const char* k) { return n == k; }) == std::end(kNames))
     return false;
@@ -51,6 +52,7 @@ int run_radial_upgrade(const RadialModelSpec& spec, const Points2D& x, const Poi
   if (n == "D10") return radial::upgrade_d10(x, X, pose, out, opt);
   if (n == "D20") return radial::upgrade_d20(x, X, pose, out, opt);
   if (n == "D30") return radial::upgrade_d30(x, X, pose, out, opt);
+  if (n == "D33") return radial::upgrade_d33(x, X, pose, out, opt);
   out->clear();
   return 0;
 }
@@ -294,7 +296,7 @@ RadialLocalizeResult localize_radial(const std::vector<Eigen::Vector2d>& pixels,
   RadialLocalizeResult res;
   RadialModelSpec spec;
   if (!parse_radial_model_name(model, &spec)) {
-    res.message = "unknown model '" + model + "' (use D10, D20, D30, U01, U10, U02, U03)";
+    res.message = "unknown model '" + model + "' (use D10, D20, D30, D33, U01, U10, U02, U03)";
     return res;
   }
   res.camera.model = spec.model;

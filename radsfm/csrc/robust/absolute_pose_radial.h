@@ -19,7 +19,8 @@
 
 namespace radsfm::robust {
 
-// One of "D10", "D20", "D30", "U01", "U10", "U02", "U03" (case-insensitive).
+// One of "D10", "D20", "D30", "D33", "U01", "U10", "U02", "U03" (case-insensitive). The RANSAC
+// sample is max(5, upgrade_minimal) points (D33: 8; the 1D radial pose uses the first 5).
 struct RadialModelSpec {
   std::string name;
   radial::RadialModel model = radial::RadialModel::kDistortion;

@@ -6,6 +6,7 @@
 #include <limits>
 
 #include "misc/sturm.h"
+#include "solvers/pep.h"
 
 namespace radsfm::radial {
 namespace {
@@ -253,32 +254,12 @@ bool finish(const Layout& L, const Prepared& P, const RadialPose1D& pose, double
   return true;
 }
 
-}  // namespace
-
-bool recover_intrinsics(RadialModel model, int np, int nd, const Points2D& x, const Points3D& X,
-                        const RadialPose1D& pose, double t3, double damping, RadialCamera* cam) {
-  Prepared P;
-  if (!prepare(x, X, pose, &P)) return false;
-  const Layout L = make_layout(model, np, nd);
-  if (static_cast<int>(P.pts.size()) < L.K - 1) return false;
-  const double tau = (t3 + P.zbar) / P.sigma;
-  Eigen::VectorXd theta;
-  if (!solve_recovery(L, P, tau, damping, &theta)) return false;
-  return finish(L, P, pose, tau, theta, cam);
-}
-
-int upgrade_rational(RadialModel model, int np, int nd, const Points2D& x, const Points3D& X,
-                     const RadialPose1D& pose, std::vector<RadialCamera>* out,
-                     const UpgradeOptions& opt) {
-  out->clear();
-  const Layout L = make_layout(model, np, nd);
-  Prepared P;
-  if (!prepare(x, X, pose, &P)) return 0;
+// A(t) = sum_k t^k A_k (N x K, t = normalised t3); compressed to K x K rows spanning the dominant
+// row combinations when N > K.
+void build_hidden_matrices(const Layout& L, const Prepared& P, std::vector<Eigen::MatrixXd>* Aout) {
   const int N = static_cast<int>(P.pts.size()), K = L.K, n = L.n;
-  if (N < K) return 0;
-
-  // A(t) = sum_k t^k A_k, N x K.
-  std::vector<Eigen::MatrixXd> A(n + 1, Eigen::MatrixXd::Zero(N, K));
+  std::vector<Eigen::MatrixXd>& A = *Aout;
+  A.assign(n + 1, Eigen::MatrixXd::Zero(N, K));
   for (int i = 0; i < N; ++i) {
     const double z = P.pts[i].z;
     for (int j = 0; j < K; ++j) {
@@ -298,6 +279,35 @@ int upgrade_rational(RadialModel model, int np, int nd, const Points2D& x, const
     const Eigen::MatrixXd W = svd.matrixU().leftCols(K).transpose();
     for (int k = 0; k <= n; ++k) A[k] = W * A[k];
   }
+}
+
+}  // namespace
+
+bool recover_intrinsics(RadialModel model, int np, int nd, const Points2D& x, const Points3D& X,
+                        const RadialPose1D& pose, double t3, double damping, RadialCamera* cam) {
+  Prepared P;
+  if (!prepare(x, X, pose, &P)) return false;
+  const Layout L = make_layout(model, np, nd);
+  if (static_cast<int>(P.pts.size()) < L.K - 1) return false;
+  const double tau = (t3 + P.zbar) / P.sigma;
+  Eigen::VectorXd theta;
+  if (!solve_recovery(L, P, tau, damping, &theta)) return false;
+  return finish(L, P, pose, tau, theta, cam);
+}
+
+int upgrade_rational(RadialModel model, int np, int nd, const Points2D& x, const Points3D& X,
+                     const RadialPose1D& pose, std::vector<RadialCamera>* out,
+                     const UpgradeOptions& opt) {
+  if (opt.use_pep) return upgrade_rational_pep(model, np, nd, x, X, pose, out, opt);
+  out->clear();
+  const Layout L = make_layout(model, np, nd);
+  Prepared P;
+  if (!prepare(x, X, pose, &P)) return 0;
+  const int N = static_cast<int>(P.pts.size()), K = L.K, n = L.n;
+  if (N < K) return 0;
+
+  std::vector<Eigen::MatrixXd> A;
+  build_hidden_matrices(L, P, &A);
 
   // Eliminate the t-independent columns.
   std::vector<int> jc, jn;
@@ -350,6 +360,39 @@ int upgrade_rational(RadialModel model, int np, int nd, const Points2D& x, const
       dup = std::abs(roots[q2] - tau) <= 1e-10 * std::max(1.0, std::abs(tau));
     if (dup) continue;
     roots[r] = tau;
+    Eigen::VectorXd theta;
+    if (!solve_recovery(L, P, tau, opt.damping, &theta)) continue;
+    RadialCamera cam;
+    if (finish(L, P, pose, tau, theta, &cam)) out->push_back(cam);
+  }
+  return static_cast<int>(out->size());
+}
+
+int upgrade_rational_pep(RadialModel model, int np, int nd, const Points2D& x, const Points3D& X,
+                         const RadialPose1D& pose, std::vector<RadialCamera>* out,
+                         const UpgradeOptions& opt) {
+  out->clear();
+  const Layout L = make_layout(model, np, nd);
+  Prepared P;
+  if (!prepare(x, X, pose, &P)) return 0;
+  const int N = static_cast<int>(P.pts.size()), K = L.K;
+  if (N < K) return 0;
+  std::vector<Eigen::MatrixXd> A;
+  build_hidden_matrices(L, P, &A);
+  PepOptions popt;
+  popt.imag_tol = opt.pep_imag_tol;
+  popt.t_min = -P.zmin - 0.05 * std::max(1.0, std::abs(P.zmin));  // polishing may move roots in
+  popt.compute_vectors = false;
+  std::vector<double> roots;
+  solve_pep_real(A, &roots, nullptr, popt);
+  std::vector<double> kept;
+  for (double tau : roots) {
+    if (opt.polish_iterations > 0 && (N > K || L.model == RadialModel::kDistortion))
+      polish(L, P, opt.damping, N > K ? opt.polish_iterations : 2, &tau);
+    bool dup = false;
+    for (double t2 : kept) dup = dup || std::abs(t2 - tau) <= 1e-10 * std::max(1.0, std::abs(tau));
+    if (dup) continue;
+    kept.push_back(tau);
     Eigen::VectorXd theta;
     if (!solve_recovery(L, P, tau, opt.damping, &theta)) continue;
     RadialCamera cam;

@@ -45,6 +45,10 @@ namespace radsfm::radial {
 struct UpgradeOptions {
   double damping = 0.0;       // eps of eq. (19), relative (see above); 0 = plain least squares
   int polish_iterations = 5;  // Gauss-Newton steps on (t3, theta) for non-minimal samples
+  // Solve the hidden-variable system (17) as a polynomial eigenvalue problem (14) (solvers/pep.h)
+  // instead of via det(A(t3)) + Sturm; upgrade_rational then forwards to upgrade_rational_pep.
+  bool use_pep = false;
+  double pep_imag_tol = 1e-6;  // relative |Im t| accepted as real in the PEP route
 };
 
 // Generic hidden-variable upgrade for U(np, nd) or D(np, nd) via the univariate polynomial (13).
@@ -54,6 +58,15 @@ struct UpgradeOptions {
 int upgrade_rational(RadialModel model, int np, int nd, const Points2D& x, const Points3D& X,
                      const RadialPose1D& pose, std::vector<RadialCamera>* out,
                      const UpgradeOptions& opt = UpgradeOptions());
+
+// Same upgrade via the polynomial eigenvalue formulation (14) (Sec. 4.1.2; solvers/pep.h): the
+// (compressed) K x K system A(t3) [theta; 1] = 0 is linearised in column-degree companion form of
+// size sum_j m_j (the constant columns are deflated), i.e. exactly the number of solutions of
+// Table 1 (D(3,0): 19, D(3,3): 28), with no size limit. Real eigenvalues (|Im| <= pep_imag_tol
+// relative) in front of the camera are polished, deduplicated and recovered as above.
+int upgrade_rational_pep(RadialModel model, int np, int nd, const Points2D& x, const Points3D& X,
+                         const RadialPose1D& pose, std::vector<RadialCamera>* out,
+                         const UpgradeOptions& opt = UpgradeOptions());
 
 // Linear recovery of (f, mu, lambda) for a known t3 (Sec. 4.4, eqs. (18)-(19)). Returns false if the
 // system is rank deficient or the cheirality / f > 0 checks fail.
