@@ -75,6 +75,16 @@ localize:
   min_inliers: 12
   # refit to a COLMAP model: grid of rays per axis
   fit_grid: 40
+  # degeneracy: the inlier points are a planar scene when their smallest / largest principal extent is below this
+  planar_ratio: 0.001
+  # degeneracy: a planar scene whose normal is within this angle (deg) of the optical axis is flagged (paper 001 Sec. 4.3: f, depth and distortion trade off). The angle is that of the ESTIMATED pose, which for a face-on view is itself tilted by the ~10 deg rotation error of the degenerate solution (fisheye chessboard set: left-0000, true 2.6 deg, is estimated at 13 deg), so the threshold must clear ~13 deg; views estimated at >= 19 deg there have f std <= 3 %, the ones < 15 deg mostly 5-25 %
+  fronto_parallel_deg: 15.0
+  # degeneracy: flag when the relative std of f (Gauss-Newton covariance of pose, f and distortion at the inliers, sigma = residual RMS) exceeds this (the views of the fisheye chessboard set with f within 5 % of the reference have <= 3 %)
+  max_focal_rel_std: 0.05
+  # degeneracy: plausible f as a multiple of the image diagonal [min, max]
+  focal_range: [0.05, 20.0]
+  # degenerate images: keep (write the localisation, warn) or reject (keep the input pose and camera, reason 'degenerate: ...')
+  on_degenerate: keep
   # worker threads over images (0 = all cores)
   threads: 0
   # RANSAC seed (per image: seed and image id, thread-independent)

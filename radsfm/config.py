@@ -150,6 +150,34 @@ class LocalizeConfig:
     min_matches: int = _opt(16, "images with fewer 2D-3D matches are not localised")
     min_inliers: int = _opt(12, "a localisation with fewer inliers is rejected (input kept)")
     fit_grid: int = _opt(40, "refit to a COLMAP model: grid of rays per axis")
+    planar_ratio: float = _opt(
+        1e-3,
+        "degeneracy: the inlier points are a planar scene when their smallest / largest principal "
+        "extent is below this",
+    )
+    fronto_parallel_deg: float = _opt(
+        15.0,
+        "degeneracy: a planar scene whose normal is within this angle (deg) of the optical axis "
+        "is flagged (paper 001 Sec. 4.3: f, depth and distortion trade off). The angle is that "
+        "of the ESTIMATED pose, which for a face-on view is itself tilted by the ~10 deg "
+        "rotation error of the degenerate solution (fisheye chessboard set: left-0000, true "
+        "2.6 deg, is estimated at 13 deg), so the threshold must clear ~13 deg; views "
+        "estimated at >= 19 deg there have f std <= 3 %, the ones < 15 deg mostly 5-25 %",
+    )
+    max_focal_rel_std: float = _opt(
+        0.05,
+        "degeneracy: flag when the relative std of f (Gauss-Newton covariance of pose, f and "
+        "distortion at the inliers, sigma = residual RMS) exceeds this (the views of the fisheye "
+        "chessboard set with f within 5 % of the reference have <= 3 %)",
+    )
+    focal_range: list = _opt(
+        [0.05, 20.0], "degeneracy: plausible f as a multiple of the image diagonal [min, max]"
+    )
+    on_degenerate: str = _opt(
+        "keep",
+        "degenerate images: keep (write the localisation, warn) or reject (keep the input pose "
+        "and camera, reason 'degenerate: ...')",
+    )
     threads: int = _opt(0, "worker threads over images (0 = all cores)")
     seed: int = _opt(0, "RANSAC seed (per image: seed and image id, thread-independent)")
     plots: bool = _opt(True, "write plots/*.png (per image distortion curve and residuals)")
@@ -180,6 +208,26 @@ class LocalizeConfig:
             raise ConfigError("localize.min_matches and min_inliers must be >= 5")
         if self.fit_grid < 4:
             raise ConfigError("localize.fit_grid must be >= 4")
+        if not 0 < self.planar_ratio < 1:
+            raise ConfigError("localize.planar_ratio must be in (0, 1)")
+        if not 0 <= self.fronto_parallel_deg <= 90:
+            raise ConfigError("localize.fronto_parallel_deg must be in [0, 90] deg")
+        if not self.max_focal_rel_std > 0:
+            raise ConfigError("localize.max_focal_rel_std must be > 0")
+        fr = self.focal_range
+        if (
+            not isinstance(fr, list)
+            or len(fr) != 2
+            or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in fr)
+            or not 0 < fr[0] < fr[1] < float("inf")
+        ):
+            raise ConfigError(
+                "localize.focal_range must be [min, max] with 0 < min < max (x image diagonal)"
+            )
+        if self.on_degenerate not in ("keep", "reject"):
+            raise ConfigError(
+                f"localize.on_degenerate must be keep or reject, got {self.on_degenerate!r}"
+            )
         if self.threads < 0:
             raise ConfigError("localize.threads must be >= 0")
         if self.seed < 0:

@@ -9,9 +9,14 @@ cam_from_world, f and a rational distortion D(mu, lambda) or undistortion U(mu, 
 ``distortion: auto`` runs several models and picks one by a BIC-like score. Each localised image
 gets its own new COLMAP camera (and trivial rig): D(1,0) -> SIMPLE_RADIAL, D(2,0) -> RADIAL,
 D(3,0) -> FULL_OPENCV, U(0,1) -> SIMPLE_DIVISION exactly; other models (or another
-``camera_model``) are refitted by Levenberg-Marquardt on a dense grid of rays through the inliers'
-range, and the fit error is reported. Images with too few matches, or whose localisation fails,
-keep their input pose and camera; the report says why. The input's cameras stay in the model
+``camera_model``) are refitted on a dense grid of rays through the inliers' range (closed-form
+radial start, then Levenberg-Marquardt with the core's exact Jacobian
+``_core.camera_params_jacobian``), and the fit error is reported. Images with too few matches, or
+whose localisation fails, keep their input pose and camera; the report says why. Degenerate views
+(paper 001 Sec. 4.3: a planar scene seen nearly face-on, f poorly conditioned by the Gauss-Newton
+covariance, or f implausible for the image size) get ``degenerate``, ``warnings`` and
+``focal_rel_std`` in the report, and are written (``on_degenerate: keep``) or left with their
+input pose and camera (``reject``). The input's cameras stay in the model
 (pycolmap cannot delete a camera), unused by the localised images.
 """
 
@@ -46,8 +51,8 @@ MODELS: dict[str, tuple[str, int, int]] = {
     "U02": ("U", 0, 2),
     "U03": ("U", 0, 3),
 }
-# What the core implements (D(3,3) has no solver yet).
-IMPLEMENTED = ("D10", "D20", "D30", "U01", "U10", "U02", "U03")
+# What the core implements.
+IMPLEMENTED = ("D10", "D20", "D30", "D33", "U01", "U10", "U02", "U03")
 # The COLMAP model each rational model maps to exactly (others are refitted).
 NATURAL_CAMERA = {
     "D10": "SIMPLE_RADIAL",
@@ -72,18 +77,13 @@ def paper_name(code: str) -> str:
 def parse_distortion(value: Any, key: str = "localize.distortion") -> str:
     """'auto', or a model in paper ('D(2,0)') or core ('D20') spelling -> 'auto' / 'D20'.
 
-    Raises ConfigError for unknown names and for D(3,3) (no solver in the core yet)."""
+    Raises ConfigError for unknown names."""
     choices = "auto, " + ", ".join(paper_name(c) for c in IMPLEMENTED)
     if not isinstance(value, str):
         raise ConfigError(f"{key} must be one of {choices}, got {value!r}")
     s = re.sub(r"[\s(),]", "", value).upper()
     if s == "AUTO":
         return "auto"
-    if s == "D33":
-        raise ConfigError(
-            f"{key}: D(3,3) is not implemented yet (the core has no D(3,3) solver); "
-            "use D(3,0), U(0,3) or auto"
-        )
     if s not in IMPLEMENTED:
         raise ConfigError(f"{key} must be one of {choices}, got {value!r}")
     return s
@@ -189,6 +189,78 @@ def ray_grid(inlier_rays: np.ndarray, n: int) -> np.ndarray:
     return np.column_stack([g, np.ones(len(g))])
 
 
+def _lstsq(A: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Least squares of a tall system by modified Gram-Schmidt with re-orthogonalisation on the
+    column-scaled matrix (as accurate as Householder QR; columns dependent to 1e-13 get 0).
+    Deliberately no LAPACK on the tall matrix: the threaded OpenBLAS lstsq / QR of a 1600 x 7
+    system takes milliseconds on a busy machine, these few matrix-vector products microseconds."""
+    n = np.linalg.norm(A, axis=0)
+    n[n == 0] = 1.0
+    Q = A / n
+    p = Q.shape[1]
+    R = np.zeros((p, p))
+    for j in range(p):
+        v = Q[:, j].copy()
+        for _ in range(2):  # "twice is enough"
+            h = Q[:, :j].T @ v
+            v -= Q[:, :j] @ h
+            R[:j, j] += h
+        d = float(np.linalg.norm(v))
+        if d < 1e-13:  # dependent column: parameter fixed at 0
+            Q[:, j], R[:j, j], R[j, j] = 0.0, 0.0, 1.0
+        else:
+            Q[:, j], R[j, j] = v / d, d
+    return np.linalg.solve(R, Q.T @ b) / n
+
+
+def _radial_init(
+    camera_model: str,
+    pp: np.ndarray,
+    rays: np.ndarray,
+    target: np.ndarray,
+    sk_iterations: int = 20,
+) -> np.ndarray | None:
+    """Closed-form start of the refit for radially symmetric targets (the rational models are):
+    linear least squares on the radii, OPENCV_FISHEYE r_d = f theta (1 + k1 theta^2 + ...
+    + k4 theta^8) exactly, FULL_OPENCV r_d (1 + k4 r^2 + k5 r^4 + k6 r^6) = f r (1 + k1 r^2 +
+    k2 r^4 + k3 r^6) algebraically, then reweighted towards the radial error (p1 = p2 = 0).
+    None for other models or a bad system."""
+    r = np.linalg.norm(rays[:, :2] / rays[:, 2:3], axis=1)
+    rd = np.linalg.norm(target - pp, axis=1)
+    if camera_model == "OPENCV_FISHEYE":
+        th = np.arctan(r)
+        A = np.column_stack([th, th**3, th**5, th**7, th**9])
+    elif camera_model == "FULL_OPENCV":
+        A = np.column_stack([r, r**3, r**5, r**7, -(r**2) * rd, -(r**4) * rd, -(r**6) * rd])
+    else:
+        return None
+    norms = np.linalg.norm(A, axis=0)
+    if len(r) < A.shape[1] or not np.all(norms > 0) or not np.all(np.isfinite(A)):
+        return None
+    sol = _lstsq(A, rd)
+    if camera_model == "FULL_OPENCV":
+        # Sanathanan-Koerner: reweighting the algebraic error by 1 / denominator turns it into
+        # the radial (= pixel) error at convergence.
+        r2 = r**2
+        for _ in range(sk_iterations):
+            den = 1.0 + sol[4] * r2 + sol[5] * r2**2 + sol[6] * r2**3
+            if not np.all(den > 1e-6):
+                break
+            new = _lstsq(A / den[:, None], rd / den)
+            done = np.max(np.abs(new - sol) / np.maximum(np.abs(sol), 1e-12)) < 1e-9
+            sol = new
+            if done:
+                break
+    f = float(sol[0])
+    if not (f > 0 and np.all(np.isfinite(sol))):
+        return None
+    cx, cy = float(pp[0]), float(pp[1])
+    if camera_model == "OPENCV_FISHEYE":
+        return np.array([f, f, cx, cy, *(sol[1:5] / f)])
+    k = sol[1:4] / f
+    return np.array([f, f, cx, cy, k[0], k[1], 0.0, 0.0, k[2], *sol[4:7]])
+
+
 def fit_camera(
     camera_model: str,
     width: int,
@@ -199,51 +271,76 @@ def fit_camera(
     target: np.ndarray,
     init: np.ndarray | None = None,
     max_iterations: int = 100,
+    tol_px: float = 1e-6,
+    tol_rel: float = 1e-3,
 ) -> tuple[np.ndarray, dict[str, Any]]:
     """Least squares of a COLMAP model's focal and extra params (principal point fixed) so that
-    ``img_from_cam(rays)`` reproduces ``target`` pixels: Levenberg-Marquardt in numpy with central
-    difference Jacobians through pycolmap. Returns the params and {iterations, converged}."""
+    ``img_from_cam(rays)`` reproduces ``target`` pixels: Levenberg-Marquardt in numpy with the
+    core's exact Jacobian d pixel / d params (``_core.camera_params_jacobian``), started at the
+    better of ``init`` (default: the model's default params at f0) and the closed-form radial fit
+    of ``_radial_init``; it stops when the Gauss-Newton step could lower the RMS by less than
+    ``tol_px + tol_rel * RMS``. Returns the params and {iterations, converged, init}."""
     cam = pycolmap.Camera.create_from_model_name(0, camera_model, float(f0), width, height)
+    model_id = int(cam.model.value)
     params = np.array(cam.params, dtype=np.float64)
     if init is not None:
         params = np.array(init, dtype=np.float64)
-    params[list(cam.principal_point_idxs())] = pp
+    pp_idx = list(cam.principal_point_idxs())
+    params[pp_idx] = pp
     free = np.array(list(cam.focal_length_idxs()) + list(cam.extra_params_idxs()), dtype=int)
     rays = np.ascontiguousarray(rays, dtype=np.float64)
+    uv = np.ascontiguousarray(rays[:, :2] / rays[:, 2:3])
+    target = np.asarray(target, dtype=np.float64)
 
-    def residual(theta: np.ndarray) -> np.ndarray:
-        p = params.copy()
-        p[free] = theta
-        cam.params = p
-        uv = np.array(cam.img_from_cam(rays), dtype=np.float64)
-        return (uv - target).ravel()
+    def evaluate(p: np.ndarray, with_jacobian: bool = True):
+        px, J, valid = _core.camera_params_jacobian(model_id, width, height, p, uv)
+        r = (np.asarray(px) - target).ravel()
+        r[~np.repeat(np.asarray(valid, dtype=bool), 2)] = np.nan
+        return r, (np.asarray(J)[:, :, free].reshape(-1, len(free)) if with_jacobian else None)
 
-    theta = params[free].copy()
-    r = residual(theta)
+    def cost_of(r: np.ndarray) -> float:
+        return float(r @ r) if np.all(np.isfinite(r)) else np.inf
+
+    r, J = evaluate(params)
+    start = "default" if init is None else "init"
     ok = np.isfinite(r)
     if not ok.all():  # rows invalid at the start are left out of the fit
         keep = ok.reshape(-1, 2).all(axis=1)
         if keep.sum() < max(len(free), 4):
-            return params, {"iterations": 0, "converged": False}
-        rays, target = rays[keep], target[keep]
-        r = residual(theta)
-    cost = float(r @ r)
+            return params, {"iterations": 0, "converged": False, "init": start}
+        uv, target = np.ascontiguousarray(uv[keep]), target[keep]
+        r, J = evaluate(params)
+    cost = cost_of(r)
+    closed = _radial_init(camera_model, pp, rays, target) if len(target) else None
+    if closed is not None and len(closed) == len(params):
+        r_c, J_c = evaluate(closed)
+        if cost_of(r_c) < cost:
+            params, r, J, cost, start = closed, r_c, J_c, cost_of(r_c), "closed_form"
+    theta = params[free].copy()
+    n_res = max(len(target), 1)
     damping = 1e-4
     it = 0
     converged = False
+    rel = np.inf
     for it in range(1, max_iterations + 1):  # noqa: B007
-        J = np.empty((r.size, len(free)))
-        for j in range(len(free)):
-            h = 1e-6 * max(abs(theta[j]), 1.0)
-            tp, tm = theta.copy(), theta.copy()
-            tp[j] += h
-            tm[j] -= h
-            J[:, j] = (residual(tp) - residual(tm)) / (2 * h)
+        assert J is not None
         if not np.all(np.isfinite(J)):
-            J[~np.isfinite(J)] = 0.0
+            J = np.where(np.isfinite(J), J, 0.0)
         A = J.T @ J
         g = J.T @ r
         diag = np.maximum(np.diag(A), 1e-12 * max(float(np.max(np.diag(A))), 1e-300))
+        # Stop when even the undamped Gauss-Newton step of the linearised problem cannot lower
+        # the RMS by tol_px + tol_rel * RMS (the fit error is then final to far below a pixel).
+        sc = np.sqrt(diag)
+        w, V = np.linalg.eigh(A / np.outer(sc, sc))
+        keep = w > 1e-14 * max(float(w[-1]), 1e-300)
+        gs = V[:, keep].T @ (g / sc)
+        lin_min = max(cost - float(gs @ (gs / w[keep])), 0.0)
+        rms = math.sqrt(cost / n_res)
+        if rms - math.sqrt(lin_min / n_res) < tol_px + tol_rel * rms:
+            converged = True
+            it -= 1  # no step taken in this iteration
+            break
         improved = False
         for _ in range(12):
             try:
@@ -251,11 +348,13 @@ def fit_camera(
             except np.linalg.LinAlgError:
                 damping *= 10
                 continue
-            r_new = residual(theta + step)
-            cost_new = float(r_new @ r_new) if np.all(np.isfinite(r_new)) else np.inf
+            p_new = params.copy()
+            p_new[free] = theta + step
+            r_new, J_new = evaluate(p_new)
+            cost_new = cost_of(r_new)
             if cost_new < cost:
                 rel = (cost - cost_new) / max(cost, 1e-300)
-                theta, r, cost = theta + step, r_new, cost_new
+                theta, params, r, J, cost = theta + step, p_new, r_new, J_new, cost_new
                 damping = max(damping / 10, 1e-12)
                 improved = True
                 break
@@ -263,9 +362,7 @@ def fit_camera(
         if not improved or rel < 1e-14 or cost < 1e-20:
             converged = True
             break
-    p = params.copy()
-    p[free] = theta
-    return p, {"iterations": it, "converged": converged}
+    return params, {"iterations": it, "converged": converged, "init": start}
 
 
 def camera_for(
@@ -320,6 +417,138 @@ def camera_for(
     info.pop("_score", None)
     info["camera_params"] = [float(v) for v in cam.params]
     return cam, info
+
+
+# --- degeneracy (paper 001 Sec. 4.3) ----------------------------------------------------------
+
+
+def _rotation_from_vector(w: np.ndarray) -> np.ndarray:
+    """Rodrigues: axis-angle (3,) -> rotation matrix."""
+    theta = float(np.linalg.norm(w))
+    K = np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
+    if theta < 1e-12:
+        return np.eye(3) + K
+    return np.eye(3) + math.sin(theta) / theta * K + (1 - math.cos(theta)) / theta**2 * (K @ K)
+
+
+def scene_planarity(X: np.ndarray) -> tuple[float, np.ndarray]:
+    """(smallest / largest principal extent of the points, unit normal of their best plane)."""
+    X = np.asarray(X, dtype=np.float64).reshape(-1, 3)
+    if len(X) < 3:
+        return 1.0, np.array([0.0, 0.0, 1.0])
+    _, s, Vt = np.linalg.svd(X - X.mean(axis=0), full_matrices=False)
+    ratio = float(s[2] / s[0]) if s[0] > 0 else 1.0
+    return ratio, Vt[2]
+
+
+def focal_relative_std(
+    x: np.ndarray,
+    X: np.ndarray,
+    R: np.ndarray,
+    t: np.ndarray,
+    f: float,
+    mu,
+    lam,
+    code: str,
+    pp: np.ndarray,
+    min_sigma_px: float = _MIN_SIGMA_PX,
+) -> float:
+    """Relative standard deviation of f from the Gauss-Newton normal equations of the model at its
+    inliers (x (N,2) pixels, X (N,3) points): cov = sigma^2 (J^T J)^-1 over (rotation, t, f, mu,
+    lambda), J a central-difference Jacobian of the reprojection residuals through
+    ``_core.project_radial``, sigma the per-axis residual RMS (floored at ``min_sigma_px`` so
+    that noise-free data still measures the conditioning). inf when J is rank deficient."""
+    mu = [float(v) for v in mu]
+    lam = [float(v) for v in lam]
+    n_mu = len(mu)
+    theta0 = np.concatenate([np.zeros(3), t, [f], mu, lam])
+    t_scale = max(float(np.linalg.norm(t)), 1e-9)
+    steps = np.concatenate(
+        [
+            np.full(3, 1e-6),
+            np.full(3, 1e-6 * t_scale),
+            [1e-6 * f],
+            np.full(len(mu) + len(lam), 1e-6),
+        ]
+    )
+
+    def proj(theta: np.ndarray) -> np.ndarray:
+        Rj = _rotation_from_vector(theta[:3]) @ R
+        uv, _ = project(
+            X, Rj, theta[3:6], theta[6], theta[7 : 7 + n_mu], theta[7 + n_mu :], code, pp
+        )
+        return uv.ravel()
+
+    r0 = proj(theta0) - np.asarray(x, dtype=np.float64).ravel()
+    J = np.empty((r0.size, theta0.size))
+    for j in range(theta0.size):
+        d = np.zeros_like(theta0)
+        d[j] = steps[j]
+        J[:, j] = (proj(theta0 + d) - proj(theta0 - d)) / (2 * steps[j])
+    ok = np.isfinite(r0) & np.all(np.isfinite(J), axis=1)
+    J, r0 = J[ok], r0[ok]
+    dof = r0.size - theta0.size
+    if dof <= 0:
+        return math.inf
+    sigma = max(math.sqrt(float(r0 @ r0) / dof), min_sigma_px)
+    norms = np.linalg.norm(J, axis=0)
+    if np.any(norms == 0):
+        return math.inf
+    Jn = J / norms
+    # Column-scaled normal equations (p x p eigendecomposition, no LAPACK on the tall J; see
+    # _lstsq): (Jn^T Jn)^-1 = V W^-1 V^T, entry (f, f) rescaled.
+    w, V = np.linalg.eigh(Jn.T @ Jn)
+    if not w[0] > 1e-14 * w[-1]:
+        return math.inf
+    var_f = float(np.sum(V[6] ** 2 / w)) / norms[6] ** 2 * sigma**2
+    return math.sqrt(var_f) / f
+
+
+def degeneracy_warnings(
+    cfg: LocalizeConfig,
+    X_inl: np.ndarray,
+    R: np.ndarray,
+    f: float,
+    focal_rel_std: float,
+    width: int,
+    height: int,
+) -> tuple[list[str], dict[str, Any]]:
+    """Warnings (empty: well conditioned) and the measures behind them: planarity of the inlier
+    points, angle between their plane's normal and the optical axis, f's relative std and f
+    against the image size."""
+    ratio, normal = scene_planarity(X_inl)
+    planar = ratio < cfg.planar_ratio
+    axis_cos = abs(float((R @ normal)[2]))  # normal in the camera frame . optical axis (0, 0, 1)
+    angle = float(np.degrees(np.arccos(min(axis_cos, 1.0))))
+    diag = math.hypot(width, height)
+    info: dict[str, Any] = {
+        "planarity": ratio,
+        "planar_scene": bool(planar),
+        "plane_normal_to_axis_deg": angle if planar else None,
+        "focal_rel_std": focal_rel_std,
+        "focal_over_diagonal": f / diag,
+    }
+    warnings: list[str] = []
+    if planar and angle < cfg.fronto_parallel_deg:
+        warnings.append(
+            f"near fronto-parallel planar scene ({angle:.1f} deg < fronto_parallel_deg "
+            f"{cfg.fronto_parallel_deg:g}): focal length and distortion poorly determined "
+            "(paper 001 Sec. 4.3)"
+        )
+    if not math.isfinite(focal_rel_std):
+        warnings.append("focal length undetermined (singular normal equations at the inliers)")
+    elif focal_rel_std > cfg.max_focal_rel_std:
+        warnings.append(
+            f"focal length poorly conditioned (relative std {100 * focal_rel_std:.3g} % > "
+            f"max_focal_rel_std {100 * cfg.max_focal_rel_std:g} %)"
+        )
+    lo, hi = cfg.focal_range
+    if not lo <= f / diag <= hi:
+        warnings.append(
+            f"implausible focal length {f:.4g} px ({f / diag:.3g} x the image diagonal, outside "
+            f"focal_range [{lo:g}, {hi:g}])"
+        )
+    return warnings, info
 
 
 # --- per image ------------------------------------------------------------------------------------
@@ -509,6 +738,19 @@ def localize_image(
         return out_img
     rec["time_s"] = t_solve
 
+    # Degeneracy (paper 001 Sec. 4.3): planar fronto-parallel scene, f poorly conditioned or
+    # implausible for the image size.
+    t_deg = time.perf_counter()
+    try:
+        f_std = focal_relative_std(xc[inl], Xc[inl], R, t, f, mu, lam, chosen, pp)
+    except (RuntimeError, ValueError, np.linalg.LinAlgError):
+        f_std = math.inf
+    warns, deg_info = degeneracy_warnings(cfg, Xc[inl], R, f, f_std, width, height)
+    rec.update(deg_info)
+    rec["degenerate"] = bool(warns)
+    rec["warnings"] = warns
+    rec["degeneracy_time_s"] = time.perf_counter() - t_deg
+
     # The COLMAP camera (exact or refitted) and the errors after.
     t1 = time.perf_counter()
     Xc_new = Xc @ R.T + t
@@ -539,7 +781,10 @@ def localize_image(
     c_in, c_new = -R0.T @ pose_in[:, 3], -R.T @ t
     rec["center_change"] = float(np.linalg.norm(c_new - c_in))
     rec["cam_from_world"] = {"R": R.tolist(), "t": t.tolist()}
-    rec["localized"] = True
+    if warns and cfg.on_degenerate == "reject":
+        rec["reason"] = "degenerate: " + "; ".join(warns)
+    else:
+        rec["localized"] = True
 
     # Distortion curves (radius of the pinhole point -> distorted radius in px).
     r_u_max = float(np.max(np.linalg.norm(Xc_new[inl, :2] / Xc_new[inl, 2:3], axis=1)))
@@ -554,9 +799,11 @@ def localize_image(
         "inliers_r_u": np.linalg.norm(Xc_new[inl, :2] / Xc_new[inl, 2:3], axis=1),
         "inliers_r_d": np.linalg.norm(xc[inl] - pp, axis=1),
     }
-    pose = pycolmap.Rigid3d(pycolmap.Rotation3d(R), t)
-    out_img.camera, out_img.cam_from_world = cam, pose
-    out_img.errors_after, out_img.curves = e_after[inl], curves
+    out_img.curves = curves
+    if rec["localized"]:
+        pose = pycolmap.Rigid3d(pycolmap.Rotation3d(R), t)
+        out_img.camera, out_img.cam_from_world = cam, pose
+        out_img.errors_after = e_after[inl]
     return out_img
 
 
@@ -732,7 +979,7 @@ def localize(
     failed: dict[str, int] = {}
     for r in records:
         if not r["localized"]:
-            key = str(r["reason"]).split(" ")[0]
+            key = str(r["reason"]).split(" ")[0].rstrip(":")
             failed[key] = failed.get(key, 0) + 1
     chosen: dict[str, int] = {}
     for r in records:
@@ -746,6 +993,8 @@ def localize(
         "images_failed": int(total - len(loc)),
         "images_failed_by_reason": failed,
         "distortion_chosen": chosen,
+        "images_degenerate": int(sum(1 for r in records if r.get("degenerate"))),
+        "degenerate_images": [r["name"] for r in records if r.get("degenerate")],
         "reprojection_error_before_px": error_stats(
             np.concatenate([r.errors_before for r in results.values()]) if results else np.zeros(0)
         ),

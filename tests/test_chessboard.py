@@ -28,6 +28,10 @@ for the numbers behind them):
   +5.0 %, i.e. a bias of the corners, not noise), 8 % for D(2,0), whose k1 k2 polynomial does not
   describe this lens (SOURCE.md: 1.54 px RMS for a joint k1 k2 calibration vs 0.50 for KB4).
 * Over all 24 views: the median focal length is within 3 % of the reference (5 % for D(2,0)).
+* Degeneracy detection (localize's degenerate / warnings / focal_rel_std): the face-on views
+  left-0000 and left-0001 are flagged (estimated plane-normal-to-axis angle 10-13 deg, below
+  fronto_parallel_deg 15, f std 9-19 % or undetermined), the five views above are not (f std
+  0.4-1.3 %); with on_degenerate: reject the flagged views keep their input pose and camera.
 * The regular lens (opencv-stereo-chessboard) is well conditioned in every view (tilt 15-41 deg,
   board filling the image): 13/13 per side with rotation < 1 deg and focal error < 3 % per view.
 """
@@ -72,6 +76,16 @@ FISHEYE_CONFIGS = [
     ("U(0,3)", LocalizeConfig(distortion="U(0,3)"), 0.05, 0.03),
 ]
 STEREO_CONFIGS = [(name, cfg) for name, cfg, _, _ in FISHEYE_CONFIGS]
+# Nearly face-on views (tilt ~3 deg: f, depth and distortion trade off) and the views tilted
+# >= 30 deg at <= 12 squares (single-view f bound 0.5-0.6 %).
+FACE_ON = ["left-0000.png", "left-0001.png"]
+STRONGLY_TILTED = [
+    "left-0003.png",
+    "left-0004.png",
+    "left-0005.png",
+    "left-0007.png",
+    "left-0008.png",
+]
 
 
 def _cv2():
@@ -260,6 +274,41 @@ def test_localize_fisheye_24_of_24(fisheye_model, fisheye_ref, cfg, f_tol_good, 
 
     f_median = float(np.median([1 + v[1] for v in table.values()]) * f_ref)
     assert abs(f_median / f_ref - 1) < f_tol_median, (f_median, _fmt(table))
+
+    # Degenerate views (paper 001 Sec. 4.3): the face-on ones are flagged (kept by default, with
+    # a warning), the strongly tilted ones are not.
+    by_name = {r["name"]: r for r in result.stats["images"]}
+    flags = {n: (r["plane_normal_to_axis_deg"], r["focal_rel_std"]) for n, r in by_name.items()}
+    for n in FACE_ON:
+        assert by_name[n]["degenerate"] and by_name[n]["warnings"], (n, flags[n])
+        assert by_name[n]["planar_scene"]
+    for n in STRONGLY_TILTED:
+        assert not by_name[n]["degenerate"], (n, by_name[n]["warnings"])
+        assert by_name[n]["focal_rel_std"] < 0.02, (n, flags[n])
+    assert result.stats["images_degenerate"] == sum(r["degenerate"] for r in by_name.values())
+
+
+def test_localize_fisheye_reject_degenerate(fisheye_model):
+    """on_degenerate: reject leaves the face-on views with their input pose and camera."""
+    model, _ = fisheye_model
+    rec = model.reconstruction
+    result = localize(model, LocalizeConfig(on_degenerate="reject"))
+    by_name = {r["name"]: r for r in result.stats["images"]}
+    out = result.reconstruction
+    ids = {im.name: i for i, im in rec.images.items()}
+    for n in FACE_ON:
+        r = by_name[n]
+        assert not r["localized"] and r["reason"].startswith("degenerate: "), r["reason"]
+        i = ids[n]
+        assert out.images[i].camera_id == rec.images[i].camera_id
+        assert np.array_equal(
+            out.images[i].cam_from_world().matrix(), rec.images[i].cam_from_world().matrix()
+        )
+    for n in STRONGLY_TILTED:
+        assert by_name[n]["localized"], by_name[n]["reason"]
+        assert out.images[ids[n]].camera_id != rec.images[ids[n]].camera_id
+    rejected = sum(not r["localized"] for r in by_name.values())
+    assert result.stats["images_failed_by_reason"] == {"degenerate": rejected}
 
 
 def test_chessboard_to_colmap_script(tmp_path, capsys):

@@ -21,6 +21,7 @@ from radsfm.localize import (
     camera_for,
     colmap_project,
     exact_camera_params,
+    fit_camera,
     localize,
     parse_distortion,
     project,
@@ -114,13 +115,36 @@ def test_refit_reproduces_the_model_on_the_inlier_range(code, mu, lam, camera_mo
         assert info["camera_model"] == camera_model
 
 
+@pytest.mark.parametrize(
+    "camera_model, extra",
+    [
+        ("OPENCV_FISHEYE", [0.05, -0.01, 0.004, -0.001]),
+        ("FULL_OPENCV", [-0.25, 0.07, 0.0, 0.0, -0.004, 0.1, 0.02, 0.001]),
+    ],
+)
+def test_refit_starts_in_closed_form_and_recovers_a_radial_camera(camera_model, extra):
+    """A radially symmetric target that the COLMAP model represents exactly is recovered by the
+    closed-form radial start (OPENCV_FISHEYE linear in f, f k1..f k4; FULL_OPENCV rational,
+    reweighted) and LM needs (almost) no iteration; the exact Jacobian path agrees with pycolmap."""
+    rng = np.random.default_rng(2)
+    rays = random_rays(rng, n=800, r_max=1.2)
+    f = 1100.0
+    cam = pycolmap.Camera.create_from_model_name(0, camera_model, f, 3000, 2800)
+    cam.params = [f, f, *PP, *extra]
+    target = colmap_project(cam, rays)
+    params, info = fit_camera(camera_model, 3000, 2800, PP, 900.0, rays, target)
+    assert info["init"] == "closed_form" and info["converged"] and info["iterations"] <= 3, info
+    cam.params = params
+    assert np.max(np.linalg.norm(colmap_project(cam, rays) - target, axis=1)) < 1e-6
+    np.testing.assert_allclose(params[:2], f, rtol=1e-8)
+
+
 def test_parse_distortion():
     assert parse_distortion("D(2,0)") == "D20"
     assert parse_distortion("u(0, 1)") == "U01"
     assert parse_distortion("D30") == "D30"
     assert parse_distortion("AUTO") == "auto"
-    with pytest.raises(ConfigError, match=r"D\(3,3\) is not implemented"):
-        parse_distortion("D(3,3)")
+    assert parse_distortion("D(3,3)") == "D33"
     with pytest.raises(ConfigError, match="must be one of"):
         parse_distortion("D(4,0)")
     with pytest.raises(ConfigError, match="localize.max_error"):
@@ -175,6 +199,8 @@ def check_localized(s, res, image_ids=None, model_name=None):
         assert np.max(np.linalg.norm(got - want, axis=1)) < 0.1
         # ... and fits the observations.
         assert rec_["reprojection_error_after_px"]["median"] < 1.5
+        # A well-conditioned (non-planar) scene is not flagged as degenerate.
+        assert not rec_["degenerate"], rec_["warnings"]
     return new_cams
 
 
@@ -209,6 +235,21 @@ def test_localize_synthetic(camera_model, tmp_path):
         assert np.allclose(
             im.cam_from_world().matrix(), rec.images[image_id].cam_from_world().matrix()
         )
+
+
+def test_localize_d33_full_opencv_rational():
+    """D(3,3) localises images of a FULL_OPENCV camera with the rational model (k1, k2, k3 / k4, k5,
+    k6, no tangential terms) and writes it back exactly as FULL_OPENCV."""
+    s = synthetic("FULL_OPENCV", distortion=(-0.25, 0.07, 0.0, 0.0, 0.01, 0.1, 0.02, 0.0))
+    res = localize(
+        Model.from_reconstruction(s.reconstruction),
+        LocalizeConfig(distortion="D(3,3)", threads=2),
+    )
+    assert res.stats["images_localized"] == 5
+    check_localized(s, res, model_name="FULL_OPENCV")
+    for r in res.stats["images"]:
+        assert r["distortion"] == "D(3,3)"
+        assert r["conversion"] == "exact" and r["fit_error_max_px"] < 1e-6
 
 
 @pytest.mark.parametrize("camera_model", ["RADIAL", "SIMPLE_RADIAL", "SIMPLE_DIVISION"])
@@ -340,6 +381,124 @@ def test_image_selection_and_multi_sensor_frames(tmp_path):
     assert apply_localizations(pycolmap.Reconstruction(rec), {}) == {}
 
 
+# --- degenerate views (paper 001 Sec. 4.3) ------------------------------------------------------
+
+
+def planar_board_model(tilts_deg, noise_px=0.3, seed=0, f=800.0, k=-0.08):
+    """One SIMPLE_RADIAL camera (1600 x 1200, f 800) viewing a flat 15 x 11 grid of points (z = 0,
+    1.4 x 1.0 units, 2 units away) per tilt: the board normal makes ``tilt`` deg with the optical
+    axis. Returns (reconstruction, {image_id: true cam_from_world 3x4}, f)."""
+    rng = np.random.default_rng(seed)
+    gx, gy = np.meshgrid(np.linspace(-0.7, 0.7, 15), np.linspace(-0.5, 0.5, 11))
+    board = np.column_stack([gx.ravel(), gy.ravel(), np.zeros(gx.size)])
+    cam = pycolmap.Camera.create_from_model_name(1, "SIMPLE_RADIAL", f, 1600, 1200)
+    cam.params = [f, 800.0, 600.0, k]
+    rec = pycolmap.Reconstruction()
+    rec.add_camera_with_trivial_rig(cam)
+    poses = {}
+    for i, tilt in enumerate(tilts_deg, start=1):
+        a = np.radians(tilt)
+        R = np.array([[1, 0, 0], [0, np.cos(a), -np.sin(a)], [0, np.sin(a), np.cos(a)]])
+        t = np.array([0.05 * i, -0.03 * i, 2.0])
+        Xc = board @ R.T + t
+        uv = np.asarray(cam.img_from_cam(np.ascontiguousarray(Xc))) + rng.normal(
+            0, noise_px, (len(board), 2)
+        )
+        assert np.all((uv > 0) & (uv < [1600, 1200]))
+        image = pycolmap.Image(
+            name=f"tilt{tilt:g}_{i}.png",
+            keypoints=np.ascontiguousarray(uv),
+            camera_id=1,
+            image_id=i,
+        )
+        rec.add_image_with_trivial_frame(image, pycolmap.Rigid3d(np.hstack([R, t[:, None]])))
+        poses[i] = np.hstack([R, t[:, None]])
+    for j, xyz in enumerate(board):
+        track = pycolmap.Track()
+        for i in poses:
+            track.add_element(i, j)
+        rec.add_point3D(xyz, track)
+    return rec, poses, f
+
+
+def test_face_on_board_is_flagged_tilted_is_not():
+    rec, poses, f_true = planar_board_model([2.0, 40.0])
+    res = localize(Model.from_reconstruction(rec), LocalizeConfig(distortion="D(1,0)"))
+    by_id = {r["image_id"]: r for r in res.stats["images"]}
+    face_on, tilted = by_id[1], by_id[2]
+    # keep (default): both written, the face-on one flagged with a warning naming the cause.
+    assert face_on["localized"] and tilted["localized"]
+    assert face_on["planar_scene"] and tilted["planar_scene"]
+    assert face_on["degenerate"] and face_on["warnings"]
+    assert any("fronto-parallel" in w and "Sec. 4.3" in w for w in face_on["warnings"])
+    assert face_on["plane_normal_to_axis_deg"] < 15
+    assert not tilted["degenerate"] and tilted["warnings"] == [], tilted["warnings"]
+    assert abs(tilted["plane_normal_to_axis_deg"] - 40) < 2
+    assert abs(tilted["f"] / f_true - 1) < 0.03
+    assert tilted["focal_rel_std"] < 0.02
+    assert face_on["focal_rel_std"] > 5 * tilted["focal_rel_std"]
+    assert res.stats["images_degenerate"] == 1 and res.stats["degenerate_images"] == [
+        face_on["name"]
+    ]
+    # reject: the face-on image keeps its input pose and camera.
+    res = localize(
+        Model.from_reconstruction(rec), LocalizeConfig(distortion="D(1,0)", on_degenerate="reject")
+    )
+    by_id = {r["image_id"]: r for r in res.stats["images"]}
+    assert not by_id[1]["localized"] and by_id[1]["reason"].startswith("degenerate: ")
+    assert "fronto-parallel" in by_id[1]["reason"]
+    assert by_id[2]["localized"]
+    assert res.stats["images_failed_by_reason"] == {"degenerate": 1}
+    out = res.reconstruction
+    assert out.images[1].camera_id == 1 == by_id[1]["camera_id_out"]
+    assert np.array_equal(
+        out.images[1].cam_from_world().matrix(), rec.images[1].cam_from_world().matrix()
+    )
+    assert out.images[2].camera_id != 1
+
+
+def test_focal_rel_std_small_for_a_well_conditioned_3d_scene():
+    s = synthetic("RADIAL", num_images=3)
+    res = localize(Model.from_reconstruction(s.reconstruction), LocalizeConfig(distortion="D(2,0)"))
+    for r in res.stats["images"]:
+        assert r["localized"] and not r["degenerate"] and r["warnings"] == []
+        assert not r["planar_scene"] and r["plane_normal_to_axis_deg"] is None
+        assert 0 < r["focal_rel_std"] < 0.01, r["focal_rel_std"]
+
+
+def test_focal_relative_std_matches_monte_carlo():
+    """The Gauss-Newton std of f is the spread of f over noise draws (tilted board, D(1,0))."""
+    fs, stds = [], []
+    for seed in range(12):
+        rec, _, f_true = planar_board_model([30.0], noise_px=0.5, seed=seed)
+        r = localize(Model.from_reconstruction(rec), LocalizeConfig(distortion="D(1,0)"))
+        rec_ = r.stats["images"][0]
+        fs.append(rec_["f"] / f_true)
+        stds.append(rec_["focal_rel_std"])
+    ratio = np.std(fs) / np.median(stds)
+    assert 0.4 < ratio < 2.5, (np.std(fs), np.median(stds))
+
+
+def test_implausible_focal_and_degeneracy_config():
+    rec, _, _ = planar_board_model([40.0])
+    res = localize(
+        Model.from_reconstruction(rec), LocalizeConfig(distortion="D(1,0)", focal_range=[1.0, 20.0])
+    )
+    r = res.stats["images"][0]  # f = 800 px = 0.4 x the 2000 px diagonal
+    assert r["degenerate"] and any("implausible focal length" in w for w in r["warnings"])
+    assert abs(r["focal_over_diagonal"] - 0.4) < 0.02
+    for bad in (
+        dict(on_degenerate="drop"),
+        dict(focal_range=[2.0, 1.0]),
+        dict(focal_range=[0.1]),
+        dict(fronto_parallel_deg=-1.0),
+        dict(max_focal_rel_std=0.0),
+        dict(planar_ratio=0.0),
+    ):
+        with pytest.raises(ConfigError, match="localize."):
+            LocalizeConfig(**bad).check()
+
+
 def test_u01_projection_covers_the_whole_invertible_range():
     # U(0,1), lambda < 0: |p| = s / (1 + lambda s^2) grows to infinity as s -> 1/sqrt(-lambda).
     lam = -0.3
@@ -468,7 +627,6 @@ def test_cli_images_filter(tmp_path, radial_dir):
     "extra, words",
     [
         (["--images", "nope.png"], ["unknown image name", "nope.png"]),
-        (["--distortion", "D(3,3)"], ["D(3,3)", "not implemented"]),
         (["--max-error", "-1"], ["localize.max_error", "> 0"]),
         (["--max-error", "0"], ["localize.max_error"]),
         (["--set", "max_error=abc"], ["localize.max_error", "must be a number"]),
@@ -507,6 +665,32 @@ def test_cli_bad_input_and_atomic_output(tmp_path, radial_dir):
     assert r.exit_code == 0, r.output
     assert not (out / "old.txt").exists() and (out / "report.json").is_file()
     assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []
+
+
+def test_cli_degenerate_marker_and_reject(tmp_path):
+    rec, _, _ = planar_board_model([2.0, 40.0])
+    d = tmp_path / "planar"
+    d.mkdir()
+    rec.write_binary(str(d))
+    out = tmp_path / "out"
+    r = invoke("localize", d, out, "--distortion", "D(1,0)")
+    assert r.exit_code == 0, r.output
+    assert "degenerate" in r.output
+    lines = [ln for ln in r.output.splitlines() if ln.startswith("warning: tilt2_1.png")]
+    assert lines and "fronto-parallel" in r.output and "written anyway" in lines[0]
+    assert not any(ln.startswith("warning: tilt40_2.png") for ln in r.output.splitlines())
+    report = json.loads((out / "report.json").read_text())
+    ims = {im["name"]: im for im in report["stats"]["images"]}
+    assert ims["tilt2_1.png"]["degenerate"] and not ims["tilt40_2.png"]["degenerate"]
+    assert report["config"]["localize"]["on_degenerate"] == "keep"
+    out2 = tmp_path / "out2"
+    r = invoke("localize", d, out2, "--distortion", "D(1,0)", "--on-degenerate", "reject")
+    assert r.exit_code == 0, r.output
+    assert "not written, input kept" in r.output
+    back = pycolmap.Reconstruction(str(out2))
+    assert back.images[1].camera_id == 1 and back.images[2].camera_id != 1
+    report = json.loads((out2 / "report.json").read_text())
+    assert report["stats"]["images"][0]["reason"].startswith("degenerate: ")
 
 
 def test_cli_failure_while_writing_leaves_nothing(tmp_path, radial_dir, monkeypatch):

@@ -38,9 +38,10 @@ def localization_table(stats: dict[str, Any], timings: dict[str, float]):
     for r in stats["images"]:
         before = med(r.get("reprojection_error_before_px"))
         if r["localized"]:
+            mark = " [yellow]! degenerate[/]" if r.get("degenerate") else ""
             t.add_row(
-                r["name"],
-                f"{r['distortion']} -> {r['camera_model']}",
+                r["name"] + (" [yellow]![/]" if r.get("degenerate") else ""),
+                f"{r['distortion']} -> {r['camera_model']}{mark}",
                 f"{r['inliers']}/{r['matches']}",
                 f"{r['f']:.1f}",
                 f"{before} -> {med(r.get('reprojection_error_after_px'))}",
@@ -49,8 +50,10 @@ def localization_table(stats: dict[str, Any], timings: dict[str, float]):
         else:
             t.add_row(r["name"], f"[red]{r['reason']}[/]", f"-/{r['matches']}", "", before, "")
     t.add_section()
+    n_deg = stats.get("images_degenerate", 0)
     t.add_row(
-        f"{stats['images_localized']}/{stats['images_selected']} localised",
+        f"{stats['images_localized']}/{stats['images_selected']} localised"
+        + (f", [yellow]{n_deg} degenerate[/]" if n_deg else ""),
         "",
         "",
         "",
@@ -59,6 +62,18 @@ def localization_table(stats: dict[str, Any], timings: dict[str, float]):
         f"{sum(v for k, v in timings.items() if k != 'total_s'):.2f}",
     )
     return t
+
+
+def degeneracy_lines(stats: dict[str, Any]) -> list[str]:
+    """One warning line per warning of every degenerate image (kept or rejected)."""
+    lines = []
+    for r in stats["images"]:
+        if not r.get("degenerate"):
+            continue
+        what = "written anyway" if r["localized"] else "not written, input kept"
+        for w in r.get("warnings", []):
+            lines.append(f"[yellow]warning:[/] {r['name']} ({what}): {w}")
+    return lines
 
 
 @click.command("localize")
@@ -99,6 +114,14 @@ def localization_table(stats: dict[str, Any], timings: dict[str, float]):
 @click.option(
     "--max-iterations", type=int, default=None, metavar="N", help="LO-RANSAC [default: 10000]."
 )
+@click.option(
+    "--on-degenerate",
+    type=click.Choice(("keep", "reject")),
+    default=None,
+    help="Images whose focal length and distortion are not determined (near fronto-parallel "
+    "planar scene, ill-conditioned or implausible f; paper 001 Sec. 4.3): keep = write them "
+    "with a warning, reject = keep their input pose and camera [default: keep].",
+)
 @click.option("--seed", type=int, default=None, help="RANSAC seed [default: 0].")
 @click.option(
     "--threads", type=int, default=None, metavar="N", help="Worker threads [default: all cores]."
@@ -116,6 +139,7 @@ def command(
     max_error,
     min_iterations,
     max_iterations,
+    on_degenerate,
     seed,
     threads,
     config_file,
@@ -131,7 +155,10 @@ def command(
     estimates them again. OUTPUT is a new folder holding the model in the input's format, where each
     localised image has its own new camera, report.json (per image: model chosen, inliers,
     iterations, f, distortion, errors before/after, time) and plots/*.png. Images with too few
-    matches, or that fail, keep their input pose and camera. INPUT is never modified.
+    matches, or that fail, keep their input pose and camera. Degenerate views (e.g. a planar scene
+    seen nearly face-on, where f, depth and distortion trade off) are flagged in the table and in
+    report.json (degenerate, warnings, focal_rel_std), and kept or rejected (--on-degenerate).
+    INPUT is never modified.
     """
     from radsfm.cli.render import console, progress_bar
     from radsfm.config import load_config, to_dict
@@ -149,6 +176,8 @@ def command(
         overrides.append(f"distortion='{distortion}'")
     if camera_model is not None:
         overrides.append(f"camera_model='{camera_model.upper()}'")
+    if on_degenerate is not None:
+        overrides.append(f"on_degenerate='{on_degenerate}'")
     cfg = load_config(config_file, overrides, section="localize")
     names = list(images) or None
     if quiet:
@@ -167,6 +196,8 @@ def command(
                 images=names,
             )
         console.print(localization_table(result.stats, result.timings))
+        for line in degeneracy_lines(result.stats):
+            console.print(line)
         for w in result.stats["warnings"]:
             console.print(f"[yellow]warning:[/] {w}")
         console.print(f"wrote {output_path} (model, report.json, plots/)")
