@@ -1,0 +1,879 @@
+"""Globally optimal L-infinity SfM with known rotations for 1D radial cameras (paper 002, Sec. 4.4).
+
+For camera i with known rotation R_i and point j, the radial camera maps X_j to the 2-vector
+``v_ij = R_i[:2] X_j + t_i`` (t_i: the first two translation components; t3, focal length and radial
+distortion are not observed). The observed pixel x_ij, centred on the principal point, must lie on
+the
+line through the origin with direction v_ij; the residual (4) is the point-to-line distance
+
+    r(v) = |(I - v v^T / |v|^2) x| = |x| |sin angle(v, x)|      (pixels),
+
+quasiconvex on ``v^T x > 0``. Its sublevel set r <= eps is the three linear inequalities (16). This
+module writes them with the unit vectors ``xh = x/|x|`` and ``xp = (xh_2, -xh_1)`` (dividing (16) by
+|x| > 0 changes nothing, the constant of (15) is dimensionless):
+
+    +-xp^T v <= c xh^T v,   xh^T v > 0,      c = eps / sqrt(|x|^2 - eps^2)   (eps < |x|);
+
+for eps >= |x| the cone rows are void (any v with xh^T v > 0 has r <= |x| <= eps) and only
+cheirality
+is kept. Unit directions matter: with raw pixels, ``x^T v >= 1`` would be a much weaker scale bound
+for
+points near the principal point than for points at the border and makes the LP falsely tight.
+
+The feasibility test at eps is one LP over t_i, X_j and a slack s:
+
+    minimise s  s.t.  +-xp^T v - c xh^T v - s <= 0,   xh^T v >= 1,   X_gauge = 0,   |t|, |X| <= U.
+
+``xh^T v >= 1`` is cheirality and also fixes the scale (the problem is otherwise homogeneous:
+scaling
+all t and X by lambda > 0 scales every v); X of one point fixed at 0 fixes the translation gauge
+(the
+rotation is known, so a translation and a scale are the whole gauge). The box U keeps the LP bounded
+(without it a strictly feasible eps lets s -> -inf by scaling up). The sublevel set is non-empty iff
+s* <= 0; every LP solution also certifies its own max residual as an upper bound, which is what the
+bisection uses (the decision does not rest on the sign of s* alone).
+
+The LP is assembled once per connected component as a column-wise sparse matrix with numpy; between
+bisection steps only the values of the ``c`` entries and the bounds of void rows change: the value
+array is recomputed in bulk (``A + c * B``) and the model passed again (see ``LP_UPDATE`` below for
+the
+measurement against ``changeCoeff``).
+
+The same machinery solves the classic pinhole known-rotation L-infinity problem (the paper's
+baseline:
+full t_i, normalised coordinates with a known focal length, distortion ignored, per-coordinate error
+``|u v3 - v1| <= (eps/f) v3``) so the two can be compared on the same data.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import highspy
+import numpy as np
+
+__all__ = [
+    "KnownRotationError",
+    "KnownRotationOptions",
+    "KnownRotationProblem",
+    "KnownRotationResult",
+    "LPStep",
+    "ComponentReport",
+    "problem_from_model",
+    "radial_residuals",
+    "pinhole_residuals",
+    "solve_known_rotation",
+    "feasibility_lp",
+]
+
+INF = highspy.kHighsInf
+# Cone rows whose constant exceeds this are treated as void (eps > |x| (1 - 5e-9)): the LP would
+# only get badly scaled by them; the residual bound they drop is below 1e-8 relative.
+C_MAX = 1e4
+# Between bisection steps the changing coefficients (every cone-row entry) are replaced by a fresh
+# passModel of the whole LP with the value array recomputed in numpy. Measured at 19k observations
+# (primal LP: 58k rows, 329k nonzeros, 193k of them changing): values 3 ms + passModel 39 ms,
+# against 272 ms for a Python loop of changeCoeff; the interior point method does not warm start
+# anyway, so nothing is lost by passing the model again.
+LP_UPDATE = "passModel"
+
+
+class KnownRotationError(RuntimeError):
+    """The problem cannot be solved (HiGHS failure or time limit, infeasible cheirality, ...)."""
+
+
+@dataclass(frozen=True)
+class KnownRotationOptions:
+    tolerance: float = 1e-3  # px: bisection stops when eps_u - eps_l <= tolerance
+    max_error: float = 4.0  # px: outlier rounds until the L-infinity radial error is <= this
+    lp_method: str = "auto"  # 'ipm' | 'simplex' | 'auto'
+    eps_upper: float | None = 200.0  # px: initial upper bound; None: from the data (max |x|)
+    time_limit: float = 300.0  # s per LP
+    seed: int = 0  # HiGHS random seed
+    max_outlier_rounds: int = 100
+    scheme: str = "bisection"  # "bisection" (measured fewer LPs) | "dinkelbach"
+    box: float = 1e3  # U: |t|, |X| <= U in the LP (the cheirality bound sets the scale >= 1)
+    min_views: int = 3  # points seen by fewer radial views are not determined
+    # Outlier witness: observations whose LP multipliers exceed this fraction of the largest.
+    witness_rel: float = 0.5
+    max_lps: int = 200  # per bisection (safety)
+    lp_form: str = "dual"  # 'dual' (the LP dual passed explicitly) | 'primal' (slack LP with box)
+
+    def __post_init__(self) -> None:
+        if self.lp_method not in ("ipm", "simplex", "auto"):
+            raise ValueError(f"lp_method must be ipm, simplex or auto, not {self.lp_method!r}")
+        if self.scheme not in ("dinkelbach", "bisection"):
+            raise ValueError(f"scheme must be dinkelbach or bisection, not {self.scheme!r}")
+        if not self.tolerance > 0:
+            raise ValueError("tolerance must be > 0")
+        if not self.max_error > 0:
+            raise ValueError("max_error must be > 0")
+        if self.eps_upper is not None and not self.eps_upper > 0:
+            raise ValueError("eps_upper must be > 0 (or None: from the data)")
+
+
+@dataclass
+class KnownRotationProblem:
+    """Known-rotation SfM input as flat arrays (cameras = registered images)."""
+
+    R: np.ndarray  # (I, 3, 3) cam_from_world rotations
+    principal_point: np.ndarray  # (I, 2) px
+    obs_cam: np.ndarray  # (M,) int: camera index
+    obs_point: np.ndarray  # (M,) int: point index
+    obs_xy: np.ndarray  # (M, 2) px (not centred)
+    num_points: int
+    focal: np.ndarray | None = None  # (I,) px, only for the pinhole baseline
+    image_ids: np.ndarray | None = None  # (I,) COLMAP ids, for reports
+    point3D_ids: np.ndarray | None = None  # (J,) COLMAP ids, for reports
+
+    def __post_init__(self) -> None:
+        self.R = np.asarray(self.R, float).reshape(-1, 3, 3)
+        self.principal_point = np.asarray(self.principal_point, float).reshape(-1, 2)
+        self.obs_cam = np.asarray(self.obs_cam, np.int64)
+        self.obs_point = np.asarray(self.obs_point, np.int64)
+        self.obs_xy = np.asarray(self.obs_xy, float).reshape(-1, 2)
+        if len(self.principal_point) != len(self.R):
+            raise ValueError("one principal point per camera")
+        if not (len(self.obs_cam) == len(self.obs_point) == len(self.obs_xy)):
+            raise ValueError("obs_cam, obs_point and obs_xy must have the same length")
+        if len(self.obs_cam) and (self.obs_cam.min() < 0 or self.obs_cam.max() >= len(self.R)):
+            raise ValueError("obs_cam out of range")
+        if len(self.obs_point) and (
+            self.obs_point.min() < 0 or self.obs_point.max() >= self.num_points
+        ):
+            raise ValueError("obs_point out of range")
+        if not (np.all(np.isfinite(self.R)) and np.all(np.isfinite(self.obs_xy))):
+            raise ValueError("non-finite rotations or observations")
+
+    @property
+    def num_cameras(self) -> int:
+        return len(self.R)
+
+    @property
+    def num_observations(self) -> int:
+        return len(self.obs_cam)
+
+    def centred(self) -> np.ndarray:
+        return self.obs_xy - self.principal_point[self.obs_cam]
+
+
+def problem_from_model(model) -> KnownRotationProblem:
+    """Rotations, principal points and tracks of a ``radsfm.io.colmap.Model`` (bulk arrays, no
+    per-observation Python loop). Translations, points and distortion of the model are ignored."""
+    from radsfm.io.colmap import extract_arrays
+
+    views, tracks = extract_arrays(model)
+    rec = model.reconstruction
+    pp_cam = np.zeros((len(views.camera_ids), 2))
+    focal_cam = np.zeros(len(views.camera_ids))
+    for k, cid in enumerate(views.camera_ids):  # one step per camera
+        cam = rec.cameras[int(cid)]
+        pp_cam[k] = cam.principal_point_x, cam.principal_point_y
+        focal_cam[k] = np.mean([cam.focal_length_x, cam.focal_length_y])
+    obs_point = np.repeat(np.arange(tracks.num_tracks), tracks.track_lengths)
+    return KnownRotationProblem(
+        R=views.R,
+        principal_point=pp_cam[views.image_camera],
+        obs_cam=tracks.obs_image_index.astype(np.int64),
+        obs_point=obs_point,
+        obs_xy=tracks.obs_xy,
+        num_points=tracks.num_tracks,
+        focal=focal_cam[views.image_camera],
+        image_ids=views.image_ids,
+        point3D_ids=tracks.point3D_ids,
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# Residuals
+
+
+def radial_residuals(R, t, X, obs_cam, obs_point, x_centred) -> np.ndarray:
+    """Radial residual (4) in px per observation; inf where v^T x <= 0 (behind the camera)."""
+    v = np.einsum("mab,mb->ma", R[obs_cam, :2, :], X[obs_point]) + t[obs_cam, :2]
+    nx = np.linalg.norm(x_centred, axis=1)
+    nv = np.linalg.norm(v, axis=1)
+    dot = np.einsum("ma,ma->m", v, x_centred)
+    cross = v[:, 0] * x_centred[:, 1] - v[:, 1] * x_centred[:, 0]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = np.abs(cross) / nv
+    r = np.where(nv > 0, r, nx)
+    return np.where(dot > 0, r, np.inf)
+
+
+def pinhole_residuals(R, t, X, obs_cam, obs_point, x_centred, focal) -> np.ndarray:
+    """Pinhole per-coordinate max error in px (distortion ignored); inf behind the camera."""
+    v = np.einsum("mab,mb->ma", R[obs_cam], X[obs_point]) + t[obs_cam]
+    f = focal[obs_cam]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        proj = f[:, None] * v[:, :2] / v[:, 2:3]
+    r = np.abs(proj - x_centred).max(axis=1)
+    return np.where(v[:, 2] > 0, r, np.inf)
+
+
+# --------------------------------------------------------------------------------------------
+# The LP
+
+
+@dataclass
+class LPStep:
+    eps: float
+    feasible: bool
+    slack: float
+    max_residual: float  # of this LP's solution (inf if none)
+    lp_time: float
+    status: str
+
+
+class _KnownRotationLP:
+    """One connected component's LP, assembled once; ``solve(eps)`` re-passes changed values."""
+
+    def __init__(
+        self,
+        R: np.ndarray,  # (I, 3, 3) local cameras
+        obs_cam: np.ndarray,  # local indices
+        obs_point: np.ndarray,
+        x_centred: np.ndarray,
+        num_points: int,
+        options: KnownRotationOptions,
+        model: str = "radial",
+        focal: np.ndarray | None = None,
+    ) -> None:
+        self.model = model
+        self.options = options
+        self.R, self.obs_cam, self.obs_point, self.x = R, obs_cam, obs_point, x_centred
+        self.focal = focal
+        ni, nj, m = len(R), num_points, len(obs_cam)
+        d = 2 if model == "radial" else 3
+        self.d, self.ni, self.nj, self.m = d, ni, nj, m
+        self.col_t, self.col_X = 0, d * ni
+        self.col_s = d * ni + 3 * nj
+        self.num_col = self.col_s + 1
+
+        if model == "radial":
+            nx = np.linalg.norm(x_centred, axis=1)
+            xh = x_centred / np.maximum(nx, 1e-300)[:, None]
+            xp = np.stack([xh[:, 1], -xh[:, 0]], axis=1)
+            # cone rows: (a - c b)^T v - s <= 0 with a = +-xp, b = xh; cheirality h = xh.
+            A = np.stack([xp, -xp], axis=1)  # (m, 2, d)
+            B = np.stack([xh, xh], axis=1)
+            H = xh
+            self.norm_x = nx
+        else:
+            if focal is None:
+                raise ValueError("the pinhole baseline needs focal lengths")
+            u = x_centred / focal[obs_cam][:, None]
+            z = np.zeros(m)
+            o = np.ones(m)
+            # +-(u1 v3 - v1) - (eps/f) v3 - s <= 0, same for y; cheirality v3 >= 1.
+            ax = np.stack([-o, z, u[:, 0]], axis=1)
+            ay = np.stack([z, -o, u[:, 1]], axis=1)
+            A = np.stack([ax, -ax, ay, -ay], axis=1)  # (m, 4, 3)
+            e3 = np.stack([z, z, o], axis=1)
+            B = np.stack([e3] * 4, axis=1)
+            H = e3
+        nc = A.shape[1]
+        self.nc = nc
+        self.num_cone_rows = nc * m
+        self.num_row = (nc + 1) * m
+        # rows: cone rows of obs o are o*nc + k; cheirality rows nc*m + o.
+        Rd = R[:, :d, :][obs_cam]  # (m, d, 3)
+        # Coefficients of a row g^T v: X part g^T R_i[:d] (3), t part g (d).
+        AX = np.einsum("mkd,mdc->mkc", A, Rd)  # (m, nc, 3)
+        BX = np.einsum("mkd,mdc->mkc", B, Rd)
+        HX = np.einsum("md,mdc->mc", H, Rd)  # (m, 3)
+        cone_row = np.arange(nc * m).reshape(m, nc)
+        colX = self.col_X + 3 * obs_point[:, None] + np.arange(3)[None, :]  # (m, 3)
+        colT = self.col_t + d * obs_cam[:, None] + np.arange(d)[None, :]  # (m, d)
+        rows, cols, va, vb = [], [], [], []
+        # cone rows, X part
+        rows.append(np.repeat(cone_row[:, :, None], 3, axis=2).ravel())
+        cols.append(np.repeat(colX[:, None, :], nc, axis=1).ravel())
+        va.append(AX.ravel())
+        vb.append(BX.ravel())
+        # cone rows, t part
+        rows.append(np.repeat(cone_row[:, :, None], d, axis=2).ravel())
+        cols.append(np.repeat(colT[:, None, :], nc, axis=1).ravel())
+        va.append(A.ravel())
+        vb.append(B.ravel())
+        # cone rows, slack
+        rows.append(cone_row.ravel())
+        cols.append(np.full(nc * m, self.col_s))
+        va.append(-np.ones(nc * m))
+        vb.append(np.zeros(nc * m))
+        # cheirality rows
+        ch_row = nc * m + np.arange(m)
+        rows.append(np.repeat(ch_row[:, None], 3, axis=1).ravel())
+        cols.append(colX.ravel())
+        va.append(HX.ravel())
+        vb.append(np.zeros(3 * m))
+        rows.append(np.repeat(ch_row[:, None], d, axis=1).ravel())
+        cols.append(colT.ravel())
+        va.append(H.ravel())
+        vb.append(np.zeros(d * m))
+        rows = np.concatenate(rows)
+        cols = np.concatenate(cols)
+        va = np.concatenate(va)
+        vb = np.concatenate(vb)
+        # Exact zeros (e.g. e3 patterns of the pinhole rows) stay in the pattern: harmless.
+        order = np.lexsort((rows, cols))
+        self.index = rows[order].astype(np.int32)
+        self.va = va[order]
+        self.vb = vb[order]
+        self.nz_row = rows[order]
+        counts = np.bincount(cols, minlength=self.num_col)
+        self.start = np.concatenate([[0], np.cumsum(counts)]).astype(np.int32)
+        self.num_nz = len(self.index)
+
+        U = options.box
+        self.col_lower = np.full(self.num_col, -U)
+        self.col_upper = np.full(self.num_col, U)
+        # Gauge: the point with the most observations at the origin.
+        gauge = int(np.argmax(np.bincount(obs_point, minlength=nj)))
+        self.gauge_point = gauge
+        self.col_lower[self.col_X + 3 * gauge : self.col_X + 3 * gauge + 3] = 0.0
+        self.col_upper[self.col_X + 3 * gauge : self.col_X + 3 * gauge + 3] = 0.0
+        # Slack: bounded through the box except when every cone row is void.
+        self.col_lower[self.col_s] = -C_MAX * 10 * U
+        self.col_upper[self.col_s] = INF
+        self.cost = np.zeros(self.num_col)
+        self.cost[self.col_s] = 1.0
+        self.row_lower = np.concatenate([np.full(nc * m, -INF), np.ones(m)])
+
+        self.highs = highspy.Highs()
+        h = self.highs
+        h.setOptionValue("output_flag", False)
+        h.setOptionValue("random_seed", int(options.seed))
+        h.setOptionValue("time_limit", float(options.time_limit))
+        method = options.lp_method
+        if method == "auto":
+            method = (
+                "ipm" if options.lp_form == "dual" or self.num_row > AUTO_IPM_ROWS else "simplex"
+            )
+        self.method = method
+        h.setOptionValue("solver", method)
+        if method == "ipm":
+            # The solution is only used through its residuals: an interior (central) point is
+            # what the bisection wants, a vertex from crossover costs time and has worse margins.
+            h.setOptionValue("run_crossover", "off")
+        self.lp_times: list[float] = []
+        self.fallbacks = 0
+        self.last_obs_weight: np.ndarray | None = None
+
+    def coefficients(self, eps: float) -> tuple[np.ndarray, np.ndarray]:
+        """Matrix values and row upper bounds at eps."""
+        m, nc = self.m, self.nc
+        if self.model == "radial":
+            nx = self.norm_x
+            with np.errstate(divide="ignore", invalid="ignore"):
+                c = eps / np.sqrt(np.maximum(nx * nx - eps * eps, 0.0))
+            void = ~(c <= C_MAX)  # eps >= |x| (or nearly): only cheirality for this obs
+            c = np.where(void, 0.0, c)
+            c_row = np.repeat(c, nc)
+            void_row = np.repeat(void, nc)
+        else:
+            c = eps / self.focal[self.obs_cam]
+            c_row = np.repeat(c, nc)
+            void_row = np.zeros(nc * m, bool)
+        c_all = np.concatenate([c_row, np.zeros(m)])
+        values = self.va - c_all[self.nz_row] * self.vb
+        row_upper = np.concatenate([np.where(void_row, INF, 0.0), np.full(m, INF)])
+        return values, row_upper
+
+    def solve(self, eps: float):
+        """Returns (t (ni, d), X (nj, 3), slack, status string, LP seconds)."""
+        if self.options.lp_form == "dual":
+            return self._solve_dual(eps)
+        return self._solve_primal(eps)
+
+    def _run(self, lp, eps):
+        h = self.highs
+        t0 = time.perf_counter()
+        if h.passModel(lp) == highspy.HighsStatus.kError:
+            raise KnownRotationError("HiGHS rejected the LP (passModel failed)")
+        h.run()
+        status = h.getModelStatus()
+        if status == highspy.HighsModelStatus.kUnknown and self.method == "ipm":
+            # IPX without crossover sometimes stops with "no progress": crossover, then simplex.
+            for opt, val, back in (("run_crossover", "on", "off"), ("solver", "simplex", "ipm")):
+                h.setOptionValue(opt, val)
+                h.clearSolver()
+                h.run()
+                status = h.getModelStatus()
+                h.setOptionValue(opt, back)
+                self.fallbacks += 1
+                if status != highspy.HighsModelStatus.kUnknown:
+                    break
+        dt = time.perf_counter() - t0
+        self.lp_times.append(dt)
+        name = h.modelStatusToString(status)
+        if status == highspy.HighsModelStatus.kTimeLimit:
+            raise KnownRotationError(
+                f"HiGHS hit the time limit ({self.options.time_limit:g} s) on an LP with "
+                f"{self.num_row} rows and {self.num_col} columns (eps {eps:.4g} px)"
+            )
+        return status, name, dt
+
+    def _solve_primal(self, eps: float):
+        values, row_upper = self.coefficients(eps)
+        lp = highspy.HighsLp()
+        lp.num_col_ = self.num_col
+        lp.num_row_ = self.num_row
+        lp.col_cost_ = self.cost
+        lp.col_lower_ = self.col_lower
+        lp.col_upper_ = self.col_upper
+        lp.row_lower_ = self.row_lower
+        lp.row_upper_ = row_upper
+        lp.a_matrix_.format_ = highspy.MatrixFormat.kColwise
+        lp.a_matrix_.num_col_ = self.num_col
+        lp.a_matrix_.num_row_ = self.num_row
+        lp.a_matrix_.start_ = self.start
+        lp.a_matrix_.index_ = self.index
+        lp.a_matrix_.value_ = values
+        status, name, dt = self._run(lp, eps)
+        if status == highspy.HighsModelStatus.kInfeasible:
+            return None, None, np.inf, name, dt
+        if status != highspy.HighsModelStatus.kOptimal:
+            raise KnownRotationError(f"HiGHS failed on the LP at eps {eps:.4g} px: {name}")
+        sol = np.asarray(self.highs.getSolution().col_value)
+        t = sol[: self.col_X].reshape(self.ni, self.d)
+        X = sol[self.col_X : self.col_s].reshape(self.nj, 3)
+        return t, X, float(sol[self.col_s]), name, dt
+
+    def _build_dual_pattern(self) -> None:
+        """Row-wise pattern of the dual: primal entries (row j = primal column), then w in the
+        slack row and the box duals (x_j >= -U: +1, -x_j >= -U: -1) of every t/X column."""
+        nr, ns = self.num_row, self.col_s
+        prim_col = np.repeat(np.arange(self.num_col), np.diff(self.start))
+        rows = np.concatenate([prim_col, [ns], np.repeat(np.arange(ns), 2)])
+        cols = np.concatenate([self.index, [nr], nr + 1 + np.arange(2 * ns)])
+        self._dual_extra_values = np.concatenate([[1.0], np.tile([1.0, -1.0], ns)])
+        perm = np.lexsort((cols, rows))
+        self._dual_perm = perm
+        self._dual_index = cols[perm].astype(np.int32)
+        self._dual_start = np.concatenate(
+            [[0], np.cumsum(np.bincount(rows, minlength=self.num_col))]
+        ).astype(np.int32)
+        self._num_dual_cols = nr + 1 + 2 * ns
+
+    def _solve_dual(self, eps: float):
+        """The LP dual, passed explicitly (the primal is tall: 3 rows per observation against
+        2-3 columns per camera and 3 per point; its dual has one row per primal column, so the
+        interior point normal equations are tiny and the simplex basis too).
+
+        Primal:  min s  s.t.  -g_r^T x + s >= 0 (cone rows),  h^T x >= 1 (cheirality),
+            s >= -1,  -U <= x <= U.  The slack bound -1 stops s at "margin 1" once eps is
+            strictly feasible, so the optimal face is the (boxed) set of points with margin >= 1
+            and the interior point method returns a central point of it: its max residual is
+            well below eps, which tightens the upper bound (a vertex is much worse).
+        Dual:  min  -sum(z) + w + U sum(mu)  s.t.  sum_r lam_r a_r + mu+ - mu- = c  (one
+            equality per primal column, c = e_s; gauge rows free), lam, mu >= 0 (void cone rows
+            fixed at 0), w >= 0 for s >= -1.
+        The primal point is minus HiGHS's row duals of this LP; s* = -(dual optimum).
+        """
+        values, row_upper = self.coefficients(eps)
+        nr, ncol = self.num_row, self.num_col
+        if not hasattr(self, "_dual_index"):
+            self._build_dual_pattern()
+        # cone rows flipped to the >= form: -(G x - s) >= 0
+        vals = np.where(self.nz_row < self.num_cone_rows, -values, values)
+        value = np.concatenate([vals, self._dual_extra_values])[self._dual_perm]
+        start, index = self._dual_start, self._dual_index
+        nd = self._num_dual_cols
+        cost = np.concatenate([np.zeros(self.num_cone_rows), -np.ones(self.m), [1.0],
+                               np.full(2 * self.col_s, self.options.box)])
+        col_upper = np.concatenate([np.where(row_upper[: self.num_cone_rows] >= INF, 0.0, INF),
+                                    np.full(self.m + 1 + 2 * self.col_s, INF)])
+        g = self.col_X + 3 * self.gauge_point
+        col_upper[nr + 1 + 2 * g : nr + 1 + 2 * (g + 3)] = 0.0  # gauge: no box duals
+        row_lo = np.zeros(ncol)
+        row_lo[self.col_s] = 1.0
+        row_up = row_lo.copy()
+        row_lo[g : g + 3] = -INF
+        row_up[g : g + 3] = INF
+        lp = highspy.HighsLp()
+        lp.num_col_ = nd
+        lp.num_row_ = ncol
+        lp.col_cost_ = cost
+        lp.col_lower_ = np.zeros(nd)
+        lp.col_upper_ = col_upper
+        lp.row_lower_ = row_lo
+        lp.row_upper_ = row_up
+        lp.a_matrix_.format_ = highspy.MatrixFormat.kRowwise
+        lp.a_matrix_.num_col_ = nd
+        lp.a_matrix_.num_row_ = ncol
+        lp.a_matrix_.start_ = start
+        lp.a_matrix_.index_ = index
+        lp.a_matrix_.value_ = value
+        status, name, dt = self._run(lp, eps)
+        if status == highspy.HighsModelStatus.kUnbounded or (
+            status == highspy.HighsModelStatus.kUnboundedOrInfeasible
+        ):
+            return None, None, np.inf, name, dt  # primal infeasible: cheirality impossible
+        if status == highspy.HighsModelStatus.kInfeasible:
+            raise KnownRotationError(f"dual LP infeasible at eps {eps:.4g} px (unexpected)")
+        if status != highspy.HighsModelStatus.kOptimal:
+            raise KnownRotationError(f"HiGHS failed on the LP at eps {eps:.4g} px: {name}")
+        hs = self.highs.getSolution()
+        lam = np.asarray(hs.col_value)
+        # Per observation: the multipliers of its rows (cone and cheirality); at an infeasible
+        # eps their support is the set of observations that cannot be fitted together.
+        self.last_obs_weight = (
+            lam[: self.num_cone_rows].reshape(self.m, self.nc).sum(1)
+            + lam[self.num_cone_rows : self.num_row]
+        )
+        sol = -np.asarray(hs.row_dual)
+        sol[g : g + 3] = 0.0
+        t = sol[: self.col_X].reshape(self.ni, self.d)
+        X = sol[self.col_X : self.col_s].reshape(self.nj, 3)
+        s_val = -float(self.highs.getInfo().objective_function_value)
+        return t, X, s_val, name, dt
+
+    def residuals(self, t, X) -> np.ndarray:
+        if self.model == "radial":
+            return radial_residuals(self.R, t, X, self.obs_cam, self.obs_point, self.x)
+        return pinhole_residuals(self.R, t, X, self.obs_cam, self.obs_point, self.x, self.focal)
+
+
+# 'auto': the interior point method (IPX, no crossover) on the dual form, always: measured on the
+# dual at 2.1k observations 0.1-0.16 s per LP against 0.56-0.77 s for dual simplex, at 19k
+# observations 1.9-2.6 s against 29-36 s. On the primal form simplex is only used below this size.
+AUTO_IPM_ROWS = 20000
+
+
+def feasibility_lp(problem: KnownRotationProblem, eps: float, options=None, model="radial"):
+    """One LP of the family at a fixed eps on the whole problem: (slack*, status, LP object)."""
+    options = options or KnownRotationOptions()
+    lp = _KnownRotationLP(
+        problem.R,
+        problem.obs_cam,
+        problem.obs_point,
+        problem.centred(),
+        problem.num_points,
+        options,
+        model,
+        problem.focal,
+    )
+    t, X, s, status, _ = lp.solve(eps)
+    return s, status, lp
+
+
+# --------------------------------------------------------------------------------------------
+# Bisection
+
+
+@dataclass
+class _Bisection:
+    eps: float
+    t: np.ndarray
+    X: np.ndarray
+    residuals: np.ndarray
+    eps_lower: float
+    steps: list[LPStep]
+    certified: bool  # eps_upper - eps_lower <= tolerance
+
+
+def _bisect(
+    lp: _KnownRotationLP,
+    options: KnownRotationOptions,
+    eps_upper: float,
+    init: tuple[np.ndarray, np.ndarray] | None,
+    steps: list[LPStep] | None = None,
+) -> _Bisection:
+    """Algorithm 1 with the upper bound tightened to each solution's max residual.
+
+    'bisection': next eps is the midpoint. 'dinkelbach': next eps is just below the current upper
+    bound (eps_u - tolerance/2): the LP's max-margin solution at that level is the Dinkelbach step
+    (its max residual is the next upper bound), and an infeasible answer there certifies the
+    optimum within the tolerance; when a step gains less than a quarter of the gap the next one is
+    a bisection step (safeguard against slow Dinkelbach tails).
+    """
+    tol = options.tolerance
+    steps = [] if steps is None else steps
+    eps_l = 0.0
+    eps_u = eps_upper
+    best_t = best_X = best_r = None
+    if init is not None:
+        r = lp.residuals(*init)
+        if np.max(r) <= eps_u:
+            best_t, best_X, best_r = init[0], init[1], r
+            eps_u = float(np.max(r))
+    max_x = float(np.max(lp.norm_x)) if lp.model == "radial" else 1e7
+
+    if best_t is None:
+        # Find a first feasible level (doubling), starting at eps_upper.
+        eps = eps_u
+        while True:
+            t, X, s, status, dt = lp.solve(eps)
+            rmax = float(np.max(lp.residuals(t, X))) if t is not None else np.inf
+            ok = t is not None and rmax <= eps * (1 + 1e-9) + 1e-12
+            steps.append(LPStep(eps, bool(ok), s, rmax, dt, status))
+            if t is not None and np.isfinite(rmax):
+                best_t, best_X, best_r = t, X, lp.residuals(t, X)
+                eps_u = rmax
+                break
+            eps_l = eps
+            if eps > max_x:
+                raise KnownRotationError(
+                    "the cheirality constraints alone are infeasible (no positions put every "
+                    "point in front of its cameras): wrong rotations or gross outliers"
+                )
+            eps = min(2 * eps, max_x * (1 + 1e-6) + 1.0)
+
+    last_gain = np.inf
+    while len(steps) < options.max_lps:
+        gap = eps_u - eps_l
+        if gap <= tol:
+            break
+        if options.scheme == "dinkelbach" and last_gain > 0.25 * gap:
+            eps = max(eps_u - tol / 2, 0.5 * (eps_l + eps_u))
+        elif eps_l <= 0.0:
+            eps = eps_u / 4  # no lower bound yet: descend fast (eps* is usually ~1 px)
+        elif eps_u > 2 * eps_l:
+            eps = float(np.sqrt(eps_l * eps_u))  # geometric while the bracket is wide
+        else:
+            eps = 0.5 * (eps_l + eps_u)
+        t, X, s, status, dt = lp.solve(eps)
+        r = lp.residuals(t, X) if t is not None else None
+        rmax = float(np.max(r)) if r is not None else np.inf
+        ok = rmax <= eps * (1 + 1e-9) + 1e-12
+        steps.append(LPStep(eps, bool(ok), s, rmax, dt, status))
+        prev_u = eps_u
+        if r is not None and rmax < eps_u:
+            best_t, best_X, best_r, eps_u = t, X, r, rmax
+        if not ok and s > 0:
+            eps_l = max(eps_l, eps)
+        elif not ok:
+            # s* <= 0 but the solution misses eps by solver tolerance: count it as feasible
+            # at its own residual (already taken as upper bound), no lower bound.
+            pass
+        last_gain = prev_u - eps_u if ok else 0.0
+    return _Bisection(
+        eps_u, best_t, best_X, best_r, eps_l, steps, bool(eps_u - eps_l <= tol)
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# Driver: preprocessing, components, outliers
+
+
+@dataclass
+class ComponentReport:
+    cameras: np.ndarray  # global camera indices
+    num_points: int
+    num_observations: int  # in the final LP
+    lp_rows: int
+    lp_cols: int
+    lp_nonzeros: int
+    lp_method: str
+    eps: float  # final L-infinity radial error (px)
+    eps_lower: float
+    outlier_rounds: int
+    steps: list[LPStep]  # the final round's LPs (outlier test, then the bisection)
+
+
+@dataclass
+class KnownRotationResult:
+    t: np.ndarray  # (I, d) NaN for cameras not solved
+    X: np.ndarray  # (J, 3) NaN for dropped points
+    eps: float  # max over components of the L-infinity error (px)
+    residuals: np.ndarray  # (M,) px, NaN for observations not in the final LPs
+    obs_used: np.ndarray  # (M,) bool
+    outliers: np.ndarray  # (K,) observation indices removed as outliers, in removal order
+    dropped_obs: np.ndarray  # (M,) bool: dropped as under-determined (point < min_views, ...)
+    point_solved: np.ndarray  # (J,) bool
+    camera_solved: np.ndarray  # (I,) bool
+    num_points_dropped: int
+    num_cameras_dropped: int
+    components: list[ComponentReport]
+    total_time: float
+    lp_time: float
+    num_lps: int
+    model: str = "radial"
+    removed_pairs: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), np.int64))
+
+    def summary(self) -> dict:
+        return {
+            "model": self.model,
+            "eps": self.eps,
+            "num_lps": self.num_lps,
+            "lp_time": self.lp_time,
+            "total_time": self.total_time,
+            "outliers_removed": len(self.outliers),
+            "points_dropped": self.num_points_dropped,
+            "cameras_dropped": self.num_cameras_dropped,
+            "components": [
+                {
+                    "cameras": len(c.cameras),
+                    "points": c.num_points,
+                    "observations": c.num_observations,
+                    "lp_rows": c.lp_rows,
+                    "lp_cols": c.lp_cols,
+                    "lp_nonzeros": c.lp_nonzeros,
+                    "lp_method": c.lp_method,
+                    "eps": c.eps,
+                    "outlier_rounds": c.outlier_rounds,
+                    "lps_final_round": len(c.steps),
+                }
+                for c in self.components
+            ],
+        }
+
+
+def _prune(obs: np.ndarray, cam: np.ndarray, pt: np.ndarray, min_views: int) -> np.ndarray:
+    """Observation indices (subset of ``obs``) after iteratively dropping points seen by fewer
+    than ``min_views`` distinct cameras and cameras with fewer than 2 observations."""
+    while True:
+        c, p = cam[obs], pt[obs]
+        # distinct (camera, point) pairs per point
+        pair = np.unique(np.stack([p, c], 1), axis=0) if len(obs) else np.zeros((0, 2), int)
+        views = np.bincount(pair[:, 0], minlength=int(pt.max(initial=0)) + 1)
+        cam_obs = np.bincount(c, minlength=int(cam.max(initial=0)) + 1)
+        keep = (views[p] >= min_views) & (cam_obs[c] >= 2)
+        if keep.all():
+            return obs
+        obs = obs[keep]
+
+
+def _components(obs: np.ndarray, cam: np.ndarray, pt: np.ndarray) -> list[np.ndarray]:
+    """Connected components of the camera-point graph (label propagation with numpy)."""
+    if len(obs) == 0:
+        return []
+    c, p = cam[obs], pt[obs]
+    ucam, ci = np.unique(c, return_inverse=True)
+    upt, pi = np.unique(p, return_inverse=True)
+    lab_c = np.arange(len(ucam))
+    while True:
+        lab_p = np.full(len(upt), len(ucam))
+        np.minimum.at(lab_p, pi, lab_c[ci])
+        new_c = lab_c.copy()
+        np.minimum.at(new_c, ci, lab_p[pi])
+        if np.array_equal(new_c, lab_c):
+            break
+        lab_c = new_c[new_c]  # pointer jumping speeds up long chains
+    lab = lab_c[ci]
+    return [obs[lab == k] for k in np.unique(lab)]
+
+
+def _local(obs, cam, pt):
+    ucam, ci = np.unique(cam[obs], return_inverse=True)
+    upt, pi = np.unique(pt[obs], return_inverse=True)
+    return ucam, upt, ci, pi
+
+
+def solve_known_rotation(
+    problem: KnownRotationProblem,
+    options: KnownRotationOptions | None = None,
+    model: str = "radial",
+) -> KnownRotationResult:
+    """Globally optimal L-infinity positions and points (per component) with outlier rounds."""
+    options = options or KnownRotationOptions()
+    if model not in ("radial", "pinhole"):
+        raise ValueError("model must be radial or pinhole")
+    if model == "pinhole" and problem.focal is None:
+        raise ValueError("the pinhole baseline needs focal lengths")
+    t_start = time.perf_counter()
+    d = 2 if model == "radial" else 3
+    cam, pt = problem.obs_cam, problem.obs_point
+    x_all = problem.centred()
+    M = problem.num_observations
+    if M == 0:
+        raise KnownRotationError("the problem has no observations")
+    obs0 = _prune(np.arange(M), cam, pt, options.min_views)
+    dropped_obs = np.ones(M, bool)
+    dropped_obs[obs0] = False
+    if len(obs0) == 0:
+        raise KnownRotationError(
+            f"no point is seen by {options.min_views} or more cameras: nothing is determined"
+        )
+    t_out = np.full((problem.num_cameras, d), np.nan)
+    X_out = np.full((problem.num_points, 3), np.nan)
+    res_out = np.full(M, np.nan)
+    outliers: list[np.ndarray] = []
+    reports: list[ComponentReport] = []
+    num_lps = 0
+    lp_time = 0.0
+    eps_max = 0.0
+
+    # Work list: (observation subset, outlier rounds used, previous solution (global arrays)).
+    work = [(c, 0, None) for c in _components(obs0, cam, pt)]
+    while work:
+        obs, rounds, prev = work.pop()
+        ucam, upt, ci, pi = _local(obs, cam, pt)
+        lp = _KnownRotationLP(
+            problem.R[ucam], ci, pi, x_all[obs], len(upt), options, model,
+            problem.focal[ucam] if problem.focal is not None else None,
+        )
+        init = None
+        if prev is not None:
+            init = (prev[0][ucam], prev[1][upt])
+            if not (np.all(np.isfinite(init[0])) and np.all(np.isfinite(init[1]))):
+                init = None
+        eps_u = options.eps_upper if options.eps_upper is not None else float(
+            np.max(lp.norm_x) if model == "radial" else 200.0
+        )
+        steps: list[LPStep] = []
+        if rounds < options.max_outlier_rounds:
+            # Outlier test: one LP at max_error. Infeasible: the support of its multipliers is
+            # a set of observations that cannot be fitted together within max_error (it bounds
+            # the optimum from below): detach it and start again. Feasible: no outlier round
+            # is needed, and its solution is the first upper bound of the bisection.
+            t, X, s_val, status, dt = lp.solve(options.max_error)
+            r = lp.residuals(t, X) if t is not None else None
+            rmax = float(np.max(r)) if r is not None else np.inf
+            feasible = rmax <= options.max_error * (1 + 1e-9)
+            steps.append(LPStep(options.max_error, feasible, s_val, rmax, dt, status))
+            num_lps += 1
+            lp_time += dt
+            if feasible:
+                init, eps_u = (t, X), rmax
+            elif s_val > 0:
+                w = lp.last_obs_weight
+                if w is not None and np.max(w) > 0:
+                    bad_local = np.flatnonzero(w > options.witness_rel * np.max(w))
+                elif r is not None:  # primal form: the residuals that bound the optimum
+                    bad_local = np.flatnonzero(r >= rmax - max(options.tolerance, 0.01 * rmax))
+                else:
+                    raise KnownRotationError("infeasible LP without multipliers or a solution")
+                bad = obs[bad_local]
+                outliers.append(bad)
+                rest = _prune(np.setdiff1d(obs, bad), cam, pt, options.min_views)
+                dropped_obs[np.setdiff1d(obs, np.concatenate([rest, bad]))] = True
+                full_t = np.full((problem.num_cameras, d), np.nan)
+                full_X = np.full((problem.num_points, 3), np.nan)
+                if t is not None:
+                    full_t[ucam], full_X[upt] = t, X
+                for comp in _components(rest, cam, pt):
+                    work.append((comp, rounds + 1, (full_t, full_X)))
+                continue
+        b = _bisect(lp, options, eps_u, init)
+        num_lps += len(b.steps)
+        lp_time += sum(st.lp_time for st in b.steps)
+        t_out[ucam], X_out[upt] = b.t, b.X
+        res_out[obs] = b.residuals
+        eps_max = max(eps_max, b.eps)
+        reports.append(
+            ComponentReport(
+                cameras=ucam, num_points=len(upt), num_observations=len(obs),
+                lp_rows=lp.num_row, lp_cols=lp.num_col, lp_nonzeros=lp.num_nz,
+                lp_method=lp.method, eps=b.eps, eps_lower=b.eps_lower, outlier_rounds=rounds,
+                steps=steps + b.steps,
+            )
+        )
+    out_idx = np.concatenate(outliers) if outliers else np.zeros(0, np.int64)
+    used = np.isfinite(res_out)
+    point_solved = np.all(np.isfinite(X_out), axis=1)
+    camera_solved = np.all(np.isfinite(t_out), axis=1)
+    seen_pts = np.unique(pt)
+    seen_cams = np.unique(cam)
+    return KnownRotationResult(
+        t=t_out, X=X_out, eps=eps_max, residuals=res_out, obs_used=used, outliers=out_idx,
+        dropped_obs=dropped_obs, point_solved=point_solved, camera_solved=camera_solved,
+        num_points_dropped=int(np.sum(~point_solved[seen_pts])),
+        num_cameras_dropped=int(np.sum(~camera_solved[seen_cams])),
+        components=reports, total_time=time.perf_counter() - t_start, lp_time=lp_time,
+        num_lps=num_lps, model=model,
+        removed_pairs=np.stack([cam[out_idx], pt[out_idx]], 1) if len(out_idx) else
+        np.zeros((0, 2), np.int64),
+    )
