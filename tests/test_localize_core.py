@@ -12,6 +12,8 @@ import numpy as np
 import pytest
 
 from radsfm import _core
+from radsfm.bench.radial_data import random_rotation as rand_rot
+from radsfm.bench.radial_data import rational_h as h
 
 W, H = 1600, 1200
 PP = np.array([W / 2 - 7.0, H / 2 + 5.0])
@@ -29,24 +31,6 @@ TRUE = {
     "U03": ([], [-0.12, 0.01, -0.002]),
 }
 MODELS = list(TRUE)
-
-
-def rand_rot(rng):
-    q = rng.normal(size=4)
-    w, x, y, z = q / np.linalg.norm(q)
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-        ]
-    )
-
-
-def h(r, mu, lam):
-    num = 1 + sum(m * r ** (2 * (k + 1)) for k, m in enumerate(mu))
-    den = 1 + sum(v * r ** (2 * (k + 1)) for k, v in enumerate(lam))
-    return num / den
 
 
 def in_image(x):

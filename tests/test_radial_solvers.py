@@ -11,6 +11,9 @@ import numpy as np
 import pytest
 
 from radsfm import _core
+from radsfm.bench.radial_data import radial_instance
+from radsfm.bench.radial_data import random_rotation as rand_rot
+from radsfm.bench.radial_data import rational_h as h
 
 # name -> (model, mu template, lambda template, minimal sample size)
 UPGRADES = {
@@ -24,49 +27,9 @@ UPGRADES = {
 }
 
 
-def rand_rot(rng):
-    q = rng.normal(size=4)
-    w, x, y, z = q / np.linalg.norm(q)
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-        ]
-    )
-
-
-def h(r, mu, lam):
-    """Rational radial model (paper eq. (4))."""
-    num = 1 + sum(m * r ** (2 * (k + 1)) for k, m in enumerate(mu))
-    den = 1 + sum(v * r ** (2 * (k + 1)) for k, v in enumerate(lam))
-    return num / den
-
-
 def instance(rng, n, model, mu, lam, planar=False):
     """x (n,2) centred image points, X (n,3) world points, R, t (cam_from_world), f."""
-    R = rand_rot(rng)
-    f = rng.uniform(0.5, 2.0)
-    t = rng.normal(size=3) * 2
-    if planar:  # world plane Z = 0 seen from a generic viewpoint
-        t = np.array([rng.normal(), rng.normal(), rng.uniform(5, 8)])
-        X = np.column_stack([rng.uniform(-2, 2, size=(n, 2)), np.zeros(n)])
-        Xc = X @ R.T + t
-        if np.any(Xc[:, 2] < 0.5):
-            return instance(rng, n, model, mu, lam, planar)
-        p = Xc[:, :2] / Xc[:, 2:]
-        x = f * h(np.linalg.norm(p, axis=1), mu, lam)[:, None] * p
-        return x, X, R, t, f
-    z = rng.uniform(2, 8, size=n)
-    if model == "U":  # sample image points, undistort: p = h(|x|/f) x / f
-        x = rng.uniform(-0.8, 0.8, size=(n, 2))
-        p = h(np.linalg.norm(x, axis=1) / f, mu, lam)[:, None] * x / f
-    else:  # sample pinhole projections, distort: x = f h(|p|) p
-        p = rng.uniform(-0.6, 0.6, size=(n, 2)) / f
-        x = f * h(np.linalg.norm(p, axis=1), mu, lam)[:, None] * p
-    Xc = np.column_stack([p * z[:, None], z])
-    X = (Xc - t) @ R  # R^T (Xc - t)
-    return x, X, R, t, f
+    return radial_instance(rng, n, model, mu, lam, planar)
 
 
 def pose_err(sol, R, t):

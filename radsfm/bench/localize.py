@@ -34,6 +34,7 @@ from typing import Any
 import numpy as np
 
 from radsfm import _core
+from radsfm.bench.radial_data import radial_instance, random_rotation, rational_h
 
 # --- paper 001, Table 2 (microseconds; rows lambda, columns mu) -----------------------------------
 # Univariate-polynomial solvers (Sec. 4.1.1) and polynomial-eigenvalue (PEP, Sec. 4.1.2) versions.
@@ -127,22 +128,8 @@ QUICK = Sizes(solver_instances=10, solver_iterations=500, images_per_model=10)
 # --- small helpers --------------------------------------------------------------------------------
 
 
-def _rand_rot(rng: np.random.Generator) -> np.ndarray:
-    q = rng.normal(size=4)
-    w, x, y, z = q / np.linalg.norm(q)
-    return np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-        ]
-    )
-
-
-def _h(r: np.ndarray, mu, lam) -> np.ndarray:
-    num = 1 + sum(m * r ** (2 * (k + 1)) for k, m in enumerate(mu))
-    den = 1 + sum(v * r ** (2 * (k + 1)) for k, v in enumerate(lam))
-    return num / den
+_rand_rot = random_rotation
+_h = rational_h
 
 
 def rotation_error_deg(Ra: np.ndarray, Rb: np.ndarray) -> float:
@@ -184,18 +171,7 @@ def _distort_rays(rays, f, mu, lam, code, pp) -> np.ndarray:
 def _solver_instance(rng, name: str):
     """Noise-free minimal instance in normalised units: x (n,2), X (n,3), R, t, f, mu, lambda."""
     _, kind, mu, lam, n = SOLVERS[name]
-    R = _rand_rot(rng)
-    f = rng.uniform(0.5, 2.0)
-    t = rng.normal(size=3) * 2
-    z = rng.uniform(2, 8, size=n)
-    if kind == "U":  # sample image points, undistort: p = h(|x|/f) x / f
-        x = rng.uniform(-0.8, 0.8, size=(n, 2))
-        p = _h(np.linalg.norm(x, axis=1) / f, mu, lam)[:, None] * x / f
-    else:  # sample pinhole projections, distort: x = f h(|p|) p
-        p = rng.uniform(-0.6, 0.6, size=(n, 2)) / f
-        x = f * _h(np.linalg.norm(p, axis=1), mu, lam)[:, None] * p
-    Xc = np.column_stack([p * z[:, None], z])
-    X = (Xc - t) @ R  # R^T (Xc - t)
+    x, X, R, t, f = radial_instance(rng, n, kind, mu, lam)
     return np.ascontiguousarray(x), np.ascontiguousarray(X), R, t, f, mu, lam
 
 
