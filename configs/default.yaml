@@ -92,6 +92,51 @@ localize:
   # write plots/*.png (per image distortion curve and residuals)
   plots: true
 
+# radsfm known-rotation (L-infinity positions and points of 1D radial cameras, then full cameras)
+known_rotation:
+  # bisection stops when eps_upper - eps_lower <= this (px)
+  tolerance: 0.001
+  # outlier rounds until the L-infinity radial error is <= this (px)
+  max_error: 4.0
+  # HiGHS LP method: ipm, simplex or auto
+  lp_method: auto
+  # initial upper bound of the bisection (px); 0: from the data (max |x - pp|)
+  eps_upper: 200.0
+  # HiGHS time limit per LP (s)
+  time_limit: 300.0
+  # outlier rounds (detach the witnesses, re-solve) at most
+  max_outlier_rounds: 100
+  # bisection or dinkelbach (upper bound updates)
+  scheme: bisection
+  # LP box |t|, |X| <= box (the cheirality bound sets the scale >= 1)
+  box: 1000.0
+  # points seen by fewer radial views are not determined (dropped)
+  min_views: 3
+  # outliers: observations whose LP multipliers exceed this fraction of the largest
+  witness_rel: 0.5
+  # LPs per bisection at most (safety)
+  max_lps: 200
+  # dual (the LP dual passed explicitly) or primal (slack LP)
+  lp_form: dual
+  # upgrade model of paper 001 per camera (R, t1, t2 known): auto (lowest BIC-like score over the localize candidates) or one of D(1,0) D(2,0) D(3,0) D(3,3) U(0,1) U(1,0) U(0,2) U(0,3)
+  distortion: D(2,0)
+  # COLMAP model written per image; empty: the natural one of the distortion model (D(2,0) RADIAL, ...), else refitted as in localize
+  camera_model: ''
+  # stop after the LP: write poses (R, t1, t2, t3 = 0), the input cameras and the LP points
+  no_upgrade: false
+  # upgrade: cameras with fewer inlier observations keep their input camera (reported)
+  min_observations: 8
+  # full bundle adjustment (pycolmap) after the upgrade, rotations fixed
+  ba: true
+  # bundle adjustment: Ceres iterations
+  ba_max_iterations: 100
+  # refit to a COLMAP model: grid of rays per axis
+  fit_grid: 40
+  # HiGHS random seed
+  seed: 0
+  # write plots/*.png (bisection convergence, residual histograms)
+  plots: true
+
 # radsfm demo (synthetic example)
 demo:
   # COLMAP model of the synthetic GoPro-like camera

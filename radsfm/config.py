@@ -235,6 +235,105 @@ class LocalizeConfig:
 
 
 @dataclass(frozen=True)
+class KnownRotationConfig:
+    tolerance: float = _opt(1e-3, "bisection stops when eps_upper - eps_lower <= this (px)")
+    max_error: float = _opt(
+        4.0, "outlier rounds until the L-infinity radial error is <= this (px)"
+    )
+    lp_method: str = _opt("auto", "HiGHS LP method: ipm, simplex or auto")
+    eps_upper: float = _opt(
+        200.0, "initial upper bound of the bisection (px); 0: from the data (max |x - pp|)"
+    )
+    time_limit: float = _opt(300.0, "HiGHS time limit per LP (s)")
+    max_outlier_rounds: int = _opt(100, "outlier rounds (detach the witnesses, re-solve) at most")
+    scheme: str = _opt("bisection", "bisection or dinkelbach (upper bound updates)")
+    box: float = _opt(1e3, "LP box |t|, |X| <= box (the cheirality bound sets the scale >= 1)")
+    min_views: int = _opt(3, "points seen by fewer radial views are not determined (dropped)")
+    witness_rel: float = _opt(
+        0.5, "outliers: observations whose LP multipliers exceed this fraction of the largest"
+    )
+    max_lps: int = _opt(200, "LPs per bisection at most (safety)")
+    lp_form: str = _opt("dual", "dual (the LP dual passed explicitly) or primal (slack LP)")
+    distortion: str = _opt(
+        "D(2,0)",
+        "upgrade model of paper 001 per camera (R, t1, t2 known): auto (lowest BIC-like score "
+        "over the localize candidates) or one of D(1,0) D(2,0) D(3,0) D(3,3) U(0,1) U(1,0) U(0,2) "
+        "U(0,3)",
+    )
+    camera_model: str = _opt(
+        "",
+        "COLMAP model written per image; empty: the natural one of the distortion model "
+        "(D(2,0) RADIAL, ...), else refitted as in localize",
+    )
+    no_upgrade: bool = _opt(
+        False,
+        "stop after the LP: write poses (R, t1, t2, t3 = 0), the input cameras and the LP points",
+    )
+    min_observations: int = _opt(
+        8, "upgrade: cameras with fewer inlier observations keep their input camera (reported)"
+    )
+    ba: bool = _opt(True, "full bundle adjustment (pycolmap) after the upgrade, rotations fixed")
+    ba_max_iterations: int = _opt(100, "bundle adjustment: Ceres iterations")
+    fit_grid: int = _opt(40, "refit to a COLMAP model: grid of rays per axis")
+    seed: int = _opt(0, "HiGHS random seed")
+    plots: bool = _opt(True, "write plots/*.png (bisection convergence, residual histograms)")
+
+    def options(self):
+        """The ``radsfm.known_rotation.KnownRotationOptions`` of this section."""
+        from radsfm.known_rotation import KnownRotationOptions
+
+        try:
+            return KnownRotationOptions(
+                tolerance=self.tolerance,
+                max_error=self.max_error,
+                lp_method=self.lp_method,
+                eps_upper=self.eps_upper if self.eps_upper > 0 else None,
+                time_limit=self.time_limit,
+                seed=self.seed,
+                max_outlier_rounds=self.max_outlier_rounds,
+                scheme=self.scheme,
+                box=self.box,
+                min_views=self.min_views,
+                witness_rel=self.witness_rel,
+                max_lps=self.max_lps,
+                lp_form=self.lp_form,
+            )
+        except ValueError as e:
+            raise ConfigError(f"known_rotation: {e}") from None
+
+    def check(self) -> None:
+        from radsfm.localize import check_camera_model, parse_distortion
+
+        for name in ("tolerance", "max_error", "time_limit", "box"):
+            if not 0 < getattr(self, name) < float("inf"):
+                raise ConfigError(f"known_rotation.{name} must be a finite number > 0")
+        if not 0 <= self.eps_upper < float("inf"):
+            raise ConfigError("known_rotation.eps_upper must be a finite number >= 0")
+        if self.lp_method not in ("ipm", "simplex", "auto"):
+            raise ConfigError("known_rotation.lp_method must be ipm, simplex or auto")
+        if self.scheme not in ("bisection", "dinkelbach"):
+            raise ConfigError("known_rotation.scheme must be bisection or dinkelbach")
+        if self.lp_form not in ("dual", "primal"):
+            raise ConfigError("known_rotation.lp_form must be dual or primal")
+        if self.min_views < 2 or self.max_lps < 1 or self.max_outlier_rounds < 0:
+            raise ConfigError(
+                "known_rotation.min_views must be >= 2, max_lps >= 1, max_outlier_rounds >= 0"
+            )
+        if not 0 < self.witness_rel <= 1:
+            raise ConfigError("known_rotation.witness_rel must be in (0, 1]")
+        parse_distortion(self.distortion, "known_rotation.distortion")
+        if self.camera_model:
+            check_camera_model(self.camera_model, "known_rotation.camera_model")
+        if self.min_observations < 5 or self.ba_max_iterations < 1 or self.fit_grid < 4:
+            raise ConfigError(
+                "known_rotation.min_observations must be >= 5, ba_max_iterations >= 1, "
+                "fit_grid >= 4"
+            )
+        if self.seed < 0:
+            raise ConfigError("known_rotation.seed must be >= 0")
+
+
+@dataclass(frozen=True)
 class DemoConfig:
     camera_model: str = _opt("SIMPLE_DIVISION", "COLMAP model of the synthetic GoPro-like camera")
     num_images: int = _opt(10, "synthetic images")
@@ -268,11 +367,17 @@ class Config:
     localize: LocalizeConfig = _opt(
         LocalizeConfig(), "radsfm localize (pose, focal length and distortion per image)"
     )
+    known_rotation: KnownRotationConfig = _opt(
+        KnownRotationConfig(),
+        "radsfm known-rotation (L-infinity positions and points of 1D radial cameras, then "
+        "full cameras)",
+    )
     demo: DemoConfig = _opt(DemoConfig(), "radsfm demo (synthetic example)")
 
     def check(self) -> None:
         self.retriangulate.check()
         self.localize.check()
+        self.known_rotation.check()
         self.demo.check()
 
 
