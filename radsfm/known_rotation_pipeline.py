@@ -109,15 +109,17 @@ def _upgrade_camera(
             Rs = np.asarray(s["R"], float).reshape(3, 3)
             if not (f > 0 and math.isfinite(f) and np.all(np.isfinite(t))):
                 continue
-            if np.max(np.abs(Rs - R)) > 1e-6:  # a flipped radial pose: not the LP's
+            if np.max(np.abs(Rs - R)) > 1e-4:  # a flipped radial pose: not the LP's
                 continue
             mu = [float(v) for v in s["mu"]]
             lam = [float(v) for v in s["lambda"]]
             uv, valid = project(Xc, R, t, f, mu, lam, code, pp)
-            if not valid.all():
+            # A few LP points may land behind the camera or past the model's fold: they count as
+            # outliers (max_error) rather than disqualifying the solution.
+            if valid.mean() < 0.9:
                 continue
-            e = np.linalg.norm(uv - xy, axis=1)
-            rms = float(np.sqrt(np.mean(e**2)))
+            e = np.where(valid, np.linalg.norm(np.nan_to_num(uv) - xy, axis=1), np.inf)
+            rms = float(np.sqrt(np.mean(e[valid] ** 2)))
             if best_code is None or rms < best_code["rms"]:
                 best_code = {"code": code, "t": t, "f": f, "mu": mu, "lambda": lam, "rms": rms,
                              "errors": e}  # fmt: skip
@@ -136,8 +138,13 @@ def _upgrade_camera(
 
 
 def _observation_errors(
-    rec: pycolmap.Reconstruction, image_ids: np.ndarray, obs_cam: np.ndarray,
-    obs_point: np.ndarray, xy: np.ndarray, X: np.ndarray, use: np.ndarray,
+    rec: pycolmap.Reconstruction,
+    image_ids: np.ndarray,
+    obs_cam: np.ndarray,
+    obs_point: np.ndarray,
+    xy: np.ndarray,
+    X: np.ndarray,
+    use: np.ndarray,
 ) -> np.ndarray:
     """Pixel reprojection error per observation through the model's cameras (NaN where unused)."""
     from radsfm.localize import colmap_project
@@ -286,9 +293,14 @@ def known_rotation_sfm(
             rec_i["reason"] = f"camera_conversion_failed ({type(e).__name__}: {e})"
             continue
         rec_i.update(
-            upgraded=True, distortion=paper_name(sol["code"]), f=sol["f"], mu=sol["mu"],
-            **{"lambda": sol["lambda"]}, t3=float(sol["t"][2]),
-            upgrade_error_px=error_stats(sol["errors"]), **fit,
+            upgraded=True,
+            distortion=paper_name(sol["code"]),
+            f=sol["f"],
+            mu=sol["mu"],
+            **{"lambda": sol["lambda"]},
+            t3=float(sol["t"][2]),
+            upgrade_error_px=error_stats(sol["errors"]),
+            **fit,
         )
         pose = pycolmap.Rigid3d(rot_in, sol["t"])
         poses[iid] = pose
@@ -319,14 +331,30 @@ def known_rotation_sfm(
         "cameras_dropped": int(lp.num_cameras_dropped),
         "num_components": len(lp.components),
         "bisection": [
-            {"component": c, "cameras": len(comp.cameras), "points": comp.num_points,
-             "observations": comp.num_observations, "lp_rows": comp.lp_rows,
-             "lp_cols": comp.lp_cols, "lp_nonzeros": comp.lp_nonzeros,
-             "lp_method": comp.lp_method, "eps": comp.eps, "eps_lower": comp.eps_lower,
-             "outlier_rounds": comp.outlier_rounds,
-             "steps": [{"eps": s.eps, "feasible": s.feasible, "max_residual": s.max_residual,
-                        "slack": s.slack, "lp_time_s": s.lp_time, "status": s.status}
-                       for s in comp.steps]}
+            {
+                "component": c,
+                "cameras": len(comp.cameras),
+                "points": comp.num_points,
+                "observations": comp.num_observations,
+                "lp_rows": comp.lp_rows,
+                "lp_cols": comp.lp_cols,
+                "lp_nonzeros": comp.lp_nonzeros,
+                "lp_method": comp.lp_method,
+                "eps": comp.eps,
+                "eps_lower": comp.eps_lower,
+                "outlier_rounds": comp.outlier_rounds,
+                "steps": [
+                    {
+                        "eps": s.eps,
+                        "feasible": s.feasible,
+                        "max_residual": s.max_residual,
+                        "slack": s.slack,
+                        "lp_time_s": s.lp_time,
+                        "status": s.status,
+                    }
+                    for s in comp.steps
+                ],
+            }
             for c, comp in enumerate(lp.components)
         ],  # fmt: skip
         "radial_residuals_px": error_stats(lp.residuals[use]),
@@ -345,9 +373,7 @@ def known_rotation_sfm(
                 f"{len(failed)} camera(s) not upgraded (input camera and t3 = 0 kept, constant "
                 "in the bundle adjustment): see cameras[].reason"
             )
-        keep_obs_up = keep_obs & np.isin(
-            views.image_ids[obs_cam], np.array(ba_images, np.int64)
-        )
+        keep_obs_up = keep_obs & np.isin(views.image_ids[obs_cam], np.array(ba_images, np.int64))
         out.errors_before_ba = _observation_errors(
             rec, views.image_ids, obs_cam, problem.obs_point, xy, X, keep_obs_up
         )
@@ -392,8 +418,11 @@ def known_rotation_sfm(
 
 
 def _bundle_adjust(
-    rec: pycolmap.Reconstruction, image_ids: list[int], config: KnownRotationConfig,
-    R_in: np.ndarray, all_ids: np.ndarray,
+    rec: pycolmap.Reconstruction,
+    image_ids: list[int],
+    config: KnownRotationConfig,
+    R_in: np.ndarray,
+    all_ids: np.ndarray,
 ) -> dict[str, Any]:
     """Points, translations, focal lengths and distortion by Ceres; rotations constant."""
     opts = pycolmap.BundleAdjustmentOptions()
