@@ -10,6 +10,7 @@ import highspy
 import numpy as np
 import pytest
 
+from radsfm.geometry import umeyama
 from radsfm.known_rotation import (
     KnownRotationError,
     KnownRotationOptions,
@@ -43,8 +44,17 @@ def _distort_project(R, t, X, f, pp, k):
     return f * u * fr[:, None] + pp, r2, Y[:, 2]
 
 
-def make_scene(num_cams=15, num_points=200, seed=0, noise=0.5, outlier_frac=0.0, f=1000.0,
-               w=1600, h=1200, keep=0.7):
+def make_scene(
+    num_cams=15,
+    num_points=200,
+    seed=0,
+    noise=0.5,
+    outlier_frac=0.0,
+    f=1000.0,
+    w=1600,
+    h=1200,
+    keep=0.7,
+):
     rng = np.random.default_rng(seed)
     X = rng.normal(size=(num_points, 3)) * 0.8
     R = np.zeros((num_cams, 3, 3))
@@ -76,20 +86,6 @@ def make_scene(num_cams=15, num_points=200, seed=0, noise=0.5, outlier_frac=0.0,
         outlier[o] = True
     problem = KnownRotationProblem(R, pp, cam, pt, xy, num_points, focal=np.full(num_cams, f))
     return problem, dict(R=R, t=t, X=X, k=k, outlier=outlier)
-
-
-def umeyama(src, dst, with_scale=True):
-    """dst ~ s Q src + d (least squares); returns s, Q, d."""
-    mu_s, mu_d = src.mean(0), dst.mean(0)
-    a, b = src - mu_s, dst - mu_d
-    cov = b.T @ a / len(src)
-    U, S, Vt = np.linalg.svd(cov)
-    D = np.eye(3)
-    if np.linalg.det(U) * np.linalg.det(Vt) < 0:
-        D[2, 2] = -1
-    Q = U @ D @ Vt
-    s = np.trace(np.diag(S) @ D) / (a * a).sum(1).mean() if with_scale else 1.0
-    return s, Q, mu_d - s * Q @ mu_s
 
 
 def independent_feasible(problem: KnownRotationProblem, eps: float, obs=None) -> bool:
@@ -135,10 +131,25 @@ def independent_feasible(problem: KnownRotationProblem, eps: float, obs=None) ->
     upper = np.full(ncol, highspy.kHighsInf)
     g = 2 * len(cams) + 3 * gauge
     lower[g : g + 3] = upper[g : g + 3] = 0.0
-    h.addCols(ncol, np.zeros(ncol), lower, upper, 0, np.array([], np.int32),
-              np.array([], np.int32), np.array([]))
-    h.addRows(len(rows_lo), np.array(rows_lo), np.array(rows_up), len(idx),
-              np.array(starts[:-1], np.int32), np.array(idx, np.int32), np.array(val))
+    h.addCols(
+        ncol,
+        np.zeros(ncol),
+        lower,
+        upper,
+        0,
+        np.array([], np.int32),
+        np.array([], np.int32),
+        np.array([]),
+    )
+    h.addRows(
+        len(rows_lo),
+        np.array(rows_lo),
+        np.array(rows_up),
+        len(idx),
+        np.array(starts[:-1], np.int32),
+        np.array(idx, np.int32),
+        np.array(val),
+    )
     h.run()
     status = h.getModelStatus()
     assert status in (highspy.HighsModelStatus.kOptimal, highspy.HighsModelStatus.kInfeasible)
@@ -159,8 +170,9 @@ def test_lp_optimum_is_certified(clean):
     comp = result.components[0]
     assert comp.eps - comp.eps_lower <= tol
     # the returned solution's own max residual (recomputed here) is the reported optimum
-    r = radial_residuals(problem.R, result.t, result.X, problem.obs_cam, problem.obs_point,
-                         problem.centred())
+    r = radial_residuals(
+        problem.R, result.t, result.X, problem.obs_cam, problem.obs_point, problem.centred()
+    )
     used = result.obs_used
     assert used.sum() == problem.num_observations  # nothing dropped, no outliers
     assert np.max(r[used]) <= result.eps + 1e-9
@@ -216,8 +228,7 @@ def test_outliers_are_removed_and_rest_recovered():
 
 def test_pinhole_baseline_is_much_worse(clean):
     problem, _, result = clean
-    pin = solve_known_rotation(problem, KnownRotationOptions(max_outlier_rounds=0),
-                               model="pinhole")
+    pin = solve_known_rotation(problem, KnownRotationOptions(max_outlier_rounds=0), model="pinhole")
     assert pin.t.shape[1] == 3
     assert pin.eps > 10 * result.eps
 
@@ -247,8 +258,9 @@ def test_bad_input():
         KnownRotationOptions(lp_method="barrier")
     with pytest.raises(ValueError):
         KnownRotationProblem(np.eye(3)[None], np.zeros((1, 2)), [0], [1], [[1.0, 2.0]], 1)
-    p = KnownRotationProblem(np.eye(3)[None].repeat(2, 0), np.zeros((2, 2)), [0, 1], [0, 0],
-                             [[1.0, 2.0], [2.0, 1.0]], 1)
+    p = KnownRotationProblem(
+        np.eye(3)[None].repeat(2, 0), np.zeros((2, 2)), [0, 1], [0, 0], [[1.0, 2.0], [2.0, 1.0]], 1
+    )
     with pytest.raises(KnownRotationError, match="3 or more cameras"):
         solve_known_rotation(p)
 
@@ -267,8 +279,9 @@ def test_real_geometry_with_injected_distortion(sacre_coeur):
         o = problem.obs_cam == i
         X = tracks.xyz[problem.obs_point[o]]
         # normalise with the image's focal so that r^2 < 0.36 covers most of the image
-        px, _, z = _distort_project(views.R[i], views.t[i], X, problem.focal[i],
-                                    problem.principal_point[i], k[i] * 0.5)
+        px, _, z = _distort_project(
+            views.R[i], views.t[i], X, problem.focal[i], problem.principal_point[i], k[i] * 0.5
+        )
         assert np.all(z > 0)
         xy[o] = px
     xy += rng.normal(size=xy.shape) * 0.5
@@ -282,8 +295,14 @@ def test_real_geometry_with_injected_distortion(sacre_coeur):
     # pinhole L-infinity (distortion ignored, the model's focal lengths): one LP shows that
     # it cannot reach 3x the radial optimum
     keep = result.obs_used
-    sub = KnownRotationProblem(problem.R, problem.principal_point, problem.obs_cam[keep],
-                               problem.obs_point[keep], problem.obs_xy[keep],
-                               problem.num_points, focal=problem.focal)
+    sub = KnownRotationProblem(
+        problem.R,
+        problem.principal_point,
+        problem.obs_cam[keep],
+        problem.obs_point[keep],
+        problem.obs_xy[keep],
+        problem.num_points,
+        focal=problem.focal,
+    )
     slack, status, _ = feasibility_lp(sub, 3 * result.eps, model="pinhole")
     assert slack > 0, status

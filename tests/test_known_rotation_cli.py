@@ -10,15 +10,23 @@ import pytest
 from click.testing import CliRunner
 
 from radsfm.cli import cli
+from radsfm.geometry import umeyama
 from radsfm.synthetic import SyntheticOptions, make_synthetic_model
-from tests.test_known_rotation import umeyama
 
 
 @pytest.fixture(scope="module")
 def scene(tmp_path_factory):
     syn = make_synthetic_model(
-        SyntheticOptions(num_images=8, num_points=150, width=1600, height=1200, focal=900.0,
-                         camera_model="RADIAL", noise_px=1.0, seed=3)  # fmt: skip
+        SyntheticOptions(
+            num_images=8,
+            num_points=150,
+            width=1600,
+            height=1200,
+            focal=900.0,
+            camera_model="RADIAL",
+            noise_px=1.0,
+            seed=3,
+        )  # fmt: skip
     )
     rec = syn.reconstruction
     truth_R = {i: im.cam_from_world().rotation.quat.copy() for i, im in rec.images.items()}
