@@ -1,0 +1,72 @@
+#!/usr/bin/env python3
+"""OpenSfM reconstruction.json -> COLMAP model (thin shell over radsfm.datasets.opensfm_model).
+
+    python data-scripts/opensfm_to_colmap.py RECONSTRUCTION_JSON OUTPUT_MODEL [--tracks FILE |
+        --no-tracks] [--index N] [--format bin|txt] [--info FILE.json]
+
+reconstruction.json has no 2D observations: they come from the tracks file (default:
+tracks<suffix>.csv beside reconstruction<suffix>.json, else tracks.csv). Without one (or with
+--no-tracks) the model has cameras, posed images and 3D points with empty tracks, and a warning is
+printed. Camera projection types map to the COLMAP model with the same function (perspective ->
+RADIAL, brown -> OPENCV / FULL_OPENCV, fisheye -> RADIAL_FISHEYE, fisheye_opencv ->
+OPENCV_FISHEYE, ...). OUTPUT_MODEL (a folder) must not exist; it is written atomically.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("reconstruction", metavar="RECONSTRUCTION_JSON")
+    ap.add_argument("output", metavar="OUTPUT_MODEL")
+    g = ap.add_mutually_exclusive_group()
+    g.add_argument("--tracks", default=None, help="OpenSfM tracks file (default: found beside)")
+    g.add_argument("--no-tracks", action="store_true", help="convert without 2D observations")
+    ap.add_argument("--index", type=int, default=0, help="reconstruction in the list (default 0)")
+    ap.add_argument("--format", choices=("bin", "txt"), default="bin", help="model files (bin)")
+    ap.add_argument("--info", default=None, metavar="FILE", help="write the summary as JSON here")
+    args = ap.parse_args(argv)
+
+    out = Path(args.output)
+    if out.exists() or out.is_symlink():
+        print(f"error: OUTPUT_MODEL {out} exists; not overwriting it", file=sys.stderr)
+        return 1
+    try:
+        from radsfm.datasets.common import write_verified
+        from radsfm.datasets.opensfm import opensfm_model, tracks_path_for
+        from radsfm.io.colmap import atomic_output_dir
+    except ImportError as e:
+        print(
+            f"error: cannot import radsfm ({e}); install it with pip install -e .", file=sys.stderr
+        )
+        return 1
+    tracks = None if args.no_tracks else (args.tracks or tracks_path_for(args.reconstruction))
+    try:
+        rec, info = opensfm_model(args.reconstruction, tracks, args.index)
+        with atomic_output_dir(out) as tmp:
+            write_verified(rec, tmp, args.format)
+        if args.info:
+            Path(args.info).write_text(json.dumps(info, indent=2) + "\n")
+    except (ValueError, OSError) as e:
+        msg = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        print(f"error: {msg}", file=sys.stderr)
+        return 1
+    for w in info["warnings"]:
+        print(f"warning: {w}", file=sys.stderr)
+    err = info["reprojection_error"]
+    print(
+        f"wrote {out}: {info['images']} images, cameras {', '.join(info['camera_models'])}, "
+        f"{info['points3D']} points, {info['observations']} observations "
+        f"({info['track_rows_without_3D_point']} 2D-only track rows); reprojection error mean "
+        f"{err.get('mean_px', float('nan')):.3f} px"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
