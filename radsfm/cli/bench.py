@@ -6,7 +6,7 @@ import click
 
 from radsfm.cli.common import user_errors
 
-BENCHMARKS = ("retriangulate", "localize")
+BENCHMARKS = ("retriangulate", "localize", "papers")
 
 
 @click.command("bench")
@@ -20,8 +20,16 @@ BENCHMARKS = ("retriangulate", "localize")
     default=None,
     help="Also write the figures as JSON.",
 )
+@click.option(
+    "--out",
+    "out_dir",
+    type=click.Path(file_okay=False),
+    default="papers-report",
+    show_default=True,
+    help="papers: folder of report.md, report.json and plots/ (created; files overwritten).",
+)
 @user_errors
-def command(name, quick, seed, json_out):
+def command(name, quick, seed, json_out, out_dir):
     """Run a benchmark and print its figures side by side with the peers and the paper.
 
     \b
@@ -33,6 +41,10 @@ def command(name, quick, seed, json_out):
                    per-image LO-RANSAC localisation (500 matches, 30% outliers, strong distortion)
                    against pycolmap.estimate_and_refine_absolute_pose on the same matches; the real
                    fisheye chessboard (localised / 24) against COLMAP's way.
+    papers         the papers' real-data tables reproduced on the chessboard sets of
+                   ../shared/data, ours beside the papers': paper 000 Tables 2-5 (ITD vs IT),
+                   paper 001 Tables 4-5 (rational models from a checkerboard); writes
+                   OUT/report.md with plots (needs OpenCV: pip install radsfm[data]).
     """
     import json
 
@@ -46,6 +58,46 @@ def command(name, quick, seed, json_out):
         from radsfm.bench.localize import run
 
         figures = run(quick=quick, seed=seed, console=console)
+    elif name == "papers":
+        figures = _papers(out_dir, quick, seed, console)
     if json_out:
         with open(json_out, "w") as f:
             json.dump(figures, f, indent=2)
+
+
+def _papers(out_dir, quick, seed, console) -> dict:
+    import json
+
+    from rich.table import Table
+
+    from radsfm.bench.papers import run_papers
+    from radsfm.bench.papers.common import opencv_missing
+
+    missing = opencv_missing()
+    if missing:
+        console.print(
+            f"[bold yellow]OpenCV is missing[/bold yellow]: {missing}. The chessboard "
+            "sections are skipped (the report says so)."
+        )
+    rep = run_papers(
+        out_dir,
+        quick=quick,
+        seed=seed,
+        progress=lambda title: console.print(f"[bold]running[/bold] {title} ..."),
+    )
+    for sec in rep.sections:
+        console.rule(sec.title)
+        for line in sec.skipped:
+            console.print(f"[yellow]skipped:[/yellow] {line}")
+        for tab in sec.tables:
+            t = Table(title=tab.title, caption=tab.note or None)
+            for c in tab.columns:
+                t.add_column(c, justify="right", no_wrap=False)
+            for row in tab.rows:
+                t.add_row(*row, style="dim" if row[0].startswith("paper") else None)
+            console.print(t, width=max(console.width, 180))
+        for note in sec.notes:
+            console.print(note.replace("*", ""))
+        console.print(f"({sec.time_s:.1f} s)")
+    console.print(f"report: {rep.out_dir / 'report.md'} ({rep.time_s:.1f} s)")
+    return json.loads((rep.out_dir / "report.json").read_text())
