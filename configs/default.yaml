@@ -30,6 +30,14 @@ retriangulate:
   drop_short_tracks: false
   # worker threads (0 = all cores)
   threads: 0
+  # where the tracks are triangulated: local (this process, or local worker processes when workers > 1) or dask (the workers of a Dask scheduler at address, or of a LocalCluster started for the run); results are identical
+  engine: local
+  # engine dask: scheduler address tcp://host:port; empty: LocalCluster
+  address: ''
+  # worker processes: engine local, 0 or 1 = this process (its threads), N > 1 = N local processes; engine dask without address, LocalCluster workers (0 = one per core)
+  workers: 0
+  # tracks are split into this many tasks (balanced by observations; 0 = 2 per worker)
+  chunks: 0
   # seed of the pair sampling of long tracks (per track, thread-independent)
   seed: 0
   # write plots/*.png
@@ -87,6 +95,12 @@ localize:
   on_degenerate: keep
   # worker threads over images (0 = all cores)
   threads: 0
+  # where the images are localised: local (this process, or local worker processes when workers > 1; one task per image) or dask (the workers of a Dask scheduler at address, or of a LocalCluster started for the run); results are identical
+  engine: local
+  # engine dask: scheduler address tcp://host:port; empty: LocalCluster
+  address: ''
+  # worker processes: engine local, 0 or 1 = this process (its threads), N > 1 = N local processes; engine dask without address, LocalCluster workers (0 = one per core)
+  workers: 0
   # RANSAC seed (per image: seed and image id, thread-independent)
   seed: 0
   # write plots/*.png (per image distortion curve and residuals)
@@ -126,6 +140,10 @@ known_rotation:
   no_upgrade: false
   # upgrade: cameras with fewer inlier observations keep their input camera (reported)
   min_observations: 8
+  # L2 radial bundle adjustment of the LP solution (t1, t2, points; rotations fixed) before the upgrade: the minimax solution is not the maximum-likelihood one
+  radial_ba: true
+  # radial bundle adjustment: LM iterations at most
+  radial_ba_max_iterations: 50
   # full bundle adjustment (pycolmap) after the upgrade, rotations fixed
   ba: true
   # bundle adjustment: Ceres iterations
@@ -135,6 +153,19 @@ known_rotation:
   # HiGHS random seed
   seed: 0
   # write plots/*.png (bisection convergence, residual histograms)
+  plots: true
+
+# radsfm batch (the commands on every model under a folder, one summary)
+batch:
+  # commands run on every model found under ROOT (each with its own section of this file)
+  commands: [retriangulate, localize, known-rotation]
+  # where the runs go: local (worker processes; this process when workers = 1) or dask (the workers of a Dask scheduler at address, or of a LocalCluster started for the run)
+  engine: local
+  # engine dask: scheduler address tcp://host:port; empty: LocalCluster
+  address: ''
+  # runs at a time: local processes / LocalCluster workers (0 = cores)
+  workers: 0
+  # write OUT/summary.png
   plots: true
 
 # radsfm demo (synthetic example)

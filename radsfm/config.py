@@ -85,6 +85,21 @@ class RetriangulateConfig:
         False, "delete points with fewer than 2 observations instead of refusing the model"
     )
     threads: int = _opt(0, "worker threads (0 = all cores)")
+    engine: str = _opt(
+        "local",
+        "where the tracks are triangulated: local (this process, or local worker processes "
+        "when workers > 1) or dask (the workers of a Dask scheduler at address, or of a "
+        "LocalCluster started for the run); results are identical",
+    )
+    address: str = _opt("", "engine dask: scheduler address tcp://host:port; empty: LocalCluster")
+    workers: int = _opt(
+        0,
+        "worker processes: engine local, 0 or 1 = this process (its threads), N > 1 = N local "
+        "processes; engine dask without address, LocalCluster workers (0 = one per core)",
+    )
+    chunks: int = _opt(
+        0, "tracks are split into this many tasks (balanced by observations; 0 = 2 per worker)"
+    )
     seed: int = _opt(0, "seed of the pair sampling of long tracks (per track, thread-independent)")
     plots: bool = _opt(True, "write plots/*.png")
     ply: bool = _opt(True, "write points.ply coloured by reprojection error")
@@ -111,6 +126,11 @@ class RetriangulateConfig:
             raise ConfigError("retriangulate.refine_max_iterations must be >= 1")
         if self.threads < 0:
             raise ConfigError("retriangulate.threads must be >= 0")
+        from radsfm.engine import check_engine
+
+        check_engine(self.engine, self.address, self.workers, "retriangulate")
+        if self.chunks < 0:
+            raise ConfigError("retriangulate.chunks must be >= 0 (0 = 2 per worker)")
         if self.seed < 0:
             raise ConfigError("retriangulate.seed must be >= 0")
         self.itd.check()
@@ -179,6 +199,18 @@ class LocalizeConfig:
         "and camera, reason 'degenerate: ...')",
     )
     threads: int = _opt(0, "worker threads over images (0 = all cores)")
+    engine: str = _opt(
+        "local",
+        "where the images are localised: local (this process, or local worker processes when "
+        "workers > 1; one task per image) or dask (the workers of a Dask scheduler at "
+        "address, or of a LocalCluster started for the run); results are identical",
+    )
+    address: str = _opt("", "engine dask: scheduler address tcp://host:port; empty: LocalCluster")
+    workers: int = _opt(
+        0,
+        "worker processes: engine local, 0 or 1 = this process (its threads), N > 1 = N local "
+        "processes; engine dask without address, LocalCluster workers (0 = one per core)",
+    )
     seed: int = _opt(0, "RANSAC seed (per image: seed and image id, thread-independent)")
     plots: bool = _opt(True, "write plots/*.png (per image distortion curve and residuals)")
 
@@ -230,6 +262,9 @@ class LocalizeConfig:
             )
         if self.threads < 0:
             raise ConfigError("localize.threads must be >= 0")
+        from radsfm.engine import check_engine
+
+        check_engine(self.engine, self.address, self.workers, "localize")
         if self.seed < 0:
             raise ConfigError("localize.seed must be >= 0")
 
@@ -237,9 +272,7 @@ class LocalizeConfig:
 @dataclass(frozen=True)
 class KnownRotationConfig:
     tolerance: float = _opt(1e-3, "bisection stops when eps_upper - eps_lower <= this (px)")
-    max_error: float = _opt(
-        4.0, "outlier rounds until the L-infinity radial error is <= this (px)"
-    )
+    max_error: float = _opt(4.0, "outlier rounds until the L-infinity radial error is <= this (px)")
     lp_method: str = _opt("auto", "HiGHS LP method: ipm, simplex or auto")
     eps_upper: float = _opt(
         200.0, "initial upper bound of the bisection (px); 0: from the data (max |x - pp|)"
@@ -272,6 +305,12 @@ class KnownRotationConfig:
     min_observations: int = _opt(
         8, "upgrade: cameras with fewer inlier observations keep their input camera (reported)"
     )
+    radial_ba: bool = _opt(
+        True,
+        "L2 radial bundle adjustment of the LP solution (t1, t2, points; rotations fixed) before "
+        "the upgrade: the minimax solution is not the maximum-likelihood one",
+    )
+    radial_ba_max_iterations: int = _opt(50, "radial bundle adjustment: LM iterations at most")
     ba: bool = _opt(True, "full bundle adjustment (pycolmap) after the upgrade, rotations fixed")
     ba_max_iterations: int = _opt(100, "bundle adjustment: Ceres iterations")
     fit_grid: int = _opt(40, "refit to a COLMAP model: grid of rays per axis")
@@ -329,8 +368,45 @@ class KnownRotationConfig:
                 "known_rotation.min_observations must be >= 5, ba_max_iterations >= 1, "
                 "fit_grid >= 4"
             )
+        if self.radial_ba_max_iterations < 1:
+            raise ConfigError("known_rotation.radial_ba_max_iterations must be >= 1")
         if self.seed < 0:
             raise ConfigError("known_rotation.seed must be >= 0")
+
+
+BATCH_COMMANDS = ("retriangulate", "localize", "known-rotation")
+
+
+@dataclass(frozen=True)
+class BatchConfig:
+    commands: list = _opt(
+        ["retriangulate", "localize", "known-rotation"],
+        "commands run on every model found under ROOT (each with its own section of this file)",
+    )
+    engine: str = _opt(
+        "local",
+        "where the runs go: local (worker processes; this process when workers = 1) or dask "
+        "(the workers of a Dask scheduler at address, or of a LocalCluster started for the run)",
+    )
+    address: str = _opt("", "engine dask: scheduler address tcp://host:port; empty: LocalCluster")
+    workers: int = _opt(0, "runs at a time: local processes / LocalCluster workers (0 = cores)")
+    plots: bool = _opt(True, "write OUT/summary.png")
+
+    def check(self) -> None:
+        if (
+            not isinstance(self.commands, list)
+            or not self.commands
+            or any(c not in BATCH_COMMANDS for c in self.commands)
+        ):
+            raise ConfigError(
+                f"batch.commands must be a non-empty list of {', '.join(BATCH_COMMANDS)}, "
+                f"got {self.commands!r}"
+            )
+        if len(set(self.commands)) != len(self.commands):
+            raise ConfigError(f"batch.commands lists a command twice: {self.commands!r}")
+        from radsfm.engine import check_engine
+
+        check_engine(self.engine, self.address, self.workers, "batch")
 
 
 @dataclass(frozen=True)
@@ -372,12 +448,16 @@ class Config:
         "radsfm known-rotation (L-infinity positions and points of 1D radial cameras, then "
         "full cameras)",
     )
+    batch: BatchConfig = _opt(
+        BatchConfig(), "radsfm batch (the commands on every model under a folder, one summary)"
+    )
     demo: DemoConfig = _opt(DemoConfig(), "radsfm demo (synthetic example)")
 
     def check(self) -> None:
         self.retriangulate.check()
         self.localize.check()
         self.known_rotation.check()
+        self.batch.check()
         self.demo.check()
 
 

@@ -10,6 +10,7 @@ outlier observations are detached from their point.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -20,6 +21,7 @@ import pycolmap
 
 from radsfm import _core
 from radsfm.config import RetriangulateConfig
+from radsfm.engine import Executor, distributes, make_executor
 from radsfm.io.colmap import (
     Model,
     ModelError,
@@ -95,16 +97,84 @@ def observation_radius(
     return np.linalg.norm(tracks.obs_xy - pp[cam_of_obs], axis=1) / half_diag[cam_of_obs]
 
 
+def triangulate_chunk(
+    chunk: tuple[np.ndarray, np.ndarray, np.ndarray, int],
+    views: ViewArrays,
+    config: RetriangulateConfig,
+) -> dict[str, Any]:
+    """Tracks ``first, first + 1, ...`` of a model, as a pure function of arrays (a task of
+    ``--engine``): ``chunk = (offsets, obs_image_index, obs_xy, first)`` with the chunk's own CSR
+    ``offsets`` (from 0). The core seeds each track's pair sampling by (seed, track index), so the
+    chunk is put at its place in the model by ``first`` empty tracks before it: the result is
+    bit-identical to the single-process run. Returns the core's dict for the chunk."""
+    offsets, obs_image_index, obs_xy, first = chunk
+    padded = np.zeros(first + len(offsets), np.int64)
+    padded[first:] = offsets
+    return views.core().triangulate_tracks(
+        padded, obs_image_index, obs_xy, first, first + len(offsets) - 1, core_options(config)
+    )
+
+
+def chunk_bounds(offsets: np.ndarray, chunks: int) -> np.ndarray:
+    """Track boundaries of ``chunks`` contiguous chunks with about the same observation count."""
+    T, M = len(offsets) - 1, int(offsets[-1])
+    b = np.searchsorted(offsets, np.linspace(0, M, chunks + 1)[1:-1], side="left")
+    return np.unique(np.concatenate([[0], np.clip(b, 0, T), [T]])).astype(np.int64)
+
+
+def _run_chunks(views, tracks, config, executor):
+    """(first, last, core dict) per chunk of tracks, over ``executor`` (or in this process)."""
+    T = tracks.num_tracks
+    if executor is None:
+        opts = core_options(config)
+        core_views = views.core()
+        for b in range(0, T, CHUNK_TRACKS):
+            e = min(T, b + CHUNK_TRACKS)
+            out = core_views.triangulate_tracks(
+                tracks.offsets, tracks.obs_image_index, tracks.obs_xy, b, e, opts
+            )
+            yield b, e, out
+        return
+    n = config.chunks or 2 * executor.workers
+    bounds = chunk_bounds(tracks.offsets, max(1, min(n, T)))
+    items = []
+    for b, e in zip(bounds[:-1], bounds[1:], strict=True):
+        o0, o1 = int(tracks.offsets[b]), int(tracks.offsets[e])
+        items.append(
+            (
+                tracks.offsets[b : e + 1] - o0,
+                tracks.obs_image_index[o0:o1],
+                tracks.obs_xy[o0:o1],
+                int(b),
+            )
+        )
+    threads = config.threads or executor.threads_per_task
+    task_config = dataclasses.replace(config, threads=threads)
+    for i, out in executor.map_unordered(triangulate_chunk, items, views=views, config=task_config):
+        yield int(bounds[i]), int(bounds[i + 1]), out
+
+
 def retriangulate(
     model: Model,
     config: RetriangulateConfig = RetriangulateConfig(),  # noqa: B008
     progress: Callable[[int, int], None] | None = None,
+    executor: Executor | None = None,
 ) -> RetriangulationResult:
     """Re-triangulates every track of ``model``; returns the new model and statistics.
 
     ``progress(done, total)`` is called as tracks complete. Raises ModelError on unusable input.
+    The tracks are triangulated in this process, or in chunks (``config.chunks``) on
+    ``executor`` (``radsfm.engine``; made from ``config.engine`` / ``address`` / ``workers`` when
+    None and they ask for it); the result is the same.
     """
     config.check()
+    if executor is None and distributes(config.engine, config.workers):
+        t = time.perf_counter()
+        with make_executor(config.engine, config.address, config.workers) as ex:
+            t_start = time.perf_counter() - t
+            result = retriangulate(model, config, progress, ex)
+        result.timings = {"engine_start_s": t_start, **result.timings}
+        return result
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
     warnings = check_model(model.reconstruction)
@@ -122,7 +192,7 @@ def retriangulate(
     if len(short):
         warnings.append(f"deleted {len(short)} point(s) with fewer than 2 observations")
 
-    opts = core_options(config)
+    core_options(config)  # the core's own check of the options, before any work
     core_views = views.core()
     t1 = time.perf_counter()
     errors_before = core_views.reprojection_errors(
@@ -154,11 +224,8 @@ def retriangulate(
     t2 = time.perf_counter()
     if progress:
         progress(0, T)
-    for b in range(0, T, CHUNK_TRACKS):
-        e = min(T, b + CHUNK_TRACKS)
-        out = core_views.triangulate_tracks(
-            tracks.offsets, tracks.obs_image_index, tracks.obs_xy, b, e, opts
-        )
+    done = n_chunks = 0
+    for b, e, out in _run_chunks(views, tracks, config, executor):
         o0, o1 = tracks.offsets[b], tracks.offsets[e]
         xyz[b:e] = out["xyz"]
         status[b:e] = out["status"]
@@ -167,8 +234,10 @@ def retriangulate(
         hist += np.asarray(out["itd_iteration_histogram"], np.int64)
         for k in counters:
             counters[k] += int(out[k])
+        done += e - b
         if progress:
-            progress(e, T)
+            progress(done, T)
+        n_chunks += 1
     timings["triangulate_s"] = time.perf_counter() - t2
 
     keep_point = status == 0
@@ -210,6 +279,8 @@ def retriangulate(
         "hypotheses_rejected_cheirality": counters["rejected_cheirality"],
         "hypotheses_rejected_angle": counters["rejected_angle"],
         "warnings": warnings,
+        "engine": (executor.describe() if executor else {"engine": "local", "workers": 1})
+        | {"chunks": n_chunks},
     }
     return RetriangulationResult(
         rec,

@@ -6,6 +6,7 @@ from typing import Any
 
 import click
 
+from radsfm.cli.batch import engine_overrides
 from radsfm.cli.common import config_options, flag_overrides, user_errors
 
 DISTORTION_CHOICES = (
@@ -126,6 +127,28 @@ def degeneracy_lines(stats: dict[str, Any]) -> list[str]:
 @click.option(
     "--threads", type=int, default=None, metavar="N", help="Worker threads [default: all cores]."
 )
+@click.option(
+    "--engine",
+    type=click.Choice(["local", "dask"]),
+    default=None,
+    help="local: this process (or --workers N local processes; one task per image); dask: a "
+    "Dask cluster (--address, or a LocalCluster of --workers processes started for the run). "
+    "Results are identical [default: local].",
+)
+@click.option(
+    "--address",
+    default=None,
+    metavar="tcp://HOST:PORT",
+    help="Dask scheduler (implies --engine dask) [default: start a LocalCluster].",
+)
+@click.option(
+    "--workers",
+    type=int,
+    default=None,
+    metavar="N",
+    help="Worker processes (local: N > 1 leaves this process; LocalCluster: 0 = one per core) "
+    "[default: 0].",
+)
 @config_options
 @click.option("--overwrite", is_flag=True, help="Replace OUTPUT if it exists.")
 @click.option("--quiet", "-q", is_flag=True, help="No progress bar or table.")
@@ -142,6 +165,9 @@ def command(
     on_degenerate,
     seed,
     threads,
+    engine,
+    address,
+    workers,
     config_file,
     set_,
     overwrite,
@@ -162,7 +188,7 @@ def command(
     """
     from radsfm.cli.render import console, progress_bar
     from radsfm.config import load_config, to_dict
-    from radsfm.localize import main
+    from radsfm.engine.localize import main
 
     overrides = list(set_) + flag_overrides(
         max_error=max_error,
@@ -170,7 +196,9 @@ def command(
         max_iterations=max_iterations,
         seed=seed,
         threads=threads,
+        workers=workers,
     )
+    overrides += engine_overrides(engine, address)
     # Strings go through a quoted YAML scalar (a name like 'D(2,0)' or 'NO' stays a string).
     if distortion is not None:
         overrides.append(f"distortion='{distortion}'")

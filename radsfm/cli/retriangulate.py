@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import click
 
+from radsfm.cli.batch import engine_overrides
 from radsfm.cli.common import config_options, flag_overrides, user_errors
 
 
@@ -41,6 +42,36 @@ from radsfm.cli.common import config_options, flag_overrides, user_errors
     "--threads", type=int, default=None, metavar="N", help="Worker threads [default: all cores]."
 )
 @click.option("--seed", type=int, default=None, help="Seed of the pair sampling [default: 0].")
+@click.option(
+    "--engine",
+    type=click.Choice(["local", "dask"]),
+    default=None,
+    help="local: this process (or --workers N local processes); dask: a Dask cluster "
+    "(--address, or a LocalCluster of --workers processes started for the run). Results are "
+    "identical [default: local].",
+)
+@click.option(
+    "--address",
+    default=None,
+    metavar="tcp://HOST:PORT",
+    help="Dask scheduler (implies --engine dask) [default: start a LocalCluster].",
+)
+@click.option(
+    "--workers",
+    type=int,
+    default=None,
+    metavar="N",
+    help="Worker processes (local: N > 1 leaves this process; LocalCluster: 0 = one per core) "
+    "[default: 0].",
+)
+@click.option(
+    "--chunks",
+    type=int,
+    default=None,
+    metavar="N",
+    help="Tasks the tracks are split into for --engine (balanced by observations) "
+    "[default: 2 per worker].",
+)
 @config_options
 @click.option("--overwrite", is_flag=True, help="Replace OUTPUT if it exists.")
 @click.option("--quiet", "-q", is_flag=True, help="No progress bar or table.")
@@ -54,6 +85,10 @@ def command(
     no_refine,
     threads,
     seed,
+    engine,
+    address,
+    workers,
+    chunks,
     config_file,
     set_,
     overwrite,
@@ -80,7 +115,10 @@ def command(
         refine=False if no_refine else None,
         threads=threads,
         seed=seed,
+        workers=workers,
+        chunks=chunks,
     )
+    overrides += engine_overrides(engine, address)
     cfg = load_config(config_file, overrides, section="retriangulate")
     if quiet:
         result, report = main(
