@@ -79,6 +79,46 @@ C_MAX = 1e4
 LP_UPDATE = "passModel"
 
 
+# Next level of the bisection: "bisection" (midpoint / geometric) or "dinkelbach". Regula falsi
+# (Illinois) on the LP's optimal slack s*(eps) was measured worse than both (15 LPs against 11 on
+# hloc-sacre-coeur): s* is far steeper above eps* than below it.
+SCHEMES = ("bisection", "dinkelbach")
+
+
+def new_highs() -> highspy.Highs:
+    """A silent HiGHS instance. HiGHS prints its banner on stdout (C level) when the first
+    instance of the process is created, before any option can be set: that one is created with
+    file descriptor 1 pointed at /dev/null."""
+    global _BANNER_SHOWN
+    if _BANNER_SHOWN:
+        h = highspy.Highs()
+    else:
+        import ctypes
+        import os
+        import sys
+
+        sys.stdout.flush()
+        saved = os.dup(1)
+        null = os.open(os.devnull, os.O_WRONLY)
+        try:
+            os.dup2(null, 1)
+            h = highspy.Highs()
+            try:
+                ctypes.CDLL(None).fflush(None)
+            except (OSError, AttributeError):  # pragma: no cover - no libc symbol table
+                pass
+        finally:
+            os.dup2(saved, 1)
+            os.close(saved)
+            os.close(null)
+        _BANNER_SHOWN = True
+    h.setOptionValue("output_flag", False)
+    return h
+
+
+_BANNER_SHOWN = False
+
+
 class KnownRotationError(RuntimeError):
     """The problem cannot be solved (HiGHS failure or time limit, infeasible cheirality, ...)."""
 
@@ -92,7 +132,7 @@ class KnownRotationOptions:
     time_limit: float = 300.0  # s per LP
     seed: int = 0  # HiGHS random seed
     max_outlier_rounds: int = 100
-    scheme: str = "bisection"  # "bisection" (measured fewer LPs) | "dinkelbach"
+    scheme: str = "bisection"  # see SCHEMES (bisection measured fewer LPs)
     box: float = 1e3  # U: |t|, |X| <= U in the LP (the cheirality bound sets the scale >= 1)
     min_views: int = 3  # points seen by fewer radial views are not determined
     # Outlier witness: observations whose LP multipliers exceed this fraction of the largest.
@@ -103,8 +143,8 @@ class KnownRotationOptions:
     def __post_init__(self) -> None:
         if self.lp_method not in ("ipm", "simplex", "auto"):
             raise ValueError(f"lp_method must be ipm, simplex or auto, not {self.lp_method!r}")
-        if self.scheme not in ("dinkelbach", "bisection"):
-            raise ValueError(f"scheme must be dinkelbach or bisection, not {self.scheme!r}")
+        if self.scheme not in SCHEMES:
+            raise ValueError(f"scheme must be one of {', '.join(SCHEMES)}, not {self.scheme!r}")
         if not self.tolerance > 0:
             raise ValueError("tolerance must be > 0")
         if not self.max_error > 0:
@@ -341,9 +381,8 @@ class _KnownRotationLP:
         self.cost[self.col_s] = 1.0
         self.row_lower = np.concatenate([np.full(nc * m, -INF), np.ones(m)])
 
-        self.highs = highspy.Highs()
+        self.highs = new_highs()
         h = self.highs
-        h.setOptionValue("output_flag", False)
         h.setOptionValue("random_seed", int(options.seed))
         h.setOptionValue("time_limit", float(options.time_limit))
         method = options.lp_method
@@ -481,10 +520,20 @@ class _KnownRotationLP:
         value = np.concatenate([vals, self._dual_extra_values])[self._dual_perm]
         start, index = self._dual_start, self._dual_index
         nd = self._num_dual_cols
-        cost = np.concatenate([np.zeros(self.num_cone_rows), -np.ones(self.m), [1.0],
-                               np.full(2 * self.col_s, self.options.box)])
-        col_upper = np.concatenate([np.where(row_upper[: self.num_cone_rows] >= INF, 0.0, INF),
-                                    np.full(self.m + 1 + 2 * self.col_s, INF)])
+        cost = np.concatenate(
+            [
+                np.zeros(self.num_cone_rows),
+                -np.ones(self.m),
+                [1.0],
+                np.full(2 * self.col_s, self.options.box),
+            ]
+        )
+        col_upper = np.concatenate(
+            [
+                np.where(row_upper[: self.num_cone_rows] >= INF, 0.0, INF),
+                np.full(self.m + 1 + 2 * self.col_s, INF),
+            ]
+        )
         g = self.col_X + 3 * self.gauge_point
         col_upper[nr + 1 + 2 * g : nr + 1 + 2 * (g + 3)] = 0.0  # gauge: no box duals
         row_lo = np.zeros(ncol)
@@ -649,9 +698,7 @@ def _bisect(
             # at its own residual (already taken as upper bound), no lower bound.
             pass
         last_gain = prev_u - eps_u if ok else 0.0
-    return _Bisection(
-        eps_u, best_t, best_X, best_r, eps_l, steps, bool(eps_u - eps_l <= tol)
-    )
+    return _Bisection(eps_u, best_t, best_X, best_r, eps_l, steps, bool(eps_u - eps_l <= tol))
 
 
 # --------------------------------------------------------------------------------------------
@@ -802,7 +849,13 @@ def solve_known_rotation(
         obs, rounds, prev = work.pop()
         ucam, upt, ci, pi = _local(obs, cam, pt)
         lp = _KnownRotationLP(
-            problem.R[ucam], ci, pi, x_all[obs], len(upt), options, model,
+            problem.R[ucam],
+            ci,
+            pi,
+            x_all[obs],
+            len(upt),
+            options,
+            model,
             problem.focal[ucam] if problem.focal is not None else None,
         )
         init = None
@@ -810,8 +863,10 @@ def solve_known_rotation(
             init = (prev[0][ucam], prev[1][upt])
             if not (np.all(np.isfinite(init[0])) and np.all(np.isfinite(init[1]))):
                 init = None
-        eps_u = options.eps_upper if options.eps_upper is not None else float(
-            np.max(lp.norm_x) if model == "radial" else 200.0
+        eps_u = (
+            options.eps_upper
+            if options.eps_upper is not None
+            else float(np.max(lp.norm_x) if model == "radial" else 200.0)
         )
         steps: list[LPStep] = []
         if rounds < options.max_outlier_rounds:
@@ -855,9 +910,16 @@ def solve_known_rotation(
         eps_max = max(eps_max, b.eps)
         reports.append(
             ComponentReport(
-                cameras=ucam, num_points=len(upt), num_observations=len(obs),
-                lp_rows=lp.num_row, lp_cols=lp.num_col, lp_nonzeros=lp.num_nz,
-                lp_method=lp.method, eps=b.eps, eps_lower=b.eps_lower, outlier_rounds=rounds,
+                cameras=ucam,
+                num_points=len(upt),
+                num_observations=len(obs),
+                lp_rows=lp.num_row,
+                lp_cols=lp.num_col,
+                lp_nonzeros=lp.num_nz,
+                lp_method=lp.method,
+                eps=b.eps,
+                eps_lower=b.eps_lower,
+                outlier_rounds=rounds,
                 steps=steps + b.steps,
             )
         )
@@ -868,12 +930,23 @@ def solve_known_rotation(
     seen_pts = np.unique(pt)
     seen_cams = np.unique(cam)
     return KnownRotationResult(
-        t=t_out, X=X_out, eps=eps_max, residuals=res_out, obs_used=used, outliers=out_idx,
-        dropped_obs=dropped_obs, point_solved=point_solved, camera_solved=camera_solved,
+        t=t_out,
+        X=X_out,
+        eps=eps_max,
+        residuals=res_out,
+        obs_used=used,
+        outliers=out_idx,
+        dropped_obs=dropped_obs,
+        point_solved=point_solved,
+        camera_solved=camera_solved,
         num_points_dropped=int(np.sum(~point_solved[seen_pts])),
         num_cameras_dropped=int(np.sum(~camera_solved[seen_cams])),
-        components=reports, total_time=time.perf_counter() - t_start, lp_time=lp_time,
-        num_lps=num_lps, model=model,
-        removed_pairs=np.stack([cam[out_idx], pt[out_idx]], 1) if len(out_idx) else
-        np.zeros((0, 2), np.int64),
+        components=reports,
+        total_time=time.perf_counter() - t_start,
+        lp_time=lp_time,
+        num_lps=num_lps,
+        model=model,
+        removed_pairs=np.stack([cam[out_idx], pt[out_idx]], 1)
+        if len(out_idx)
+        else np.zeros((0, 2), np.int64),
     )

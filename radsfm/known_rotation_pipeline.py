@@ -46,13 +46,18 @@ from radsfm.known_rotation import (
     KnownRotationError,
     KnownRotationResult,
     problem_from_model,
+    radial_residuals,
     solve_known_rotation,
 )
+from radsfm.radial_ba import radial_bundle_adjust, radial_points
 from radsfm.report.stats import error_stats
 
 # The models tried by distortion: auto (the localize candidates).
 AUTO_CANDIDATES = ("D10", "D20", "D30", "U01", "U10", "U02", "U03")
 AUTO_PENALTY = 2.0
+# Upgraded cameras whose median reprojection error exceeds this times max_error join the bundle
+# adjustment only after a first adjustment without them (and a re-solve on its points).
+POOR_UPGRADE_FACTOR = 2.0
 
 
 @dataclass
@@ -137,6 +142,98 @@ def _upgrade_camera(
     return best, {"candidates": tried}
 
 
+def _pinhole_upgrade(
+    xy: np.ndarray,
+    X: np.ndarray,
+    R: np.ndarray,
+    t12: np.ndarray,
+    pp: np.ndarray,
+    f_input: float,
+) -> dict[str, Any] | None:
+    """Fallback upgrade without distortion where the rational upgrade returns no valid solution
+    (e.g. nearly distortion-free narrow-angle photos of a distant scene, where its distortion
+    terms are ill-posed). With R, t1, t2 known the pinhole projection ``x_a (R_3 X + t3) =
+    f (R_a X + t_a)`` (a = 1, 2; x centred) is linear in (t3, f): least squares over every
+    observation. When the scene's depth range is small against its distance only f / t3 is
+    observed and that fit can come out with f < 0; then the input camera's focal length is used
+    and t3 alone is fitted. The bundle adjustment refines f and the distortion from there."""
+    x = xy - pp
+    Y = X @ R.T
+    lateral = Y[:, :2] + t12
+    A = np.concatenate([np.stack([x[:, 0], -lateral[:, 0]], 1),
+                        np.stack([x[:, 1], -lateral[:, 1]], 1)])  # fmt: skip
+    b = -np.concatenate([x[:, 0] * Y[:, 2], x[:, 1] * Y[:, 2]])
+    candidates = []
+    sol, *_ = np.linalg.lstsq(A, b, rcond=None)
+    candidates.append(("pinhole_free_focal", float(sol[0]), float(sol[1])))
+    if f_input > 0 and math.isfinite(f_input):
+        a0 = A[:, 0]
+        t3 = float(a0 @ (b - A[:, 1] * f_input) / max(a0 @ a0, 1e-300))
+        candidates.append(("pinhole_input_focal", t3, float(f_input)))
+    for kind, t3, f in candidates:
+        depth = Y[:, 2] + t3
+        if not (f > 0 and math.isfinite(f) and math.isfinite(t3) and np.mean(depth > 0) >= 0.9):
+            continue
+        with np.errstate(divide="ignore", invalid="ignore"):
+            uv = f * lateral / depth[:, None] + pp
+        e = np.where(depth > 0, np.linalg.norm(uv - xy, axis=1), np.inf)
+        rms = float(np.sqrt(np.mean(e[depth > 0] ** 2)))
+        return {"code": "D10", "t": np.array([*t12, t3]), "f": f, "mu": [0.0], "lambda": [],
+                "rms": rms, "errors": e, "fallback": kind}  # fmt: skip
+    return None
+
+
+def _resolve_pinhole(rec: pycolmap.Reconstruction, image_id: int) -> bool:
+    """Translation and focal length of one image from its observations of the (adjusted) points,
+    rotation and principal point fixed, distortion reset to zero: ``x_a (R_3 X + t3) =
+    f R_a X + g_a`` with g_a = f t_a is linear in (t3, f, g1, g2). Returns False (nothing
+    changed) if the fit is invalid (f <= 0, points behind)."""
+    im = rec.images[image_id]
+    cam = im.camera
+    pp = np.array([cam.principal_point_x, cam.principal_point_y])
+    pts = [(p.xy, rec.points3D[p.point3D_id].xyz) for p in im.points2D if p.has_point3D()]
+    if len(pts) < 8:
+        return False
+    x = np.array([a for a, _ in pts]) - pp
+    Y = np.array([b for _, b in pts]) @ im.cam_from_world().rotation.matrix().T
+    n = len(x)
+    A = np.zeros((2 * n, 4))
+    b = np.zeros(2 * n)
+    for a in range(2):
+        A[a::2, 0] = x[:, a]
+        A[a::2, 1] = -Y[:, a]
+        A[a::2, 2 + a] = -1.0
+        b[a::2] = -x[:, a] * Y[:, 2]
+    sol, *_ = np.linalg.lstsq(A, b, rcond=None)
+    t3, f, g1, g2 = (float(v) for v in sol)
+    if not (f > 0 and math.isfinite(f)) or np.mean(Y[:, 2] + t3 > 0) < 0.9:
+        return False
+    params = np.array(cam.params, float)
+    params[list(cam.focal_length_idxs())] = f
+    params[list(cam.extra_params_idxs())] = 0.0
+    cam.params = params
+    rec.cameras[cam.camera_id] = cam
+    frame = rec.frames[im.frame_id]
+    frame.rig_from_world = pycolmap.Rigid3d(
+        im.cam_from_world().rotation, np.array([g1 / f, g2 / f, t3])
+    )
+    return True
+
+
+def _detach(rec, tracks, keep_point, keep_obs, drop) -> np.ndarray:
+    """Detach observations ``drop`` from the points of ``rec``; a point left with fewer than 2
+    observations is deleted. Returns the new keep_point."""
+    owner = np.repeat(np.arange(tracks.num_tracks), tracks.track_lengths)
+    left = np.bincount(owner[keep_obs & ~drop], minlength=tracks.num_tracks)
+    gone = keep_point & (left < 2)
+    ids = tracks.point3D_ids
+    for k in np.flatnonzero(gone):
+        rec.delete_point3D(int(ids[k]))
+    for o in np.flatnonzero(drop & ~gone[owner]):
+        rec.delete_observation(int(tracks.obs_image_ids[o]), int(tracks.obs_point2D_idxs[o]))
+    return keep_point & ~gone
+
+
 def _observation_errors(
     rec: pycolmap.Reconstruction,
     image_ids: np.ndarray,
@@ -187,6 +284,43 @@ def known_rotation_sfm(
 ) -> KnownRotationSfMResult:
     """Positions and points from the input's rotations (L-infinity LP), then full cameras and BA.
 
+    With ``radial_ba`` (and the upgrade and BA on) the upgrade and bundle adjustment run from two
+    starts, the L2 radial adjustment of the LP solution and the LP solution itself, and the one
+    whose bundle adjustment ends at the lower (robust) cost is kept: the full adjustment has
+    local minima (focal length against t3 on narrow-angle or shallow scenes), and neither start is
+    better on every scene (measured: the radial BA start is far better on hloc-sacre-coeur, the
+    LP start slightly better on a synthetic 8-image scene). The LP is solved once.
+
+    Raises ModelError for unusable input (no registered images, nothing determined, LP/HiGHS
+    failures) and ConfigError for bad options."""
+    import dataclasses
+
+    first = _known_rotation_sfm(model, config, progress)
+    if not (config.radial_ba and config.ba and not config.no_upgrade and "ba" in first.stats):
+        return first
+    t0 = time.perf_counter()
+    second = _known_rotation_sfm(
+        model, dataclasses.replace(config, radial_ba=False), None, lp=first.lp
+    )
+    t_second = time.perf_counter() - t0
+    costs = {
+        "radial_ba": first.stats["ba"]["final_cost"],
+        "lp": second.stats.get("ba", {}).get("final_cost", math.inf),
+    }
+    best = first if costs["radial_ba"] <= costs["lp"] else second
+    best.stats["ba_start"] = {"final_cost": costs, "chosen": min(costs, key=costs.get)}
+    best.timings["second_start_s"] = t_second
+    return best
+
+
+def _known_rotation_sfm(
+    model: Model,
+    config: KnownRotationConfig,
+    progress: Callable[[int, int], None] | None = None,
+    lp: KnownRotationResult | None = None,
+) -> KnownRotationSfMResult:
+    """Positions and points from the input's rotations (L-infinity LP), then full cameras and BA.
+
     Raises ModelError for unusable input (no registered images, nothing determined, LP/HiGHS
     failures) and ConfigError for bad options."""
     from radsfm.localize import camera_for, check_camera_model, paper_name, parse_distortion
@@ -208,12 +342,13 @@ def known_rotation_sfm(
     timings["extract_s"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
-    try:
-        lp = solve_known_rotation(problem, options)
-    except KnownRotationError as e:
-        raise ModelError(f"known-rotation LP failed: {e}") from None
-    timings["lp_total_s"] = time.perf_counter() - t0
-    timings["lp_solve_s"] = lp.lp_time
+    if lp is None:
+        try:
+            lp = solve_known_rotation(problem, options)
+        except KnownRotationError as e:
+            raise ModelError(f"known-rotation LP failed: {e}") from None
+        timings["lp_total_s"] = time.perf_counter() - t0
+        timings["lp_solve_s"] = lp.lp_time
     if not lp.camera_solved.any():
         raise ModelError("known-rotation LP: no camera could be solved (view graph too weak)")
     if len(lp.components) > 1:
@@ -238,6 +373,59 @@ def known_rotation_sfm(
     obs_cam, xy = problem.obs_cam, problem.obs_xy
     use = lp.obs_used.copy()
     X = np.where(lp.point_solved[:, None], lp.X, 0.0)
+    t12_all = np.where(lp.camera_solved[:, None], lp.t, 0.0)
+    radial_ba_stats: dict[str, Any] = {"run": False}
+    radial_res = lp.residuals
+    if config.radial_ba and use.any():
+        # Minimax is not maximum likelihood: L2 radial BA of the LP solution (same unknowns,
+        # rotations fixed) before the upgrade, which reads t3 and f off these points.
+        # A radial view gives one equation per point: a point seen by 3 views is exactly
+        # determined, fits any perturbation of the cameras and drifts along its ill-conditioned
+        # direction. The adjustment runs on the points seen by >= 4 views; the others are then
+        # re-solved on their radial lines with the adjusted cameras (``radial_points``).
+        t0 = time.perf_counter()
+        n_views = np.bincount(problem.obs_point[use], minlength=problem.num_points)
+        rb = use & (n_views[problem.obs_point] >= 4)
+        try:
+            rba = radial_bundle_adjust(
+                problem.R, t12_all, X, obs_cam[rb], problem.obs_point[rb],
+                problem.centred()[rb], max_iterations=config.radial_ba_max_iterations,
+            )  # fmt: skip
+        except ValueError as e:
+            warnings.append(f"radial bundle adjustment skipped: {e}")
+        else:
+            t12_all = np.where(lp.camera_solved[:, None], rba.t, 0.0)
+            X = np.where(lp.point_solved[:, None], rba.X, 0.0)
+            few = use & (n_views[problem.obs_point] < 4)
+            if few.any():
+                Xf = radial_points(problem.R, t12_all, obs_cam[few], problem.obs_point[few],
+                                   problem.centred()[few], problem.num_points)  # fmt: skip
+                fix = np.flatnonzero(np.isfinite(Xf[:, 0]) & lp.point_solved & (n_views < 4))
+                Xtry = X.copy()
+                Xtry[fix] = Xf[fix]
+                r_try = radial_residuals(problem.R, t12_all, Xtry, obs_cam, problem.obs_point,
+                                         problem.centred())  # fmt: skip
+                # keep the LP position where the linear one puts the point behind a view
+                bad_pt = np.zeros(problem.num_points, bool)
+                bad_pt[problem.obs_point[few & ~np.isfinite(r_try)]] = True
+                fix = fix[~bad_pt[fix]]
+                X[fix] = Xf[fix]
+            radial_res = np.full(M, np.nan)
+            radial_res[use] = radial_residuals(
+                problem.R, t12_all, X, obs_cam, problem.obs_point, problem.centred()
+            )[use]
+            n_rb = max(int(rb.sum()), 1)
+            radial_ba_stats = {
+                "run": True,
+                "observations": int(rb.sum()),
+                "points_seen_by_3_views": int(np.sum(n_views == 3)),
+                "iterations": rba.iterations,
+                "termination": rba.termination,
+                "rms_before_px": float(np.sqrt(2 * rba.initial_cost / n_rb)),
+                "rms_after_px": float(np.sqrt(2 * rba.final_cost / n_rb)),
+                "max_after_px": float(np.max(np.abs(rba.residuals), initial=0.0)),
+            }
+        timings["radial_ba_s"] = time.perf_counter() - t0
     keep_point = lp.point_solved.copy()
     cam_records: list[dict[str, Any]] = []
     poses: dict[int, pycolmap.Rigid3d] = {}
@@ -260,11 +448,11 @@ def known_rotation_sfm(
             rec_i["reason"] = "not_determined_by_lp"
             continue
         rec_i["solved"] = True
-        t12 = lp.t[i]
+        t12 = t12_all[i]
         rec_i["t12"] = t12.tolist()
         m = use & (obs_cam == i)
         rec_i["inlier_observations"] = int(m.sum())
-        rec_i["radial_error_max_px"] = float(np.nanmax(lp.residuals[m])) if m.any() else None
+        rec_i["radial_error_max_px"] = float(np.nanmax(radial_res[m])) if m.any() else None
         rot_in = im.cam_from_world().rotation  # the input quaternion, kept bit for bit
         pose_radial = pycolmap.Rigid3d(rot_in, np.array([*t12, 0.0]))
         poses[iid] = pose_radial
@@ -280,15 +468,28 @@ def known_rotation_sfm(
         sol, info = _upgrade_camera(code_req, xy[m], Xi, R, t12, pp, scale)
         rec_i.update(info)
         if sol is None:
+            sol = _pinhole_upgrade(xy[m], Xi, R, t12, pp, float(cam_in.mean_focal_length()))
+            rec_i["fallback"] = sol["fallback"] if sol is not None else None
+        if sol is None:
             rec_i["reason"] = "upgrade_ill_posed (no valid solution)"
             continue
         Xc = Xi @ R.T + sol["t"]
-        if np.any(Xc[:, 2] <= 0):
-            rec_i["reason"] = "upgrade_ill_posed (points behind the camera)"
+        # A radial camera does not see depth: a few LP points may come out behind the upgraded
+        # camera or past the distortion model's fold. Those observations are detached (counted
+        # in the report); more than 10% makes the camera's upgrade ill-posed.
+        bad = (Xc[:, 2] <= 0) | ~np.isfinite(sol["errors"])
+        if bad.mean() > 0.1:
+            rec_i["reason"] = (
+                f"upgrade_ill_posed ({int(bad.sum())} of {len(bad)} points behind the camera "
+                "or outside the distortion model's valid range)"
+            )
             continue
+        if bad.any():
+            use[np.flatnonzero(m)[bad]] = False
+            rec_i["observations_detached_upgrade"] = int(bad.sum())
         try:
             cam, fit = camera_for(sol["code"], sol["f"], sol["mu"], sol["lambda"], pp, width,
-                                  height, Xc, target, config.fit_grid)  # fmt: skip
+                                  height, Xc[~bad], target, config.fit_grid)  # fmt: skip
         except (RuntimeError, ValueError, np.linalg.LinAlgError) as e:
             rec_i["reason"] = f"camera_conversion_failed ({type(e).__name__}: {e})"
             continue
@@ -299,7 +500,7 @@ def known_rotation_sfm(
             mu=sol["mu"],
             **{"lambda": sol["lambda"]},
             t3=float(sol["t"][2]),
-            upgrade_error_px=error_stats(sol["errors"]),
+            upgrade_error_px=error_stats(sol["errors"][~bad]),
             **fit,
         )
         pose = pycolmap.Rigid3d(rot_in, sol["t"])
@@ -316,7 +517,8 @@ def known_rotation_sfm(
 
         apply_localizations(rec, new_cams)
     keep_obs = use & keep_point[problem.obs_point]
-    apply_points(rec, tracks, X, keep_point, keep_obs)
+    keep_point = apply_points(rec, tracks, X, keep_point, keep_obs)
+    keep_obs &= keep_point[problem.obs_point]
     timings["model_s"] = time.perf_counter() - t0
 
     stats: dict[str, Any] = {
@@ -358,6 +560,8 @@ def known_rotation_sfm(
             for c, comp in enumerate(lp.components)
         ],  # fmt: skip
         "radial_residuals_px": error_stats(lp.residuals[use]),
+        "radial_ba": radial_ba_stats,
+        "radial_residuals_after_radial_ba_px": error_stats(radial_res[use]),
         "no_upgrade": bool(config.no_upgrade),
         "upgraded_cameras": len(new_cams),
         "points_written": int(rec.num_points3D()),
@@ -380,6 +584,27 @@ def known_rotation_sfm(
         stats["reprojection_error_before_ba_px"] = error_stats(out.errors_before_ba[keep_obs_up])
         if config.ba and ba_images:
             t0 = time.perf_counter()
+            # Cameras whose upgrade fits poorly (e.g. the pinhole fallback of a narrow-angle
+            # photo) would drag the points: first adjust without them, then re-solve their
+            # pose and focal length on the adjusted points, then adjust everything.
+            poor = [
+                c
+                for c in cam_records
+                if c["upgraded"]
+                and c["upgrade_error_px"]["median"] > POOR_UPGRADE_FACTOR * config.max_error
+            ]
+            poor_ids = {c["image_id"] for c in poor}
+            first = [iid for iid in ba_images if iid not in poor_ids]
+            if poor and first:
+                stats["ba_first_stage"] = _bundle_adjust(
+                    rec, first, config, problem.R, views.image_ids
+                )
+                for c in poor:
+                    c["resolved_after_first_ba"] = _resolve_pinhole(rec, c["image_id"])
+                    if not c["resolved_after_first_ba"]:
+                        c["upgraded"] = False
+                        c["reason"] = "upgrade_poor (no valid pose on the adjusted points)"
+                        ba_images.remove(c["image_id"])
             stats["ba"] = _bundle_adjust(rec, ba_images, config, problem.R, views.image_ids)
             rec.update_point_3d_errors()
             timings["ba_s"] = time.perf_counter() - t0
@@ -395,6 +620,16 @@ def known_rotation_sfm(
         out.errors_after_ba = _observation_errors(
             rec, views.image_ids, obs_cam, problem.obs_point, xy, Xa, keep_obs_up
         )
+        if config.ba and ba_images:
+            # As COLMAP's mapper after each bundle adjustment: detach the observations whose
+            # reprojection error exceeds max_error (points left with < 2 are deleted).
+            big = keep_obs_up & ~(out.errors_after_ba <= config.max_error)
+            stats["observations_filtered_after_ba"] = int(big.sum())
+            if big.any():
+                keep_point = _detach(rec, tracks, keep_point, keep_obs, big)
+                keep_obs &= ~big & keep_point[problem.obs_point]
+                keep_obs_up &= keep_obs
+                out.errors_after_ba[~keep_obs_up] = np.nan
         stats["reprojection_error_after_ba_px"] = error_stats(out.errors_after_ba[keep_obs_up])
     # Points for the PLY, coloured by mean reprojection error (radial residual with no_upgrade).
     ids_w = np.array(sorted(rec.points3D.keys()), dtype=np.int64)
@@ -417,6 +652,18 @@ def known_rotation_sfm(
     return out
 
 
+def _final_cost(summary) -> float:
+    """Ceres' final cost of a pycolmap BA summary (inf if unavailable)."""
+    ceres = getattr(summary, "ceres_summary", None)
+    cost = getattr(ceres, "final_cost", None)
+    if cost is None:
+        import re
+
+        m = re.search(r"Final cost: ([0-9.eE+-]+)", summary.brief_report())
+        cost = float(m.group(1)) if m else math.inf
+    return float(cost)
+
+
 def _bundle_adjust(
     rec: pycolmap.Reconstruction,
     image_ids: list[int],
@@ -435,6 +682,10 @@ def _bundle_adjust(
     opts.refine_points3D = True
     opts.print_summary = False
     opts.ceres.solver_options.max_num_iterations = int(config.ba_max_iterations)
+    # Robust loss at the outlier threshold: the LP removed radial outliers, but an observation
+    # can be consistent with its radial line and still far off along it (depth is not observed).
+    opts.ceres.loss_function_type = pycolmap.LossFunctionType.CAUCHY
+    opts.ceres.loss_function_scale = float(config.max_error)
     cfg = pycolmap.BundleAdjustmentConfig()
     for iid in image_ids:
         cfg.add_image(iid)
@@ -458,8 +709,10 @@ def _bundle_adjust(
         "usable": bool(summary.is_solution_usable()),
         "num_residuals": int(summary.num_residuals),
         "rotations": "constant",
+        "loss": f"cauchy (scale {config.max_error:g} px)",
         "max_rotation_change_deg": change,
         "brief_report": summary.brief_report(),
+        "final_cost": _final_cost(summary),
     }
 
 

@@ -308,15 +308,19 @@ def apply_points(
     xyz: np.ndarray,
     keep_point: np.ndarray,
     keep_obs: np.ndarray,
-) -> None:
+) -> np.ndarray:
     """Write new positions into ``rec``; delete failed points and detach outlier observations.
 
+    A kept point left with fewer than 2 kept observations is deleted too (COLMAP would delete it
+    on the detach that leaves it with one); returns the points actually kept.
     One Python step per point (positions) and per removed observation; never per kept observation.
     """
     ids = tracks.point3D_ids
+    owner = np.repeat(np.arange(tracks.num_tracks), tracks.track_lengths)
+    remaining = np.bincount(owner[keep_obs & keep_point[owner]], minlength=tracks.num_tracks)
+    keep_point = keep_point & (remaining >= 2)
     for k in np.flatnonzero(~keep_point):
         rec.delete_point3D(int(ids[k]))
-    owner = np.repeat(np.arange(tracks.num_tracks), tracks.track_lengths)
     drop = np.flatnonzero(~keep_obs & keep_point[owner])
     for o in drop:
         rec.delete_observation(int(tracks.obs_image_ids[o]), int(tracks.obs_point2D_idxs[o]))
@@ -324,6 +328,7 @@ def apply_points(
     for k in np.flatnonzero(keep_point):
         pts[int(ids[k])].xyz = xyz[k]
     rec.update_point_3d_errors()
+    return keep_point
 
 
 def write_model(rec: pycolmap.Reconstruction, path: Path, fmt: str) -> None:

@@ -1,0 +1,214 @@
+"""L2 bundle adjustment of 1D radial cameras with known rotations (paper 002, before the upgrade).
+
+The L-infinity LP of ``radsfm.known_rotation`` returns the minimax solution, which is not the
+maximum-likelihood one: its typical residual is close to its maximum. This module minimises the sum
+of squared radial residuals (4) over the same unknowns, the first two translation components t_i of
+every camera and every point X_j, with the rotations R_i held fixed:
+
+    r_ij = (v_1 x_2 - v_2 x_1) / |v|,   v = R_i[:2] X_j + t_i,   x = pixel - principal point,
+
+the signed distance (px) of the observation from the radial line through the principal point with
+direction v. Its derivative with respect to v is ``(J_c - r v / |v|) / |v|`` with
+``J_c = (x_2, -x_1)``; v is linear in t_i (identity) and X_j (R_i[:2]).
+
+Levenberg-Marquardt with the Schur complement on the points (each point block is 3x3): the reduced
+camera system has 2 unknowns per camera and is solved densely. Its off-diagonal blocks are summed
+over the pairs of observations of each point, so an image that observes a point twice is handled
+like any other pair. The problem has a 4-dimensional gauge (a global translation of the points,
+absorbed by t_i = t_i - R_i[:2] d, and a global scale: r is invariant to scaling t and X together):
+the damping keeps the steps finite and the gradient has no gauge component; the result is rescaled
+so that the mean of ``xh^T v`` (xh = x / |x|) is that of the start (the LP's scale).
+
+Cheirality (``x^T v > 0`` for every observation, the radial camera's "in front") is kept: a step
+that breaks it is rejected like a step that increases the cost.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["RadialBAResult", "radial_residuals_signed", "radial_bundle_adjust", "radial_points"]
+
+
+@dataclass
+class RadialBAResult:
+    t: np.ndarray  # (I, 2)
+    X: np.ndarray  # (J, 3)
+    residuals: np.ndarray  # (M,) signed radial residuals (px) at the solution
+    initial_cost: float  # 0.5 sum r^2 at the start
+    final_cost: float
+    iterations: int
+    converged: bool
+    termination: str
+
+
+def radial_residuals_signed(R, t, X, obs_cam, obs_point, x) -> tuple[np.ndarray, np.ndarray]:
+    """(signed residual (M,), v (M, 2)) for the given unknowns."""
+    v = np.einsum("mab,mb->ma", R[obs_cam, :2, :], X[obs_point]) + t[obs_cam]
+    nv = np.linalg.norm(v, axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = (v[:, 0] * x[:, 1] - v[:, 1] * x[:, 0]) / nv
+    return r, v
+
+
+def _pairs_by_point(obs_point: np.ndarray, num_points: int) -> tuple[np.ndarray, np.ndarray]:
+    """All ordered pairs (m, n) of observations of the same point (m == n included)."""
+    order = np.argsort(obs_point, kind="stable")
+    counts = np.bincount(obs_point, minlength=num_points)
+    start = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    L = counts[obs_point[order]]  # track length of each sorted observation
+    m_sorted = np.repeat(np.arange(len(order)), L)
+    first = start[obs_point[order]][m_sorted]
+    # position of each pair inside its block of L entries
+    block_start = np.concatenate([[0], np.cumsum(L)[:-1]])
+    k = np.arange(len(m_sorted)) - np.repeat(block_start, L)
+    return order[m_sorted], order[first + k]
+
+
+def radial_bundle_adjust(
+    R: np.ndarray,
+    t: np.ndarray,
+    X: np.ndarray,
+    obs_cam: np.ndarray,
+    obs_point: np.ndarray,
+    x_centred: np.ndarray,
+    *,
+    max_iterations: int = 50,
+    function_tolerance: float = 1e-8,
+    initial_lambda: float = 1e-4,
+) -> RadialBAResult:
+    """Minimise sum r_ij^2 over t (I, 2) and X (J, 3) with R (I, 3, 3) fixed.
+
+    Only the given observations are used (pass the LP's inliers); cameras and points without
+    observations are returned unchanged. Raises ValueError if the start breaks cheirality."""
+    R = np.asarray(R, float)
+    t = np.array(t, float).reshape(-1, 2)
+    X = np.array(X, float).reshape(-1, 3)
+    obs_cam = np.asarray(obs_cam, np.int64)
+    obs_point = np.asarray(obs_point, np.int64)
+    x = np.asarray(x_centred, float).reshape(-1, 2)
+    ni, nj, m = len(t), len(X), len(obs_cam)
+    r, v = radial_residuals_signed(R, t, X, obs_cam, obs_point, x)
+    cost0 = 0.5 * float(r @ r)
+    if m == 0:
+        return RadialBAResult(t, X, r, cost0, cost0, 0, True, "no observations")
+    if not (np.all(np.isfinite(r)) and np.all(np.einsum("ma,ma->m", v, x) > 0)):
+        raise ValueError("radial bundle adjustment: the start has points behind a radial camera")
+    nx = np.linalg.norm(x, axis=1)
+    xh = x / np.maximum(nx, 1e-300)[:, None]
+    scale0 = float(np.mean(np.einsum("ma,ma->m", xh, v)))
+    pm, pn = _pairs_by_point(obs_point, nj)
+    R2 = R[obs_cam, :2, :]  # (m, 2, 3)
+    Jc = np.stack([x[:, 1], -x[:, 0]], axis=1)
+    cost = cost0
+    lam = initial_lambda
+    converged = False
+    termination = "max_iterations"
+    it = 0
+    while it < max_iterations:
+        it += 1
+        nv = np.linalg.norm(v, axis=1)
+        gv = (Jc - r[:, None] * v / nv[:, None]) / nv[:, None]  # dr/dv (m, 2)
+        Jt = gv
+        JX = np.einsum("ma,mab->mb", gv, R2)  # (m, 3)
+        U = np.zeros((ni, 2, 2))
+        np.add.at(U, obs_cam, Jt[:, :, None] * Jt[:, None, :])
+        V = np.zeros((nj, 3, 3))
+        np.add.at(V, obs_point, JX[:, :, None] * JX[:, None, :])
+        bt = np.zeros((ni, 2))
+        np.add.at(bt, obs_cam, Jt * r[:, None])
+        bX = np.zeros((nj, 3))
+        np.add.at(bX, obs_point, JX * r[:, None])
+        W = Jt[:, :, None] * JX[:, None, :]  # (m, 2, 3) per observation
+        while True:
+            # LM damping on the diagonal (plus a floor: unobserved directions stay put).
+            dU = np.einsum("iaa->ia", U)
+            dV = np.einsum("jaa->ja", V)
+            Ud = U.copy()
+            Vd = V.copy()
+            Ud[:, [0, 1], [0, 1]] += lam * dU + 1e-12 * (1 + dU)
+            Vd[:, [0, 1, 2], [0, 1, 2]] += lam * dV + 1e-12 * (1 + dV)
+            try:
+                Vinv = np.linalg.inv(Vd)
+            except np.linalg.LinAlgError:
+                lam *= 10
+                if lam > 1e12:
+                    break
+                continue
+            Y = np.einsum("mab,mbc->mac", W, Vinv[obs_point])  # W_m V_j^-1 (m, 2, 3)
+            # S = blockdiag(Ud) - sum over pairs (m, n) of the same point of Y_m W_n^T.
+            P = np.einsum("pab,pcb->pac", Y[pm], W[pn])  # (pairs, 2, 2)
+            rows = 2 * obs_cam[pm][:, None, None] + np.arange(2)[None, :, None]
+            cols = 2 * obs_cam[pn][:, None, None] + np.arange(2)[None, None, :]
+            n2 = 2 * ni
+            S = -np.bincount((rows * n2 + cols).ravel(), P.ravel(), minlength=n2 * n2).reshape(
+                n2, n2
+            )
+            for i in range(2):
+                for j in range(2):
+                    S[2 * np.arange(ni) + i, 2 * np.arange(ni) + j] += Ud[:, i, j]
+            rhs = -bt.ravel() + np.bincount(
+                (2 * obs_cam[:, None] + np.arange(2)).ravel(),
+                np.einsum("mab,mb->ma", Y, bX[obs_point]).ravel(),
+                minlength=n2,
+            )
+            try:
+                dt = np.linalg.solve(S, rhs).reshape(ni, 2)
+            except np.linalg.LinAlgError:
+                lam *= 10
+                if lam > 1e12:
+                    break
+                continue
+            gX = -bX.copy()
+            np.add.at(gX, obs_point, -np.einsum("mab,ma->mb", W, dt[obs_cam]))
+            dX = np.einsum("jab,jb->ja", Vinv, gX)
+            t_new, X_new = t + dt, X + dX
+            r_new, v_new = radial_residuals_signed(R, t_new, X_new, obs_cam, obs_point, x)
+            ok = np.all(np.isfinite(r_new)) and np.all(np.einsum("ma,ma->m", v_new, x) > 0)
+            cost_new = 0.5 * float(r_new @ r_new) if ok else np.inf
+            if cost_new < cost:
+                rel = (cost - cost_new) / max(cost, 1e-300)
+                t, X, r, v, cost = t_new, X_new, r_new, v_new, cost_new
+                lam = max(lam / 3, 1e-12)
+                if rel < function_tolerance:
+                    converged, termination = True, "function_tolerance"
+                break
+            lam *= 4
+            if lam > 1e12:
+                break
+        if converged:
+            break
+        if lam > 1e12:
+            converged, termination = True, "no_further_decrease"
+            break
+    # Back to the start's scale (the residuals are scale invariant).
+    scale = float(np.mean(np.einsum("ma,ma->m", xh, v)))
+    if scale > 0 and np.isfinite(scale):
+        t, X = t * (scale0 / scale), X * (scale0 / scale)
+    r, _ = radial_residuals_signed(R, t, X, obs_cam, obs_point, x)
+    return RadialBAResult(t, X, r, cost0, 0.5 * float(r @ r), it, converged, termination)
+
+
+def radial_points(R, t, obs_cam, obs_point, x_centred, num_points) -> np.ndarray:
+    """Points from their radial lines with the cameras fixed: each observation says
+    ``x_2 v_1 - x_1 v_2 = 0`` with v = R_i[:2] X + t_i, linear in X (rows scaled by 1/|x|, so
+    each is the point-to-line distance in px times |v|). Linear least squares per point
+    (batched 3x3 normal equations); NaN where fewer than 3 observations or singular."""
+    R = np.asarray(R, float)
+    x = np.asarray(x_centred, float)
+    nx = np.maximum(np.linalg.norm(x, axis=1), 1e-300)
+    R2 = R[obs_cam, :2, :]
+    a = (x[:, 1, None] * R2[:, 0, :] - x[:, 0, None] * R2[:, 1, :]) / nx[:, None]
+    b = -(x[:, 1] * t[obs_cam, 0] - x[:, 0] * t[obs_cam, 1]) / nx
+    N = np.zeros((num_points, 3, 3))
+    np.add.at(N, obs_point, a[:, :, None] * a[:, None, :])
+    rhs = np.zeros((num_points, 3))
+    np.add.at(rhs, obs_point, a * b[:, None])
+    n = np.bincount(obs_point, minlength=num_points)
+    X = np.full((num_points, 3), np.nan)
+    ok = n >= 3
+    ok[ok] &= np.linalg.cond(N[ok]) < 1e12
+    X[ok] = np.linalg.solve(N[ok], rhs[ok][:, :, None])[:, :, 0]
+    return X

@@ -1,0 +1,100 @@
+"""L2 radial bundle adjustment with known rotations (radsfm.radial_ba)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from radsfm.bench.known_rotation_data import make_scene
+from radsfm.known_rotation import KnownRotationOptions, solve_known_rotation
+from radsfm.radial_ba import radial_bundle_adjust, radial_residuals_signed
+
+
+def _gauge_fit(X, X_true):
+    """Least-squares X ~ s X_true + d (the gauge of known-rotation SfM: scale and translation);
+    returns the residual 3D errors in the truth's units."""
+    n = len(X)
+    A = np.c_[X_true.reshape(-1, 1), np.kron(np.ones((n, 1)), np.eye(3))]
+    sol, *_ = np.linalg.lstsq(A, X.reshape(-1), rcond=None)
+    return np.linalg.norm((X - (sol[0] * X_true + sol[1:])) / sol[0], axis=1)
+
+
+def _well_seen(problem, min_views=4):
+    """Observations of points seen by >= min_views cameras (a radial view gives one equation per
+    point: 3 views determine a point only just; the LP drops points seen by fewer than 3)."""
+    views = np.bincount(problem.obs_point, minlength=problem.num_points)
+    return views[problem.obs_point] >= min_views
+
+
+def _cost(R, t, X, cam, pt, x):
+    r, _ = radial_residuals_signed(R, t, X, cam, pt, x)
+    return 0.5 * float(r @ r)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_noise_free_recovers_truth_from_perturbed_start(seed):
+    problem, truth = make_scene(10, 120, seed=seed, noise=0.0)
+    u = _well_seen(problem)
+    cam, pt, x = problem.obs_cam[u], problem.obs_point[u], problem.centred()[u]
+    rng = np.random.default_rng(seed)
+    t0 = truth["t"][:, :2] + rng.normal(size=(problem.num_cameras, 2)) * 0.02
+    X0 = truth["X"] + rng.normal(size=truth["X"].shape) * 0.02
+    res = radial_bundle_adjust(problem.R, t0, X0, cam, pt, x)
+    assert res.converged
+    assert np.max(np.abs(res.residuals)) < 1e-6
+    seen = np.unique(pt)
+    assert np.max(_gauge_fit(res.X[seen], truth["X"][seen])) < 1e-6
+
+
+def test_duplicate_observations_of_a_point_in_one_image():
+    problem, truth = make_scene(8, 80, seed=3, noise=0.0)
+    u = _well_seen(problem)
+    x = problem.centred()[u]
+    # Every observation twice (the pairs of the Schur complement include same-image pairs).
+    cam = np.concatenate([problem.obs_cam[u], problem.obs_cam[u]])
+    pt = np.concatenate([problem.obs_point[u], problem.obs_point[u]])
+    xx = np.concatenate([x, x])
+    rng = np.random.default_rng(3)
+    X0 = truth["X"] + rng.normal(size=truth["X"].shape) * 0.01
+    res = radial_bundle_adjust(problem.R, truth["t"][:, :2], X0, cam, pt, xx)
+    assert np.max(np.abs(res.residuals)) < 1e-6
+    seen = np.unique(pt)
+    assert np.max(_gauge_fit(res.X[seen], truth["X"][seen])) < 1e-6
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_refines_the_lp_solution_towards_the_truth(seed):
+    problem, truth = make_scene(12, 200, seed=seed, noise=0.5)
+    x = problem.centred()
+    lp = solve_known_rotation(problem, KnownRotationOptions(tolerance=1e-2))
+    u = lp.obs_used
+    cam, pt, xu = problem.obs_cam[u], problem.obs_point[u], x[u]
+    res = radial_bundle_adjust(problem.R, lp.t, lp.X, cam, pt, xu)
+    # A local minimum of the sum of squares: no worse than the truth's, lower than the LP's.
+    cost_truth = _cost(problem.R, truth["t"][:, :2], truth["X"], cam, pt, xu)
+    assert res.final_cost <= cost_truth
+    assert res.final_cost < _cost(problem.R, lp.t, lp.X, cam, pt, xu)
+    # Stationary: the central-difference gradient of the cost (independent of the Jacobian).
+    h = 1e-6
+    for k in range(5):
+        j = int(pt[k * 7])
+        for a in range(3):
+            Xp, Xm = res.X.copy(), res.X.copy()
+            Xp[j, a] += h
+            Xm[j, a] -= h
+            g = _cost(problem.R, res.t, Xp, cam, pt, xu) - _cost(problem.R, res.t, Xm, cam, pt, xu)
+            assert abs(g / (2 * h)) < 1e-3 * max(1.0, res.final_cost)
+    # Closer to the truth in 3D (maximum likelihood vs minimax).
+    pts = np.unique(pt)
+    e_lp = np.sqrt(np.mean(_gauge_fit(lp.X[pts], truth["X"][pts]) ** 2))
+    e_ba = np.sqrt(np.mean(_gauge_fit(res.X[pts], truth["X"][pts]) ** 2))
+    assert e_ba < e_lp
+
+
+def test_start_behind_a_camera_is_rejected():
+    problem, truth = make_scene(6, 40, seed=4, noise=0.0)
+    x = problem.centred()
+    with pytest.raises(ValueError, match="behind"):
+        radial_bundle_adjust(
+            problem.R, -truth["t"][:, :2], -truth["X"], problem.obs_cam, problem.obs_point, x
+        )
