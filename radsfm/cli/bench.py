@@ -6,7 +6,7 @@ import click
 
 from radsfm.cli.common import user_errors
 
-BENCHMARKS = ("retriangulate", "localize", "papers")
+BENCHMARKS = ("retriangulate", "localize", "known-rotation", "papers")
 
 
 @click.command("bench")
@@ -41,6 +41,9 @@ def command(name, quick, seed, json_out, out_dir):
                    per-image LO-RANSAC localisation (500 matches, 30% outliers, strong distortion)
                    against pycolmap.estimate_and_refine_absolute_pose on the same matches; the real
                    fisheye chessboard (localised / 24) against COLMAP's way.
+    known-rotation paper 002 Table 1 (L-infinity, inliers, registered 3D-RMS all/inliers; radial
+                   vs pinhole with distortion (18) injected) on synthetic and real geometry;
+                   LP and wall time against the number of observations.
     papers         the papers' real-data tables reproduced on the chessboard sets of
                    ../shared/data, ours beside the papers': paper 000 Tables 2-5 (ITD vs IT),
                    paper 001 Tables 4-5 (rational models from a checkerboard); writes
@@ -56,6 +59,10 @@ def command(name, quick, seed, json_out, out_dir):
         figures = run(quick=quick, seed=seed, console=console)
     elif name == "localize":
         from radsfm.bench.localize import run
+
+        figures = run(quick=quick, seed=seed, console=console)
+    elif name == "known-rotation":
+        from radsfm.bench.known_rotation import run
 
         figures = run(quick=quick, seed=seed, console=console)
     elif name == "papers":

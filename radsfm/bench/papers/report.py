@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from radsfm.bench.papers import paper000, paper001
+from radsfm.bench.papers import paper000, paper001, paper002
 from radsfm.bench.papers.common import Context, SectionResult, jsonable, opencv_missing
 
 
@@ -36,6 +36,11 @@ SECTIONS: list[Section] = [
         "paper001",
         "checkerboard calibration with the rational models (paper 001 Tables 4-5)",
         paper001.section,
+    ),
+    Section(
+        "paper002",
+        "known-rotation L-infinity, radial vs pinhole (paper 002 Table 1)",
+        paper002.section,
     ),
 ]
 
