@@ -133,7 +133,7 @@ known_rotation:
   # dual (the LP dual passed explicitly) or primal (slack LP)
   lp_form: dual
   # upgrade model of paper 001 per camera (R, t1, t2 known): auto (lowest BIC-like score over the localize candidates) or one of D(1,0) D(2,0) D(3,0) D(3,3) U(0,1) U(1,0) U(0,2) U(0,3)
-  distortion: D(2,0)
+  distortion: auto
   # COLMAP model written per image; empty: the natural one of the distortion model (D(2,0) RADIAL, ...), else refitted as in localize
   camera_model: ''
   # stop after the LP: write poses (R, t1, t2, t3 = 0), the input cameras and the LP points
@@ -186,3 +186,9 @@ demo:
   outlier_ratio: 0.02
   # seed of the synthetic scene
   seed: 0
+  # also localise every image of the re-triangulated model
+  localize: true
+  # also run known-rotation on a smaller scene of the same camera (garbage positions)
+  known_rotation: true
+  # points of the known-rotation scene
+  known_rotation_points: 300

@@ -288,7 +288,7 @@ class KnownRotationConfig:
     max_lps: int = _opt(200, "LPs per bisection at most (safety)")
     lp_form: str = _opt("dual", "dual (the LP dual passed explicitly) or primal (slack LP)")
     distortion: str = _opt(
-        "D(2,0)",
+        "auto",
         "upgrade model of paper 001 per camera (R, t1, t2 known): auto (lowest BIC-like score "
         "over the localize candidates) or one of D(1,0) D(2,0) D(3,0) D(3,3) U(0,1) U(1,0) U(0,2) "
         "U(0,3)",
@@ -419,12 +419,19 @@ class DemoConfig:
     point_init_noise: float = _opt(0.05, "noise on the input points' positions (scene units)")
     outlier_ratio: float = _opt(0.02, "fraction of observations replaced by random pixels")
     seed: int = _opt(0, "seed of the synthetic scene")
+    localize: bool = _opt(True, "also localise every image of the re-triangulated model")
+    known_rotation: bool = _opt(
+        True, "also run known-rotation on a smaller scene of the same camera (garbage positions)"
+    )
+    known_rotation_points: int = _opt(300, "points of the known-rotation scene")
 
     def check(self) -> None:
         from radsfm.synthetic import DEFAULT_DISTORTION
 
         if self.num_images < 2 or self.num_points < 1:
             raise ConfigError("demo needs num_images >= 2 and num_points >= 1")
+        if self.known_rotation_points < 20:
+            raise ConfigError("demo.known_rotation_points must be >= 20")
         if self.camera_model not in DEFAULT_DISTORTION:
             raise ConfigError(
                 f"demo.camera_model must be a COLMAP camera model name, got "

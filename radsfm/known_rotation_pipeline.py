@@ -625,6 +625,12 @@ def _known_rotation_sfm(
             # reprojection error exceeds max_error (points left with < 2 are deleted).
             big = keep_obs_up & ~(out.errors_after_ba <= config.max_error)
             stats["observations_filtered_after_ba"] = int(big.sum())
+            if big.sum() > 0.5 * max(int(keep_obs_up.sum()), 1):
+                warnings.append(
+                    f"the bundle adjustment left {int(big.sum())} of {int(keep_obs_up.sum())} "
+                    f"observations above {config.max_error:g} px (detached): the distortion "
+                    "model cannot fit these cameras; try --distortion auto or another model"
+                )
             if big.any():
                 keep_point = _detach(rec, tracks, keep_point, keep_obs, big)
                 keep_obs &= ~big & keep_point[problem.obs_point]

@@ -77,7 +77,7 @@ def test_no_upgrade(scene, tmp_path):
 def test_upgrade_and_ba(scene, tmp_path):
     inp, truth_R, truth_X = scene
     out = tmp_path / "out"
-    r = _run(inp, out, "--max-error", 5, "--seed", 1)
+    r = _run(inp, out, "--max-error", 5, "--seed", 1, "--distortion", "D(2,0)")
     assert r.exit_code == 0, r.output
     rec = _check_points(out, truth_X, 0.04)
     for i, im in rec.images.items():

@@ -19,12 +19,16 @@ from radsfm.cli.common import config_options, user_errors
 @click.option("--overwrite", is_flag=True, help="Replace OUTPUT if it exists.")
 @user_errors
 def command(output_path, camera_model, no_colmap, config_file, set_, overwrite):
-    """Synthesise a GoPro-like model and re-triangulate it (in well under a minute).
+    """Synthesise a GoPro-like model and run the three commands on it (in about a minute).
 
     Writes OUTPUT/input (the noisy synthetic COLMAP model: 1 px noise, 5% error on the distortion,
     noisy points, 2% outliers) and OUTPUT/retriangulated (radsfm's result with report.json, plots/
     and points.ply), then prints the 3D error against the ground truth for the input, radsfm and
-    COLMAP's way (estimate_triangulation + point-only bundle adjustment).
+    COLMAP's way (estimate_triangulation + point-only bundle adjustment). Then OUTPUT/localized:
+    every image localised from its 2D-3D matches with unknown pose, focal length and distortion;
+    and OUTPUT/known_rotation: positions and points of a smaller scene solved from its rotations
+    alone (its input, with garbage positions, in OUTPUT/known_rotation_input). Skip those with
+    --set demo.localize=false / demo.known_rotation=false.
     """
     from rich.table import Table
 
@@ -65,4 +69,31 @@ def command(output_path, camera_model, no_colmap, config_file, set_, overwrite):
             "-" if r["seconds"] is None else f"{r['seconds']:.2f}",
         )
     console.print(t)
+    if res.localize is not None:
+        lo = res.localize
+        console.print(
+            f"localize: {lo['localized']}/{lo['images']} images localised from their 2D-3D "
+            f"matches (pose, focal, distortion unknown): median rotation error "
+            f"{_fmt(lo['median_rotation_error_deg'])} deg, position error "
+            f"{_fmt(lo['median_position_error'])}, focal error "
+            f"{_fmt(lo['median_focal_error_pct'])}% ({lo['seconds']:.1f} s)"
+        )
+    if res.known_rotation is not None:
+        kr = res.known_rotation
+        console.print(
+            f"known-rotation: {kr['images']} images, {kr['points']} points from garbage "
+            f"positions: L-inf radial error {_fmt(kr['linf_radial_error_px'])} px, "
+            f"{kr['upgraded_cameras']} cameras upgraded, mean reprojection "
+            f"{_fmt(kr['mean_reproj_px'])} px, median 3D error {_fmt(kr['median_3d_error'])} "
+            f"after a similarity ({kr['seconds']:.1f} s)"
+        )
     console.print(f"input model: {res.input_model}\nradsfm output: {res.output_model}")
+    if res.localize is not None or res.known_rotation is not None:
+        console.print(
+            f"also: {res.input_model.parent / 'localized'}, "
+            f"{res.input_model.parent / 'known_rotation'}"
+        )
+
+
+def _fmt(v) -> str:
+    return "-" if v is None else f"{v:.3g}"

@@ -29,7 +29,7 @@ from radsfm.cli.common import config_options, flag_overrides, user_errors
     default=None,
     metavar="MODEL|auto",
     help="Upgrade model of paper 001: D(1,0) D(2,0) D(3,0) D(3,3) U(0,1) U(1,0) U(0,2) U(0,3) or "
-    "auto [default: D(2,0)].",
+    "auto [default: auto].",
 )
 @click.option(
     "--camera-model",
