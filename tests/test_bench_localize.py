@@ -32,8 +32,9 @@ def test_structure_and_json(figures):
     assert figures["sizes"]["matches"] == 150
     solvers = figures["solvers"]
     assert set(solvers) == set(bench.SOLVERS)
-    assert solvers["d33"]["implemented"] is False and solvers["d33"]["us_median"] is None
+    assert set(bench.IMPLEMENTED_SOLVERS) == set(bench.SOLVERS)
     assert solvers["d20"]["paper_univariate_us"] == 5.3
+    assert solvers["d33"]["paper_univariate_us"] == 64.0 and solvers["d33"]["paper_pep_us"] == 111.2
     for name in bench.IMPLEMENTED_SOLVERS:
         v = solvers[name]
         assert v["implemented"] and v["us_median"] > 0 and v["solutions_per_call"] >= 1

@@ -3,7 +3,9 @@
 1. Per-solver runtime, single thread, timed in a C++ loop (`_core.bench_radial_solver`) on
    noise-free random minimal instances (normalised units, as in tests/test_radial_solvers.py):
    1D radial P5P and each upgrade, against the paper's Table 2 (paper 001, univariate column;
-   the PEP column too where the paper recommends it). D(3,3) has no solver in the core: "-".
+   the PEP column too where the paper recommends it). D(3,3) (8-point upgrade, solved as the
+   PEP (14)) is exact when the recovered distortion function h matches the truth on [0, max |p|]
+   (its six coefficients trade off between numerator and denominator, cf. tests).
 2. Per-image localisation with unknown focal length and distortion: `_core.localize_radial`
    (LO-RANSAC over P5P + upgrade, LM) against `pycolmap.estimate_and_refine_absolute_pose`
    (COLMAP's P4Pf RANSAC with ``estimate_focal_length`` + refinement of the focal length and the
@@ -34,7 +36,12 @@ from typing import Any
 import numpy as np
 
 from radsfm import _core
-from radsfm.bench.radial_data import radial_instance, random_rotation, rational_h
+from radsfm.bench.radial_data import (
+    radial_instance,
+    radial_instance_wide,
+    random_rotation,
+    rational_h,
+)
 
 # --- paper 001, Table 2 (microseconds; rows lambda, columns mu) -----------------------------------
 # Univariate-polynomial solvers (Sec. 4.1.1) and polynomial-eigenvalue (PEP, Sec. 4.1.2) versions.
@@ -57,9 +64,11 @@ SOLVERS: dict[str, tuple[str, str, list[float], list[float], int]] = {
     "d30": ("D(3,0)", "D", [-0.2, 0.05, -0.01], [], 5),
     "u02": ("U(0,2)", "U", [], [-0.15, 0.02], 4),
     "u03": ("U(0,3)", "U", [], [-0.15, 0.02, -0.005], 5),
-    "d33": ("D(3,3)", "D", [], [], 8),  # not implemented: printed as "-"
+    "d33": ("D(3,3)", "D", [-0.3, 0.08, -0.01], [0.2, 0.05, 0.01], 8),
 }
-IMPLEMENTED_SOLVERS = ("p5p", "u01", "u10", "d10", "d20", "d30", "u02", "u03")
+# "exact": some returned solution within this error of the truth (D(3,3): 1e-4 on h, as in tests)
+EXACT_TOL = {"d33": 1e-4}
+IMPLEMENTED_SOLVERS = ("p5p", "u01", "u10", "d10", "d20", "d30", "u02", "u03", "d33")
 
 # --- figure 2: the synthetic localisation problem -------------------------------------------------
 WIDTH, HEIGHT = 1920, 1080
@@ -171,7 +180,10 @@ def _distort_rays(rays, f, mu, lam, code, pp) -> np.ndarray:
 def _solver_instance(rng, name: str):
     """Noise-free minimal instance in normalised units: x (n,2), X (n,3), R, t, f, mu, lambda."""
     _, kind, mu, lam, n = SOLVERS[name]
-    x, X, R, t, f = radial_instance(rng, n, kind, mu, lam)
+    if name == "d33":  # wide angle, as in tests/test_radial_solvers.py
+        x, X, R, t, f = radial_instance_wide(rng, n, mu, lam)
+    else:
+        x, X, R, t, f = radial_instance(rng, n, kind, mu, lam)
     return np.ascontiguousarray(x), np.ascontiguousarray(X), R, t, f, mu, lam
 
 
@@ -189,9 +201,14 @@ def _solution_error(name: str, x, X, R, t, f, mu, lam) -> float:
         for s in sols:
             e = [np.linalg.norm(s["R"] - R) + np.linalg.norm(s["t"] - t) / np.linalg.norm(t)]
             e.append(abs(s["f"] - f) / f)
-            e += list(np.abs(np.asarray(s["mu"]) - mu)) + list(
-                np.abs(np.asarray(s["lambda"]) - lam)
-            )
+            if name == "d33":  # the distortion function, not its (trading-off) coefficients
+                p = (X @ R.T + t)[:, :2] / (X @ R.T + t)[:, 2:]
+                rr = np.linspace(0.0, float(np.max(np.linalg.norm(p, axis=1))), 50)
+                e.append(float(np.max(np.abs(_h(rr, s["mu"], s["lambda"]) - _h(rr, mu, lam)))))
+            else:
+                e += list(np.abs(np.asarray(s["mu"]) - mu)) + list(
+                    np.abs(np.asarray(s["lambda"]) - lam)
+                )
             errs.append(max(e))
     return float(min(errs)) if errs else math.inf
 
@@ -220,7 +237,7 @@ def solver_timings(seed: int, sizes: Sizes) -> dict[str, Any]:
             )
             us.append(1e6 * sec)
             sols.append(sink / max(sizes.solver_iterations, 1))
-            exact.append(_solution_error(name, x, X, R, t, f, mu, lam) < 1e-6)
+            exact.append(_solution_error(name, x, X, R, t, f, mu, lam) < EXACT_TOL.get(name, 1e-6))
         row.update(
             implemented=True,
             instances=sizes.solver_instances,

@@ -56,3 +56,19 @@ def radial_instance(rng: np.random.Generator, n: int, kind: str, mu, lam, planar
     Xc = np.column_stack([p * z[:, None], z])
     X = (Xc - t) @ R  # R^T (Xc - t)
     return x, X, R, t, f
+
+
+def radial_instance_wide(rng: np.random.Generator, n: int, mu, lam, rmax: float = 1.0):
+    """Noise-free wide-angle D instance (|p| up to rmax, i.e. 90 deg FOV for rmax = 1; f in
+    [0.8, 1.5]): the sampling of the D(3,3) tests, whose 6 coefficients need the wide range to be
+    determined. Returns (x (n,2), X (n,3), R, t, f)."""
+    R = random_rotation(rng)
+    f = rng.uniform(0.8, 1.5)
+    t = rng.normal(size=3) * 2
+    z = rng.uniform(2, 8, size=n)
+    r = np.sqrt(rng.uniform(0.01, 1.0, size=n)) * rmax
+    a = rng.uniform(0, 2 * np.pi, size=n)
+    p = np.column_stack([r * np.cos(a), r * np.sin(a)])
+    x = f * rational_h(r, mu, lam)[:, None] * p
+    Xc = np.column_stack([p * z[:, None], z])
+    return x, (Xc - t) @ R, R, t, f

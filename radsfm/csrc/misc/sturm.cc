@@ -4,6 +4,8 @@
 #include <cmath>
 #include <limits>
 
+#include "misc/univariate.h"
+
 namespace radsfm {
 namespace {
 
@@ -32,8 +34,14 @@ struct SturmChain {
   double seq[kSturmMaxDegree + 1][kSturmMaxDegree + 1];
   int deg[kSturmMaxDegree + 1];
   int len = 0;
+  // Regular chain (each remainder one degree lower, ending in a constant): the three-term
+  // recurrence s_{k-1} = (qa_k x + qb_k) s_k - qc_k s_{k+1} (qc_k > 0: the remainder's scale)
+  // evaluates the whole chain in O(n) instead of O(n^2) per point.
+  bool regular = false;
+  double qa[kSturmMaxDegree + 1], qb[kSturmMaxDegree + 1], qc[kSturmMaxDegree + 1];
 
   int sign_changes(double x) const {
+    if (regular) return sign_changes_recurrence(x);
     int changes = 0;
     double prev = 0.0;
     for (int k = 0; k < len; ++k) {
@@ -43,6 +51,28 @@ struct SturmChain {
       prev = v;
     }
     return changes;
+  }
+
+  // Same count from the recurrence, from the constant end of the chain up to s_0.
+  int sign_changes_recurrence(double x) const {
+    const int last = len - 1;  // deg 0
+    double next = seq[last][0];
+    double cur = seq[last - 1][0] * x + seq[last - 1][1];
+    int changes = 0;
+    double prev = next;  // nonzero (normalised constant)
+    auto count = [&](double v) {
+      if (v == 0.0) return;
+      if ((v > 0.0) != (prev > 0.0)) ++changes;
+      prev = v;
+    };
+    count(cur);
+    for (int k = last - 1; k >= 1; --k) {
+      const double up = (qa[k] * x + qb[k]) * cur - qc[k] * next;
+      next = cur;
+      cur = up;
+      count(cur);
+    }
+    return changes;  // counted from the end: the number of changes is the same in either order
   }
 };
 
@@ -69,8 +99,10 @@ void build_chain(const double* p, int n, SturmChain* ch) {
     std::copy(a, a + da + 1, rem);
     double scale = 0.0;
     for (int i = 0; i <= da; ++i) scale = std::max(scale, std::abs(a[i]));
+    double quot[2] = {0.0, 0.0};
     for (int i = 0; i <= da - db; ++i) {
       const double q = rem[i] / b[0];
+      if (i < 2) quot[i] = q;
       for (int j = 0; j <= db; ++j) rem[i + j] -= q * b[j];
     }
     // Remainder occupies rem[da-db+1 .. da], degree <= db-1. Strip leading (near) zeros.
@@ -88,9 +120,16 @@ void build_chain(const double* p, int n, SturmChain* ch) {
     double* out = ch->seq[ch->len];
     for (int i = 0; i <= dr; ++i) out[i] = -rem[start + i];
     ch->deg[ch->len] = dr;
+    // a = (quot0 x + quot1) b + rem, out = -rem / |rem_lead|  =>  a = (..) b - |rem_lead| out
+    const int k = ch->len - 1;
+    ch->qa[k] = quot[0];
+    ch->qb[k] = quot[1];
+    ch->qc[k] = std::abs(out[0]);
     normalise(out, dr);
     ++ch->len;
   }
+  ch->regular = ch->len == n + 1;
+  for (int k = 0; k < ch->len && ch->regular; ++k) ch->regular = ch->deg[k] == n - k;
 }
 
 // Polishes a simple root bracketed in [a, b] where p(a), p(b) have opposite signs (or one is 0).
@@ -166,6 +205,15 @@ int sturm_real_roots(const double* c_in, int degree, double lo, double hi, doubl
       return 1;
     }
     return 0;
+  }
+  if (n == 2) {  // closed form (distinct roots; a double root once)
+    double q[2];
+    const int nq = solve_quadratic_real(c[0], c[1], c[2], q);
+    int k = 0;
+    if (nq == 2 && q[0] > q[1]) std::swap(q[0], q[1]);
+    for (int i = 0; i < nq; ++i)
+      if (q[i] > lo && q[i] <= hi && (k == 0 || q[i] != roots[k - 1])) roots[k++] = q[i];
+    return k;
   }
 
   SturmChain ch;

@@ -9,6 +9,7 @@
 
 #include "solvers/p5p_radial_1d.h"
 #include "solvers/rational_model.h"
+#include "solvers/rational_model_fixed.h"
 #include "solvers/upgrade_d10.h"
 #include "solvers/upgrade_d20.h"
 #include "solvers/upgrade_d30.h"
@@ -26,13 +27,69 @@ using radial::RadialCamera;
 using radial::RadialModel;
 using radial::RadialPose1D;
 
+namespace {
+
+template <RadialModel M, int NP, int ND>
+struct ModelTag {
+  static constexpr RadialModel kModel = M;
+  static constexpr int kNp = NP, kNd = ND;
+  using Camera = radial::FixedRadialCamera<M, NP, ND>;
+};
+
+// Calls fn(ModelTag<...>{}) for the model of `id` (parse_radial_model_name's order).
+template <class Fn>
+decltype(auto) dispatch_model(int id, Fn&& fn) {
+  constexpr RadialModel D = RadialModel::kDistortion, U = RadialModel::kUndistortion;
+  switch (id) {
+    case 0: return fn(ModelTag<D, 1, 0>{});
+    case 1: return fn(ModelTag<D, 2, 0>{});
+    case 2: return fn(ModelTag<D, 3, 0>{});
+    case 3: return fn(ModelTag<D, 3, 3>{});
+    case 4: return fn(ModelTag<U, 0, 1>{});
+    case 5: return fn(ModelTag<U, 1, 0>{});
+    case 6: return fn(ModelTag<U, 0, 2>{});
+    default: return fn(ModelTag<U, 0, 3>{});
+  }
+}
+
+// project_world_point behind the interface of FixedRadialCamera (models outside the eight).
+struct GenericCamera {
+  const RadialCamera& cam;
+  bool project(const Eigen::Vector3d& X, Eigen::Vector2d* x) const {
+    return radial::project_world_point(cam, X, x);
+  }
+  double truncated_sq_error(const Eigen::Vector3d& X, const Eigen::Vector2d& xm,
+                            double thr2) const {
+    Eigen::Vector2d xp;
+    return project(X, &xp) ? std::min((xp - xm).squaredNorm(), thr2) : thr2;
+  }
+};
+
+// id of a camera's model, -1 if it is not one of the eight.
+int model_id(const RadialCamera& cam) {
+  const int np = static_cast<int>(cam.mu.size()), nd = static_cast<int>(cam.lambda.size());
+  if (cam.model == RadialModel::kDistortion) {
+    if (nd == 0 && np >= 1 && np <= 3) return np - 1;
+    if (np == 3 && nd == 3) return 3;
+    return -1;
+  }
+  if (np == 0 && nd == 1) return 4;
+  if (np == 1 && nd == 0) return 5;
+  if (np == 0 && nd == 2) return 6;
+  if (np == 0 && nd == 3) return 7;
+  return -1;
+}
+
+}  // namespace
+
 bool parse_radial_model_name(const std::string& name, RadialModelSpec* spec) {
   std::string n = name;
   for (char& c : n) c = static_cast<char>(std::toupper(static_cast<unsigned char>(c)));
   static const char* kNames[] = {"D10", "D20", "D30", "D33", "U01", "U10", "U02", "U03"};
-  if (std::find_if(std::begin(kNames), std::end(kNames),
-                   [&](const char* k) { return n == k; }) == std::end(kNames))
-    return false;
+  const auto it = std::find_if(std::begin(kNames), std::end(kNames),
+                               [&](const char* k) { return n == k; });
+  if (it == std::end(kNames)) return false;
+  spec->id = static_cast<int>(it - std::begin(kNames));
   spec->name = n;
   spec->model = n[0] == 'D' ? RadialModel::kDistortion : RadialModel::kUndistortion;
   spec->np = n[1] - '0';
@@ -128,11 +185,142 @@ RadialCamera lm_apply(const RadialCamera& cam, const Eigen::VectorXd& d) {
   return out;
 }
 
+// The same Levenberg-Marquardt with the parameter count fixed at compile time (P = 7 + NP + ND).
+template <RadialModel M, int NP, int ND>
+struct FixedLm {
+  static constexpr int P = 7 + NP + ND;
+  using Cam = radial::FixedRadialCamera<M, NP, ND>;
+  using VecP = Eigen::Matrix<double, P, 1>;
+  using MatP = Eigen::Matrix<double, P, P>;
+
+  static bool cost(const Points2D& x, const Points3D& X, const std::vector<int>& idx,
+                   const Cam& cam, double* c_out) {
+    double c = 0;
+    Eigen::Vector2d xp;
+    for (int i : idx) {
+      if (!cam.project(X[i], &xp)) return false;
+      c += (xp - x[i]).squaredNorm();
+    }
+    *c_out = c;
+    return std::isfinite(c);
+  }
+
+  static bool normal_equations(const Points2D& x, const Points3D& X, const std::vector<int>& idx,
+                               const Cam& cam, MatP* H, VecP* g) {
+    H->setZero();
+    g->setZero();
+    Eigen::Matrix<double, 2, P> J;
+    double dmu[NP > 0 ? NP : 1], dlam[ND > 0 ? ND : 1];
+    for (int i : idx) {
+      const Eigen::Vector3d Y = cam.R * X[i];
+      const Eigen::Vector3d Xc = Y + cam.t;
+      if (!(Xc(2) > 0)) return false;
+      const double iz = 1.0 / Xc(2);
+      const Eigen::Vector2d p = Xc.head<2>() * iz;
+      const double r = p.norm();
+      double S, dS;
+      if (!cam.model.scale_derivs(r, &S, &dS, dmu, dlam)) return false;
+      const Eigen::Vector2d res = cam.f * S * p - x[i];
+      // dx/dp = f (S I + (S_r / r) p p^T)
+      Eigen::Matrix2d dxdp = cam.f * S * Eigen::Matrix2d::Identity();
+      if (r > 1e-12) dxdp += (cam.f * dS / r) * (p * p.transpose());
+      Eigen::Matrix<double, 2, 3> dpdX;
+      dpdX << iz, 0, -p(0) * iz, 0, iz, -p(1) * iz;
+      const Eigen::Matrix<double, 2, 3> dxdX = dxdp * dpdX;
+      // Left update R <- exp([dw]x) R: dXc/ddw = -[Y]x, dXc/dt = I.
+      Eigen::Matrix3d Yx;
+      Yx << 0, -Y(2), Y(1), Y(2), 0, -Y(0), -Y(1), Y(0), 0;
+      J.template block<2, 3>(0, 0) = -dxdX * Yx;
+      J.template block<2, 3>(0, 3) = dxdX;
+      J.col(6) = S * p;
+      for (int k = 0; k < NP; ++k) J.col(7 + k) = cam.f * dmu[k] * p;
+      for (int k = 0; k < ND; ++k) J.col(7 + NP + k) = cam.f * dlam[k] * p;
+      H->template selfadjointView<Eigen::Lower>().rankUpdate(J.transpose());
+      g->noalias() += J.transpose() * res;
+    }
+    H->template triangularView<Eigen::StrictlyUpper>() = H->transpose();
+    return H->allFinite() && g->allFinite();
+  }
+
+  static Cam apply(const Cam& cam, const VecP& d) {
+    Cam out = cam;
+    const Eigen::Vector3d w = d.template head<3>();
+    const double a = w.norm();
+    if (a > 0) out.R = Eigen::AngleAxisd(a, w / a).toRotationMatrix() * cam.R;
+    out.t += d.template segment<3>(3);
+    out.f += d(6);
+    for (int k = 0; k < NP; ++k) out.model.mu[k] += d(7 + k);
+    for (int k = 0; k < ND; ++k) out.model.lam[k] += d(7 + NP + k);
+    return out;
+  }
+
+  static double run(const Points2D& x, const Points3D& X, const std::vector<int>& idx_in,
+                    RadialCamera* camera, int max_iterations) {
+    Cam cam(*camera);
+    std::vector<int> idx;
+    idx.reserve(idx_in.empty() ? x.size() : idx_in.size());
+    const size_t n = std::min(x.size(), X.size());
+    Eigen::Vector2d xp;
+    if (idx_in.empty()) {
+      for (size_t i = 0; i < n; ++i)
+        if (cam.project(X[i], &xp)) idx.push_back(static_cast<int>(i));
+    } else {
+      for (int i : idx_in)
+        if (i >= 0 && static_cast<size_t>(i) < n && cam.project(X[i], &xp)) idx.push_back(i);
+    }
+    double c;
+    if (idx.empty() || !cost(x, X, idx, cam, &c)) return std::numeric_limits<double>::infinity();
+    if (static_cast<int>(idx.size()) * 2 < P) return c;
+    MatP H;
+    VecP g;
+    double lm = 1e-4;
+    bool need_jac = true;
+    for (int it = 0; it < max_iterations; ++it) {
+      if (need_jac && !normal_equations(x, X, idx, cam, &H, &g)) break;
+      need_jac = false;
+      MatP A = H;
+      for (int k = 0; k < P; ++k) A(k, k) += lm * std::max(H(k, k), 1e-12);
+      const VecP d = A.ldlt().solve(-g);
+      bool accepted = false;
+      if (d.allFinite()) {
+        const Cam cand = apply(cam, d);
+        double c2;
+        if (cand.f > 0 && cost(x, X, idx, cand, &c2) && c2 < c) {
+          const double rel = (c - c2) / std::max(c, 1e-300);
+          cam = cand;
+          c = c2;
+          accepted = true;
+          need_jac = true;
+          lm = std::max(lm * 0.1, 1e-10);
+          if (rel < 1e-10) break;
+        }
+      }
+      if (!accepted) {
+        lm *= 10;
+        if (lm > 1e8) break;
+      }
+      if (d.allFinite() && d.norm() < 1e-12 * (1.0 + cam.t.norm() + cam.f)) break;
+    }
+    camera->R = cam.R;
+    camera->t = cam.t;
+    camera->f = cam.f;
+    for (int k = 0; k < NP; ++k) camera->mu[k] = cam.model.mu[k];
+    for (int k = 0; k < ND; ++k) camera->lambda[k] = cam.model.lam[k];
+    return c;
+  }
+};
+
 }  // namespace
 
 double refine_radial_camera_lm(const Points2D& x, const Points3D& X, const std::vector<int>& idx_in,
                                RadialCamera* cam, int max_iterations) {
-  // Points projectable at the start.
+  const int id = model_id(*cam);
+  if (id >= 0 && id != 3)  // D(3,3) keeps the runtime-sized version (its conditioning)
+    return dispatch_model(id, [&](auto tag) {
+      using T = decltype(tag);
+      return FixedLm<T::kModel, T::kNp, T::kNd>::run(x, X, idx_in, cam, max_iterations);
+    });
+  // Other model sizes: the runtime-sized version. Points projectable at the start.
   std::vector<int> idx;
   const size_t n = std::min(x.size(), X.size());
   Eigen::Vector2d xp;
@@ -214,19 +402,24 @@ double AbsolutePoseRadialEstimator::score_model(const Model& m, double thr_px, d
   const double thr = thr_px / scale_;  // normalised units
   const double thr2 = thr * thr;
   const double best_n = best_score / (scale_ * scale_);
-  double score = 0;
-  int ni = 0;
-  Eigen::Vector2d xp;
-  const size_t n = x_.size();
-  for (size_t i = 0; i < n; ++i) {
-    double e2 = thr2;
-    if (radial::project_world_point(m, X_[i], &xp)) e2 = std::min((xp - x_[i]).squaredNorm(), thr2);
-    if (e2 < thr2) ++ni;
-    score += e2;
-    if (score > best_n) break;  // cannot beat the best model
-  }
-  *num_inliers = ni;
-  return score * scale_ * scale_;
+  const int id = model_id(m);
+  auto loop = [&](const auto& cam) {
+    double score = 0;
+    int ni = 0;
+    const size_t n = x_.size();
+    for (size_t i = 0; i < n; ++i) {
+      const double e2 = cam.truncated_sq_error(X_[i], x_[i], thr2);
+      if (e2 < thr2) ++ni;
+      score += e2;
+      if (score > best_n) break;  // cannot beat the best model
+    }
+    *num_inliers = ni;
+    return score * scale_ * scale_;
+  };
+  if (id < 0) return loop(GenericCamera{m});
+  return dispatch_model(id, [&](auto tag) {
+    return loop(typename decltype(tag)::Camera(m));
+  });
 }
 
 void AbsolutePoseRadialEstimator::inliers(const Model& m, double thr_px,
@@ -234,25 +427,39 @@ void AbsolutePoseRadialEstimator::inliers(const Model& m, double thr_px,
   const double thr = thr_px / scale_;
   const double thr2 = thr * thr;
   idx->clear();
-  Eigen::Vector2d xp;
-  for (size_t i = 0; i < x_.size(); ++i)
-    if (radial::project_world_point(m, X_[i], &xp) && (xp - x_[i]).squaredNorm() < thr2)
-      idx->push_back(static_cast<int>(i));
+  auto loop = [&](const auto& cam) {
+    for (size_t i = 0; i < x_.size(); ++i)
+      if (cam.truncated_sq_error(X_[i], x_[i], thr2) < thr2) idx->push_back(static_cast<int>(i));
+  };
+  const int id = model_id(m);
+  if (id < 0) return loop(GenericCamera{m});
+  dispatch_model(id, [&](auto tag) { loop(typename decltype(tag)::Camera(m)); });
 }
 
 void AbsolutePoseRadialEstimator::squared_errors_px(const Model& m, std::vector<double>* e2) const {
   e2->resize(x_.size());
-  Eigen::Vector2d xp;
-  for (size_t i = 0; i < x_.size(); ++i)
-    (*e2)[i] = radial::project_world_point(m, X_[i], &xp)
-                   ? (xp - x_[i]).squaredNorm() * scale_ * scale_
-                   : std::numeric_limits<double>::infinity();
+  auto loop = [&](const auto& cam) {
+    Eigen::Vector2d xp;
+    for (size_t i = 0; i < x_.size(); ++i)
+      (*e2)[i] = cam.project(X_[i], &xp) ? (xp - x_[i]).squaredNorm() * scale_ * scale_
+                                          : std::numeric_limits<double>::infinity();
+  };
+  const int id = model_id(m);
+  if (id < 0) return loop(GenericCamera{m});
+  dispatch_model(id, [&](auto tag) { loop(typename decltype(tag)::Camera(m)); });
 }
 
 void AbsolutePoseRadialEstimator::refine_model(const std::vector<int>& idx, Model* m) {
   // Candidates: the current model and the non-minimal fits on the inliers; the one with the lowest
   // cost on the inliers (unprojectable points count as large errors) is refined by LM.
-  if (refine_.nonminimal && static_cast<int>(idx.size()) > sample_size_) {
+  // The non-minimal fits only for a model that is not the output of the previous call (LO rounds
+  // after the first, and the final refinement of an LO result, start from an LM optimum on
+  // nearly the same inliers, which the linear fits practically never beat) -- except for D(3,3),
+  // whose six poorly identifiable coefficients need the damped fit (eq. (19)) as LM's start.
+  const bool same = have_last_ && m->f == last_refined_.f && m->t == last_refined_.t &&
+                    m->R == last_refined_.R;
+  const bool fresh = spec_.id == 3 || !same;
+  if (refine_.nonminimal && fresh && static_cast<int>(idx.size()) > sample_size_) {
     xs_.resize(idx.size());
     Xs_.resize(idx.size());
     for (size_t k = 0; k < idx.size(); ++k) {
@@ -264,14 +471,17 @@ void AbsolutePoseRadialEstimator::refine_model(const std::vector<int>& idx, Mode
     uopt.damping = refine_.damping;
     // Cost on the inliers with errors capped at a large value (robust to the odd bad point).
     auto capped_cost = [&](const RadialCamera& c) {
-      const double cap2 = 1.0;  // (scale)^2 px^2: half-diagonal
-      double s = 0;
-      Eigen::Vector2d xp;
-      for (size_t k = 0; k < xs_.size(); ++k)
-        s += radial::project_world_point(c, Xs_[k], &xp)
-                 ? std::min((xp - xs_[k]).squaredNorm(), cap2)
-                 : cap2;
-      return s;
+      auto loop = [&](const auto& cam) {
+        const double cap2 = 1.0;  // (scale)^2 px^2: half-diagonal
+        double s = 0;
+        Eigen::Vector2d xp;
+        for (size_t k = 0; k < xs_.size(); ++k)
+          s += cam.project(Xs_[k], &xp) ? std::min((xp - xs_[k]).squaredNorm(), cap2) : cap2;
+        return s;
+      };
+      const int id = model_id(c);
+      if (id < 0) return loop(GenericCamera{c});
+      return dispatch_model(id, [&](auto tag) { return loop(typename decltype(tag)::Camera(c)); });
     };
     double best = capped_cost(*m);
     for (size_t p = 0; p < poses_.size() && p < 2; ++p) {
@@ -286,6 +496,8 @@ void AbsolutePoseRadialEstimator::refine_model(const std::vector<int>& idx, Mode
     }
   }
   if (refine_.nonlinear) refine_radial_camera_lm(x_, X_, idx, m, refine_.max_lm_iterations);
+  last_refined_ = *m;
+  have_last_ = true;
 }
 
 // ---------------------------------------------------------------------------------------------

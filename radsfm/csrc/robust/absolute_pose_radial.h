@@ -2,7 +2,10 @@
 // Larsson et al. ICCV 2019): LO-RANSAC (robust/lo_ransac.h) over the two-stage minimal solver
 // (1D radial P5P, then an upgrade solver for t3, f, mu, lambda), scored by the distorted pixel
 // reprojection error, with local optimisation = non-minimal P5P + damped upgrade (eq. (19)) on the
-// inliers followed by Levenberg-Marquardt on (R, t, f, mu, lambda).
+// inliers followed by Levenberg-Marquardt on (R, t, f, mu, lambda); the non-minimal fits are
+// skipped when the model to refine is the previous refinement's output (later LO rounds; not for
+// D(3,3)). The hot
+// loops (scoring, LM) run on fixed-size models (solvers/rational_model_fixed.h).
 //
 // Units: pixels are centred on the principal point and divided by `scale` (e.g. the image
 // half-diagonal) before solving; the estimator works in these normalised units and reports the
@@ -26,6 +29,7 @@ struct RadialModelSpec {
   radial::RadialModel model = radial::RadialModel::kDistortion;
   int np = 0, nd = 0;
   int upgrade_minimal = 0;  // minimal sample of the upgrade solver (2 + np + nd)
+  int id = -1;              // index in D10, D20, D30, D33, U01, U10, U02, U03 (fixed-size dispatch)
 };
 bool parse_radial_model_name(const std::string& name, RadialModelSpec* spec);
 
@@ -82,6 +86,8 @@ class AbsolutePoseRadialEstimator {
   radial::Points3D Xs_;
   std::vector<radial::RadialPose1D> poses_;
   std::vector<radial::RadialCamera> cams_;
+  radial::RadialCamera last_refined_;  // output of the previous refine_model
+  bool have_last_ = false;
 };
 
 struct RadialLocalizeOptions {
