@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import os
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -190,3 +191,24 @@ def plt():
     import matplotlib.pyplot as pyplot
 
     return pyplot
+
+
+def run_sets(ctx: Context, res: SectionResult, sets, run: Callable[[Any], dict]) -> Iterator:
+    """(data set, its figures) for every set of ``sets`` that runs; OpenCV or a set's data
+    missing, or a set failing, become one line in ``res.skipped`` (a broken set must not stop
+    the report)."""
+    missing = opencv_missing()
+    if missing:
+        res.skipped.append(f"all real-data tables: {missing}")
+        return
+    for s in sets:
+        absent = data_missing(Path(ctx.data_root) / s.folder)
+        if absent:
+            res.skipped.append(f"{s.title}: {absent}")
+            continue
+        try:
+            r = run(s)
+        except Exception as e:  # noqa: BLE001 - reported, the other sets still run
+            res.skipped.append(f"{s.title}: failed ({type(e).__name__}: {e})")
+            continue
+        yield s, r

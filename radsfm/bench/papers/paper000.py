@@ -54,11 +54,10 @@ from radsfm.bench.papers.common import (
     Table,
     board_views,
     calibrated_board,
-    data_missing,
     fmt,
     jsonable,
-    opencv_missing,
     plt,
+    run_sets,
 )
 
 LEVELS = (0.0, 0.01, 0.05, 0.10)
@@ -553,21 +552,7 @@ def section(ctx: Context) -> SectionResult:
         "3D errors depend on the scene scale (square size: ROS 39.2 mm inferred, OpenCV 25 mm "
         "nominal) and are not comparable, the IT/ITD ordering and ITD<IT rates are."
     )
-    missing = opencv_missing()
-    if missing:
-        res.skipped.append(f"all real-data tables: {missing}")
-        res.time_s = time.perf_counter() - t0
-        return res
-    for s in SETS:
-        absent = data_missing(Path(ctx.data_root) / s.folder)
-        if absent:
-            res.skipped.append(f"{s.title}: {absent}")
-            continue
-        try:
-            r = run_set(s, ctx, sizes)
-        except Exception as e:  # a broken data set must not stop the report
-            res.skipped.append(f"{s.title}: failed ({type(e).__name__}: {e})")
-            continue
+    for s, r in run_sets(ctx, res, SETS, lambda s: run_set(s, ctx, sizes)):
         for variant, summ in r["variants"].items():
             res.tables.append(_table(s, variant, summ, r["pairs"]))
         cal = "; ".join(

@@ -52,11 +52,10 @@ from radsfm.bench.papers.common import (
     Table,
     board_views,
     calibrated_board,
-    data_missing,
     fmt,
     jsonable,
-    opencv_missing,
     plt,
+    run_sets,
 )
 
 MODELS = ("U01", "U10", "D20", "D30", "D33")
@@ -509,21 +508,7 @@ def section(ctx: Context) -> SectionResult:
         "ROS 39.2 mm inferred, OpenCV 25 mm nominal); the paper's GoPro images are larger, "
         "so its 10 px threshold is lenient here, 2 px is given too."
     )
-    missing = opencv_missing()
-    if missing:
-        res.skipped.append(f"all real-data tables: {missing}")
-        res.time_s = time.perf_counter() - t0
-        return res
-    for s in SETS:
-        absent = data_missing(Path(ctx.data_root) / s.folder)
-        if absent:
-            res.skipped.append(f"{s.title}: {absent}")
-            continue
-        try:
-            r = run_set(s, ctx, sizes)
-        except Exception as e:  # a broken data set must not stop the report
-            res.skipped.append(f"{s.title}: failed ({type(e).__name__}: {e})")
-            continue
+    for s, r in run_sets(ctx, res, SETS, lambda s: run_set(s, ctx, sizes)):
         res.tables.append(_table(s, "gt_pose", r, sizes))
         res.tables.append(_table(s, "estimated_pose", r, sizes))
         ref = r["reference"]
