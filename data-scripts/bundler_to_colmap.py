@@ -14,17 +14,14 @@ else a size made up to hold every observation. OUTPUT_MODEL (a folder) must not 
 from __future__ import annotations
 
 import argparse
-import json
-import re
 import sys
 from pathlib import Path
 
-
-def parse_size(s: str) -> tuple[int, int]:
-    m = re.fullmatch(r"\s*(\d+)\s*[xX,]\s*(\d+)\s*", s)
-    if not m or int(m.group(1)) <= 0 or int(m.group(2)) <= 0:
-        raise argparse.ArgumentTypeError(f"image size must look like 1920x1080, got {s!r}")
-    return int(m.group(1)), int(m.group(2))
+try:  # if radsfm is not importable, main() says so in one line
+    from radsfm.datasets.bundler import bundler_model
+    from radsfm.datasets.common import parse_size, run_converter
+except ImportError as e:
+    NO_RADSFM, parse_size, run_converter = str(e), None, None
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -41,44 +38,36 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--info", default=None, metavar="FILE", help="write the summary as JSON here")
     args = ap.parse_args(argv)
 
-    out = Path(args.output)
-    if out.exists() or out.is_symlink():
-        print(f"error: OUTPUT_MODEL {out} exists; not overwriting it", file=sys.stderr)
+    if run_converter is None:
+        print(
+            f"error: cannot import radsfm ({NO_RADSFM}); install it with pip install -e .",
+            file=sys.stderr,
+        )
         return 1
     here = Path(args.bundle).parent
     image_list = args.list or (here / "list.txt" if (here / "list.txt").is_file() else None)
     image_dir = args.images or (here / "images" if (here / "images").is_dir() else None)
     if image_list is not None and args.images is None:
         image_dir = None  # names and sizes relative to the list file
-    try:
-        from radsfm.datasets.bundler import bundler_model
-        from radsfm.datasets.common import write_verified
-        from radsfm.io.colmap import atomic_output_dir
-    except ImportError as e:
-        print(
-            f"error: cannot import radsfm ({e}); install it with pip install -e .", file=sys.stderr
-        )
-        return 1
-    try:
-        rec, info = bundler_model(args.bundle, image_list, image_dir, args.image_size)
-        with atomic_output_dir(out) as tmp:
-            write_verified(rec, tmp, args.format)
-        if args.info:
-            Path(args.info).write_text(json.dumps(info, indent=2) + "\n")
-    except (ValueError, OSError) as e:
-        msg = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
-        print(f"error: {msg}", file=sys.stderr)
-        return 1
+    return run_converter(
+        args.output,
+        lambda: bundler_model(args.bundle, image_list, image_dir, args.image_size),
+        summary,
+        fmt=args.format,
+        info_path=args.info,
+    )
+
+
+def summary(rec, info) -> str:
     err = info["reprojection_error"]
     unreg = info["unregistered_cameras"]
-    print(
-        f"wrote {out}: {info['images']} images (names: {info['image_names']}; "
+    return (
+        f"{info['images']} images (names: {info['image_names']}; "
         f"{info['image_sizes_from_files']} sizes from files), {info['points3D']} points, "
         f"{info['observations']} observations; reprojection error mean "
         f"{err.get('mean_px', float('nan')):.3f} px"
         + (f"; {len(unreg)} unregistered cameras left out" if unreg else "")
     )
-    return 0
 
 
 if __name__ == "__main__":

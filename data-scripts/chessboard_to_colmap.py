@@ -14,10 +14,14 @@ was found, one shared camera and the board poses from an OpenCV calibration of a
 from __future__ import annotations
 
 import argparse
-import json
 import re
 import sys
-from pathlib import Path
+
+try:  # if radsfm is not importable, main() says so in one line
+    from radsfm.datasets.chessboard import chessboard_model, write_and_verify
+    from radsfm.datasets.common import run_converter
+except ImportError as e:
+    NO_RADSFM, run_converter = str(e), None
 
 
 def parse_pattern(s: str) -> tuple[int, int]:
@@ -49,44 +53,37 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--info", default=None, metavar="FILE", help="write the summary as JSON here")
     args = ap.parse_args(argv)
 
-    out = Path(args.output)
-    if out.exists() or out.is_symlink():
-        print(f"error: OUTPUT_MODEL {out} exists; not overwriting it", file=sys.stderr)
-        return 1
-    try:
-        from radsfm.datasets.chessboard import ChessboardError, chessboard_model, write_and_verify
-        from radsfm.io.colmap import atomic_output_dir
-    except ImportError as e:
+    if run_converter is None:
         print(
-            f"error: cannot import radsfm ({e}); install it with pip install -e .", file=sys.stderr
+            f"error: cannot import radsfm ({NO_RADSFM}); install it with pip install -e .",
+            file=sys.stderr,
         )
         return 1
-    try:
-        rec, info = chessboard_model(
+    return run_converter(
+        args.output,
+        lambda: chessboard_model(
             args.image_dir,
             args.pattern,
             args.square_size,
             calibration=args.calibration,
             camera_model=args.camera_model,
             glob=args.glob,
-        )
-        with atomic_output_dir(out) as tmp:
-            write_and_verify(rec, tmp)
-        if args.info:
-            Path(args.info).write_text(json.dumps(info, indent=2) + "\n")
-    except (ChessboardError, ValueError, OSError) as e:
-        msg = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
-        print(f"error: {msg}", file=sys.stderr)
-        return 1
+        ),
+        summary,
+        info_path=args.info,
+        write=write_and_verify,  # binary, read back with pycolmap
+    )
+
+
+def summary(rec, info) -> str:
     missing = info["images_without_board"]
-    print(
-        f"wrote {out}: {info['images_with_board']}/{info['images']} images with the "
+    return (
+        f"{info['images_with_board']}/{info['images']} images with the "
         f"{info['pattern'][0]}x{info['pattern'][1]} board, {rec.num_points3D()} points, camera "
         f"{info['camera_model']} {', '.join(f'{v:.6g}' for v in info['camera_params'])}; "
         f"reprojection error RMS {info['reprojection_error_rms_px']:.3f} px"
         + (f"; board not found in {', '.join(missing)}" if missing else "")
     )
-    return 0
 
 
 if __name__ == "__main__":

@@ -12,17 +12,13 @@ OUTPUT_MODEL (a folder) must not exist; it is written atomically.
 from __future__ import annotations
 
 import argparse
-import json
-import re
 import sys
-from pathlib import Path
 
-
-def parse_size(s: str) -> tuple[int, int]:
-    m = re.fullmatch(r"\s*(\d+)\s*[xX,]\s*(\d+)\s*", s)
-    if not m or int(m.group(1)) <= 0 or int(m.group(2)) <= 0:
-        raise argparse.ArgumentTypeError(f"image size must look like 1920x1080, got {s!r}")
-    return int(m.group(1)), int(m.group(2))
+try:  # if radsfm is not importable, main() says so in one line
+    from radsfm.datasets.common import parse_size, run_converter
+    from radsfm.datasets.libmv import libmv_model
+except ImportError as e:
+    NO_RADSFM, parse_size, run_converter = str(e), None, None
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -34,37 +30,29 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--info", default=None, metavar="FILE", help="write the summary as JSON here")
     args = ap.parse_args(argv)
 
-    out = Path(args.output)
-    if out.exists() or out.is_symlink():
-        print(f"error: OUTPUT_MODEL {out} exists; not overwriting it", file=sys.stderr)
-        return 1
-    try:
-        from radsfm.datasets.common import write_verified
-        from radsfm.datasets.libmv import libmv_model
-        from radsfm.io.colmap import atomic_output_dir
-    except ImportError as e:
+    if run_converter is None:
         print(
-            f"error: cannot import radsfm ({e}); install it with pip install -e .", file=sys.stderr
+            f"error: cannot import radsfm ({NO_RADSFM}); install it with pip install -e .",
+            file=sys.stderr,
         )
         return 1
-    try:
-        rec, info = libmv_model(args.problem, args.image_size)
-        with atomic_output_dir(out) as tmp:
-            write_verified(rec, tmp, args.format)
-        if args.info:
-            Path(args.info).write_text(json.dumps(info, indent=2) + "\n")
-    except (ValueError, OSError) as e:
-        msg = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
-        print(f"error: {msg}", file=sys.stderr)
-        return 1
+    return run_converter(
+        args.output,
+        lambda: libmv_model(args.problem, args.image_size),
+        summary,
+        fmt=args.format,
+        info_path=args.info,
+    )
+
+
+def summary(rec, info) -> str:
     err = info["reprojection_error"]
-    print(
-        f"wrote {out}: {info['images']} images, camera {info['camera_models'][0]} "
+    return (
+        f"{info['images']} images, camera {info['camera_models'][0]} "
         f"{info['width']}x{info['height']}, {info['points3D']} points, {info['observations']} "
         f"observations ({info['markers_dropped']} markers dropped); reprojection error mean "
         f"{err.get('mean_px', float('nan')):.3f} px"
     )
-    return 0
 
 
 if __name__ == "__main__":

@@ -15,9 +15,13 @@ OPENCV_FISHEYE, ...). OUTPUT_MODEL (a folder) must not exist; it is written atom
 from __future__ import annotations
 
 import argparse
-import json
 import sys
-from pathlib import Path
+
+try:  # if radsfm is not importable, main() says so in one line
+    from radsfm.datasets.common import run_converter
+    from radsfm.datasets.opensfm import opensfm_model, tracks_path_for
+except ImportError as e:
+    NO_RADSFM, run_converter = str(e), None
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -32,40 +36,32 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--info", default=None, metavar="FILE", help="write the summary as JSON here")
     args = ap.parse_args(argv)
 
-    out = Path(args.output)
-    if out.exists() or out.is_symlink():
-        print(f"error: OUTPUT_MODEL {out} exists; not overwriting it", file=sys.stderr)
-        return 1
-    try:
-        from radsfm.datasets.common import write_verified
-        from radsfm.datasets.opensfm import opensfm_model, tracks_path_for
-        from radsfm.io.colmap import atomic_output_dir
-    except ImportError as e:
+    if run_converter is None:
         print(
-            f"error: cannot import radsfm ({e}); install it with pip install -e .", file=sys.stderr
+            f"error: cannot import radsfm ({NO_RADSFM}); install it with pip install -e .",
+            file=sys.stderr,
         )
         return 1
     tracks = None if args.no_tracks else (args.tracks or tracks_path_for(args.reconstruction))
-    try:
-        rec, info = opensfm_model(args.reconstruction, tracks, args.index)
-        with atomic_output_dir(out) as tmp:
-            write_verified(rec, tmp, args.format)
-        if args.info:
-            Path(args.info).write_text(json.dumps(info, indent=2) + "\n")
-    except (ValueError, OSError) as e:
-        msg = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
-        print(f"error: {msg}", file=sys.stderr)
-        return 1
+    return run_converter(
+        args.output,
+        lambda: opensfm_model(args.reconstruction, tracks, args.index),
+        summary,
+        fmt=args.format,
+        info_path=args.info,
+    )
+
+
+def summary(rec, info) -> str:
     for w in info["warnings"]:
         print(f"warning: {w}", file=sys.stderr)
     err = info["reprojection_error"]
-    print(
-        f"wrote {out}: {info['images']} images, cameras {', '.join(info['camera_models'])}, "
+    return (
+        f"{info['images']} images, cameras {', '.join(info['camera_models'])}, "
         f"{info['points3D']} points, {info['observations']} observations "
         f"({info['track_rows_without_3D_point']} 2D-only track rows); reprojection error mean "
         f"{err.get('mean_px', float('nan')):.3f} px"
     )
-    return 0
 
 
 if __name__ == "__main__":

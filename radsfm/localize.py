@@ -27,7 +27,7 @@ import math
 import os
 import re
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
@@ -901,16 +901,38 @@ def apply_localizations(
     return new_camera
 
 
+def localize_task(item: tuple[Any, ...], config: LocalizeConfig) -> ImageLocalization:
+    """One image: ``item = (image_id, name, camera, pose (3, 4), points2D (N, 2), points3D)``.
+
+    Module-level so that an engine can ship it to worker processes (pickled by reference)."""
+    return localize_image(*item, config)
+
+
+def _thread_map(
+    fn: Callable[..., Any], items: list[Any], *, config: LocalizeConfig
+) -> Iterator[tuple[int, Any]]:
+    """The default ``map_images`` of ``localize``: a thread pool of ``config.threads``."""
+    threads = config.threads or (os.cpu_count() or 1)
+    with ThreadPoolExecutor(max_workers=max(1, min(threads, len(items) or 1))) as pool:
+        yield from enumerate(pool.map(lambda item: fn(item, config=config), items))
+
+
 def localize(
     model: Model,
     config: LocalizeConfig = LocalizeConfig(),  # noqa: B008
     image_ids: list[int] | None = None,
     progress: Callable[[int, int], None] | None = None,
+    map_images: Callable[..., Iterable[tuple[int, Any]]] | None = None,
 ) -> LocalizationResult:
     """Localises the selected registered images (default all) of ``model`` from their 2D-3D
     matches; returns the new model (a copy) and per-image statistics.
 
-    ``progress(done, total)`` is called as images complete. Raises ModelError on unusable input."""
+    ``progress(done, total)`` is called as images complete. Raises ModelError on unusable input.
+
+    ``map_images(fn, items, config=config)`` runs the per-image work (``fn`` is the module-level
+    ``localize_task``) and yields ``(index into items, result)`` pairs in any order, e.g. an
+    engine's ``Executor.map_unordered``; default: a thread pool in this process. Images are seeded
+    by (seed, image id), so the result does not depend on where or in which order they run."""
     config.check()
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
@@ -936,34 +958,33 @@ def localize(
     counts = np.bincount(tracks.obs_image_index, minlength=len(views.image_ids))
     starts = np.concatenate([[0], np.cumsum(counts)])
 
-    def job(image_id: int) -> ImageLocalization:
+    t1 = time.perf_counter()
+    items = []
+    for image_id in selected:
         k = reg[image_id]
         sel = order[starts[k] : starts[k + 1]]
         im = src.images[image_id]
-        pose = np.hstack([views.R[k], views.t[k][:, None]])
-        return localize_image(
-            image_id,
-            im.name,
-            src.cameras[int(im.camera_id)],
-            pose,
-            tracks.obs_xy[sel],
-            tracks.xyz[owner[sel]],
-            config,
+        items.append(
+            (
+                image_id,
+                im.name,
+                src.cameras[int(im.camera_id)],
+                np.hstack([views.R[k], views.t[k][:, None]]),
+                tracks.obs_xy[sel],
+                tracks.xyz[owner[sel]],
+            )
         )
 
-    t1 = time.perf_counter()
     results: dict[int, ImageLocalization] = {}
     total = len(selected)
     if progress:
         progress(0, total)
-    threads = config.threads or (os.cpu_count() or 1)
-    with ThreadPoolExecutor(max_workers=max(1, min(threads, total or 1))) as pool:
-        for done, (image_id, res) in enumerate(
-            zip(selected, pool.map(job, selected), strict=True), start=1
-        ):
-            results[image_id] = res
-            if progress:
-                progress(done, total)
+    run = map_images if map_images is not None else _thread_map
+    for done, (i, res) in enumerate(run(localize_task, items, config=config), start=1):
+        results[selected[i]] = res
+        if progress:
+            progress(done, total)
+    results = {i: results[i] for i in selected}
     timings["localize_s"] = time.perf_counter() - t1
 
     t2 = time.perf_counter()

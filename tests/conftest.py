@@ -87,3 +87,23 @@ def write_model():
 def tree_hashes():
     """``tree_hashes(folder) -> {relative path: sha256}`` of every file below the folder."""
     return _tree_hashes
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    """A real Dask LocalCluster of 2 worker processes (threads_per_worker=1), started once per test
+    module; yields its scheduler address. Skips without ``distributed``."""
+    import logging
+
+    distributed = pytest.importorskip("distributed")
+    c = distributed.LocalCluster(
+        n_workers=2,
+        threads_per_worker=1,
+        processes=True,
+        dashboard_address=":0",
+        silence_logs=logging.ERROR,
+    )
+    try:
+        yield c.scheduler_address
+    finally:
+        c.close()

@@ -29,24 +29,6 @@ DATASETS = ("a/sparse/0", "b_txt", "broken")
 
 
 @pytest.fixture(scope="module")
-def cluster():
-    """A real LocalCluster of 2 worker processes; yields its address."""
-    import logging
-
-    c = distributed.LocalCluster(
-        n_workers=2,
-        threads_per_worker=1,
-        processes=True,
-        dashboard_address=":0",
-        silence_logs=logging.ERROR,
-    )
-    try:
-        yield c.scheduler_address
-    finally:
-        c.close()
-
-
-@pytest.fixture(scope="module")
 def root(tmp_path_factory) -> Path:
     """Two small synthetic models (binary in a COLMAP layout, text) and a broken one; plus a
     folder that is no model and a hidden one that is skipped."""

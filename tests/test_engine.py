@@ -29,24 +29,6 @@ RETRI = dict(max_pairs=4, min_pairs=2)
 
 
 @pytest.fixture(scope="module")
-def cluster():
-    """A real LocalCluster of 2 worker processes (threads_per_worker=1); yields its address."""
-    import logging
-
-    c = distributed.LocalCluster(
-        n_workers=2,
-        threads_per_worker=1,
-        processes=True,
-        dashboard_address=":0",
-        silence_logs=logging.ERROR,
-    )
-    try:
-        yield c.scheduler_address
-    finally:
-        c.close()
-
-
-@pytest.fixture(scope="module")
 def retri_model():
     s = make_synthetic_model(
         SyntheticOptions(num_points=800, num_images=6, seed=5, outlier_ratio=0.05, noise_px=1.0)

@@ -4,21 +4,13 @@ from __future__ import annotations
 
 import click
 
-from radsfm.cli.common import config_options, user_errors
+from radsfm.cli.common import (  # noqa: F401  (engine_overrides: importable from here too)
+    config_options,
+    engine_options,
+    engine_overrides,
+    user_errors,
+)
 from radsfm.config import BATCH_COMMANDS
-
-
-def engine_overrides(engine: str | None, address: str | None) -> list[str]:
-    """--engine / --address as --set entries (shared with retriangulate and localize); an
-    address alone means engine dask."""
-    if engine is None and address:
-        engine = "dask"
-    out = []
-    if engine is not None:
-        out.append(f"engine='{engine}'")
-    if address is not None:
-        out.append(f"address='{address}'")
-    return out
 
 
 def _commands(ctx, param, value):
@@ -71,25 +63,10 @@ def summary_table(rows):
     help="Comma-separated commands run on every model: retriangulate,localize,known-rotation "
     "[default: all three].",
 )
-@click.option(
-    "--engine",
-    type=click.Choice(["local", "dask"]),
-    default=None,
-    help="local: worker processes on this machine (in this process with --workers 1); dask: a "
+@engine_options(
+    "local: worker processes on this machine (in this process with --workers 1); dask: a "
     "Dask cluster (--address, or a LocalCluster started for the run) [default: local].",
-)
-@click.option(
-    "--address",
-    default=None,
-    metavar="tcp://HOST:PORT",
-    help="Dask scheduler (implies --engine dask) [default: start a LocalCluster].",
-)
-@click.option(
-    "--workers",
-    type=int,
-    default=None,
-    metavar="N",
-    help="Runs at a time (local processes / LocalCluster workers) [default: one per core].",
+    workers_help="Runs at a time (local processes / LocalCluster workers) [default: one per core].",
 )
 @config_options
 @click.option("--overwrite", is_flag=True, help="Replace the runs' output folders if they exist.")

@@ -28,6 +28,45 @@ def config_options(f: Callable[..., Any]) -> Callable[..., Any]:
     return f
 
 
+ENGINE_WORKERS_HELP = (
+    "Worker processes (local: N > 1 leaves this process; LocalCluster: 0 = one per core) "
+    "[default: 0]."
+)
+
+ADDRESS_HELP = "Dask scheduler (implies --engine dask) [default: start a LocalCluster]."
+
+
+def engine_options(
+    engine_help: str, workers_help: str = ENGINE_WORKERS_HELP
+) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
+    """--engine / --address / --workers (in that order), with the command's own help texts for
+    --engine and --workers; turn the values into --set entries with ``engine_overrides`` and
+    ``flag_overrides(workers=...)``."""
+
+    def decorator(f: Callable[..., Any]) -> Callable[..., Any]:
+        f = click.option("--workers", type=int, default=None, metavar="N", help=workers_help)(f)
+        f = click.option("--address", default=None, metavar="tcp://HOST:PORT", help=ADDRESS_HELP)(f)
+        f = click.option(
+            "--engine", type=click.Choice(["local", "dask"]), default=None, help=engine_help
+        )(f)
+        return f
+
+    return decorator
+
+
+def engine_overrides(engine: str | None, address: str | None) -> list[str]:
+    """--engine / --address as --set entries (shared by batch, retriangulate and localize); an
+    address alone means engine dask."""
+    if engine is None and address:
+        engine = "dask"
+    out = []
+    if engine is not None:
+        out.append(f"engine='{engine}'")
+    if address is not None:
+        out.append(f"address='{address}'")
+    return out
+
+
 def user_errors(f: Callable[..., Any]) -> Callable[..., Any]:
     """Turns the library's input errors into click errors (one line, exit code 1)."""
 

@@ -6,8 +6,13 @@ from typing import Any
 
 import click
 
-from radsfm.cli.batch import engine_overrides
-from radsfm.cli.common import config_options, flag_overrides, user_errors
+from radsfm.cli.common import (
+    config_options,
+    engine_options,
+    engine_overrides,
+    flag_overrides,
+    user_errors,
+)
 
 DISTORTION_CHOICES = (
     "auto",
@@ -127,27 +132,10 @@ def degeneracy_lines(stats: dict[str, Any]) -> list[str]:
 @click.option(
     "--threads", type=int, default=None, metavar="N", help="Worker threads [default: all cores]."
 )
-@click.option(
-    "--engine",
-    type=click.Choice(["local", "dask"]),
-    default=None,
-    help="local: this process (or --workers N local processes; one task per image); dask: a "
+@engine_options(
+    "local: this process (or --workers N local processes; one task per image); dask: a "
     "Dask cluster (--address, or a LocalCluster of --workers processes started for the run). "
-    "Results are identical [default: local].",
-)
-@click.option(
-    "--address",
-    default=None,
-    metavar="tcp://HOST:PORT",
-    help="Dask scheduler (implies --engine dask) [default: start a LocalCluster].",
-)
-@click.option(
-    "--workers",
-    type=int,
-    default=None,
-    metavar="N",
-    help="Worker processes (local: N > 1 leaves this process; LocalCluster: 0 = one per core) "
-    "[default: 0].",
+    "Results are identical [default: local]."
 )
 @config_options
 @click.option("--overwrite", is_flag=True, help="Replace OUTPUT if it exists.")

@@ -4,8 +4,13 @@ from __future__ import annotations
 
 import click
 
-from radsfm.cli.batch import engine_overrides
-from radsfm.cli.common import config_options, flag_overrides, user_errors
+from radsfm.cli.common import (
+    config_options,
+    engine_options,
+    engine_overrides,
+    flag_overrides,
+    user_errors,
+)
 
 
 @click.command("retriangulate")
@@ -42,27 +47,10 @@ from radsfm.cli.common import config_options, flag_overrides, user_errors
     "--threads", type=int, default=None, metavar="N", help="Worker threads [default: all cores]."
 )
 @click.option("--seed", type=int, default=None, help="Seed of the pair sampling [default: 0].")
-@click.option(
-    "--engine",
-    type=click.Choice(["local", "dask"]),
-    default=None,
-    help="local: this process (or --workers N local processes); dask: a Dask cluster "
+@engine_options(
+    "local: this process (or --workers N local processes); dask: a Dask cluster "
     "(--address, or a LocalCluster of --workers processes started for the run). Results are "
-    "identical [default: local].",
-)
-@click.option(
-    "--address",
-    default=None,
-    metavar="tcp://HOST:PORT",
-    help="Dask scheduler (implies --engine dask) [default: start a LocalCluster].",
-)
-@click.option(
-    "--workers",
-    type=int,
-    default=None,
-    metavar="N",
-    help="Worker processes (local: N > 1 leaves this process; LocalCluster: 0 = one per core) "
-    "[default: 0].",
+    "identical [default: local]."
 )
 @click.option(
     "--chunks",

@@ -16,17 +16,23 @@
   independently of pycolmap's stored errors (``Camera.img_from_cam`` on ``cam_from_world * X``),
   used both for the converters' info and to compare a conversion with a reference model.
 * ``image_size``: (width, height) from a JPEG / PNG header (no image library needed).
+* ``parse_size`` and ``run_converter``: the common part of the ``data-scripts/*_to_colmap.py``
+  shells (``--image-size`` parsing; refuse an existing OUTPUT_MODEL, build, write atomically and
+  verified, optional ``--info`` JSON, one-line errors and exit codes, the "wrote ..." line).
 """
 
 from __future__ import annotations
 
+import argparse
 import bz2
 import gzip
+import json
 import lzma
 import math
 import re
 import struct
-from collections.abc import Sequence
+import sys
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -46,10 +52,12 @@ __all__ = [
     "image_size",
     "model_summary",
     "natural_key",
+    "parse_size",
     "read_bytes",
     "read_text",
     "reprojection_errors",
     "rodrigues",
+    "run_converter",
     "write_verified",
 ]
 
@@ -435,3 +443,52 @@ def write_verified(rec: pycolmap.Reconstruction, path: str | Path, fmt: str = "b
             f"the model read back from {path} differs: (cameras, registered images, points, "
             f"observations) {counts(back)} != {counts(rec)}"
         )
+
+
+def parse_size(s: str) -> tuple[int, int]:
+    """argparse ``type`` of the converters' ``--image-size``: "WxH" (or "W,H"), both > 0."""
+    m = re.fullmatch(r"\s*(\d+)\s*[xX,]\s*(\d+)\s*", s)
+    if not m or int(m.group(1)) <= 0 or int(m.group(2)) <= 0:
+        raise argparse.ArgumentTypeError(f"image size must look like 1920x1080, got {s!r}")
+    return int(m.group(1)), int(m.group(2))
+
+
+def run_converter(
+    output: str | Path,
+    build: Callable[[], tuple[pycolmap.Reconstruction, dict[str, Any]]],
+    summary: Callable[[pycolmap.Reconstruction, dict[str, Any]], str],
+    *,
+    fmt: str = "bin",
+    info_path: str | Path | None = None,
+    write: Callable[[pycolmap.Reconstruction, Path], Any] | None = None,
+) -> int:
+    """The body of a ``data-scripts/*_to_colmap.py`` converter; returns its exit code.
+
+    Refuses an existing ``output`` (or a dangling symlink there) with ``error: OUTPUT_MODEL ...
+    exists; not overwriting it`` (exit 1). Otherwise ``rec, info = build()``, writes ``rec`` into
+    ``output`` atomically (``radsfm.io.colmap.atomic_output_dir``) with ``write(rec, tmp)`` or by
+    default ``write_verified(rec, tmp, fmt)``, and ``info`` as indented JSON to ``info_path`` if
+    given. A ValueError (every DatasetError) or OSError is printed as ``error: <its first line>``
+    on stderr (exit 1) and leaves no model behind; on success prints ``wrote <output>:
+    <summary(rec, info)>`` on stdout (exit 0). ``summary`` may print warnings to stderr first."""
+    from radsfm.io.colmap import atomic_output_dir
+
+    out = Path(output)
+    if out.exists() or out.is_symlink():
+        print(f"error: OUTPUT_MODEL {out} exists; not overwriting it", file=sys.stderr)
+        return 1
+    try:
+        rec, info = build()
+        with atomic_output_dir(out) as tmp:
+            if write is None:
+                write_verified(rec, tmp, fmt)
+            else:
+                write(rec, tmp)
+        if info_path:
+            Path(info_path).write_text(json.dumps(info, indent=2) + "\n")
+    except (ValueError, OSError) as e:
+        msg = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        print(f"error: {msg}", file=sys.stderr)
+        return 1
+    print(f"wrote {out}: {summary(rec, info)}")
+    return 0

@@ -2,12 +2,9 @@
 
 Images are independent and each image's RANSAC is seeded by (seed, image id), so the result is the
 same as ``radsfm.localize.localize`` in one process. The per-image work is
-``radsfm.localize.localize_image``; this module only gathers each image's matches (as ``localize``
-does), ships them, and assembles the result the way ``localize`` does.
-
-TODO(localize.py): ``localize()`` could take the map over images as a parameter (``map_images``);
-the assembly below would then go (it mirrors ``localize``'s, and tests/test_engine.py checks that
-the two agree).
+``radsfm.localize.localize_task``; ``radsfm.localize.localize`` gathers, ships (through its
+``map_images`` hook, here the executor's ``map_unordered``) and assembles; this module only adds
+the engine to the statistics and the engine start-up to the timings.
 """
 
 from __future__ import annotations
@@ -16,24 +13,11 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-import numpy as np
-import pycolmap
-
+from radsfm import localize as single
 from radsfm.config import LocalizeConfig
 from radsfm.engine import Executor, distributes, make_executor
-from radsfm.io.colmap import Model, ModelError, check_model, extract_arrays
-from radsfm.localize import (
-    ImageLocalization,
-    LocalizationResult,
-    apply_localizations,
-    localize_image,
-)
-from radsfm.report.stats import error_stats
-
-
-def localize_task(item: tuple[Any, ...], config: LocalizeConfig) -> ImageLocalization:
-    """One image: ``item = (image_id, name, camera, pose (3, 4), points2D (N, 2), points3D)``."""
-    return localize_image(*item, config)
+from radsfm.io.colmap import Model
+from radsfm.localize import LocalizationResult, localize_task  # noqa: F401  (the per-image task)
 
 
 def localize_over(
@@ -44,98 +28,11 @@ def localize_over(
     progress: Callable[[int, int], None] | None = None,
 ) -> LocalizationResult:
     """``radsfm.localize.localize`` with the images as tasks of ``executor``; same result."""
-    config.check()
-    timings: dict[str, float] = {}
-    t0 = time.perf_counter()
-    src = model.reconstruction
-    if src.num_points3D() == 0:
-        raise ModelError("the model has no 3D points: there are no 2D-3D matches to localise from")
-    warnings = check_model(src)
-    views, tracks = extract_arrays(model)
-    timings["extract_s"] = time.perf_counter() - t0
-
-    reg = {int(i): k for k, i in enumerate(views.image_ids)}
-    if image_ids is None:
-        selected = [int(i) for i in views.image_ids]
-    else:
-        missing = [int(i) for i in image_ids if int(i) not in reg]
-        if missing:
-            raise ModelError(f"image id(s) {missing} are not registered images of the model")
-        selected = list(dict.fromkeys(int(i) for i in image_ids))
-
-    owner = np.repeat(np.arange(tracks.num_tracks), tracks.track_lengths)
-    order = np.argsort(tracks.obs_image_index, kind="stable")
-    counts = np.bincount(tracks.obs_image_index, minlength=len(views.image_ids))
-    starts = np.concatenate([[0], np.cumsum(counts)])
-    items = []
-    for image_id in selected:
-        k = reg[image_id]
-        sel = order[starts[k] : starts[k + 1]]
-        im = src.images[image_id]
-        items.append(
-            (
-                image_id,
-                im.name,
-                src.cameras[int(im.camera_id)],
-                np.hstack([views.R[k], views.t[k][:, None]]),
-                tracks.obs_xy[sel],
-                tracks.xyz[owner[sel]],
-            )
-        )
-
-    t1 = time.perf_counter()
-    results: dict[int, ImageLocalization] = {}
-    total = len(selected)
-    if progress:
-        progress(0, total)
-    for done, (i, res) in enumerate(
-        executor.map_unordered(localize_task, items, config=config), start=1
-    ):
-        results[selected[i]] = res
-        if progress:
-            progress(done, total)
-    results = {i: results[i] for i in selected}
-    timings["localize_s"] = time.perf_counter() - t1
-
-    t2 = time.perf_counter()
-    rec = pycolmap.Reconstruction(src)
-    updates = {i: (r.camera, r.cam_from_world) for i, r in results.items() if r.record["localized"]}
-    new_ids = apply_localizations(rec, updates)
-    for i, r in results.items():
-        r.record["camera_id_out"] = new_ids.get(i, r.record["camera_id_in"])
-    rec.update_point_3d_errors()
-    timings["apply_s"] = time.perf_counter() - t2
-
-    records = [results[i].record for i in selected]
-    failed: dict[str, int] = {}
-    chosen: dict[str, int] = {}
-    for r in records:
-        if r["localized"]:
-            chosen[r["distortion"]] = chosen.get(r["distortion"], 0) + 1
-        else:
-            key = str(r["reason"]).split(" ")[0].rstrip(":")
-            failed[key] = failed.get(key, 0) + 1
-    loc = [results[i] for i in selected if results[i].record["localized"]]
-    stats: dict[str, Any] = {
-        "images_registered": int(len(views.image_ids)),
-        "images_selected": int(total),
-        "images_localized": int(len(loc)),
-        "images_failed": int(total - len(loc)),
-        "images_failed_by_reason": failed,
-        "distortion_chosen": chosen,
-        "images_degenerate": int(sum(1 for r in records if r.get("degenerate"))),
-        "degenerate_images": [r["name"] for r in records if r.get("degenerate")],
-        "reprojection_error_before_px": error_stats(
-            np.concatenate([r.errors_before for r in results.values()]) if results else np.zeros(0)
-        ),
-        "reprojection_error_after_inliers_px": error_stats(
-            np.concatenate([r.errors_after for r in loc]) if loc else np.zeros(0)
-        ),
-        "warnings": warnings,
-        "images": records,
-        "engine": executor.describe(),
-    }
-    return LocalizationResult(rec, stats, results, timings)
+    result = single.localize(
+        model, config, image_ids, progress=progress, map_images=executor.map_unordered
+    )
+    result.stats["engine"] = executor.describe()
+    return result
 
 
 def localize(
@@ -145,8 +42,6 @@ def localize(
     progress: Callable[[int, int], None] | None = None,
 ) -> LocalizationResult:
     """``radsfm.localize.localize``, on ``config.engine`` when it distributes (else the same)."""
-    from radsfm import localize as single
-
     if not distributes(config.engine, config.workers):
         return single.localize(model, config, image_ids, progress=progress)
     config.check()
@@ -170,7 +65,6 @@ def main(
     """``radsfm.localize.main`` (folder in, folder out, atomic) on ``config.engine``."""
     from pathlib import Path
 
-    from radsfm import localize as single
     from radsfm.config import to_dict
     from radsfm.io.colmap import atomic_output_dir, check_output, read_model
     from radsfm.report.json_report import build_report, write_report
