@@ -287,6 +287,11 @@ class KnownRotationConfig:
     )
     max_lps: int = _opt(200, "LPs per bisection at most (safety)")
     lp_form: str = _opt("dual", "dual (the LP dual passed explicitly) or primal (slack LP)")
+    hybrid: bool = _opt(
+        True,
+        "once the bisection bracket is within 10% of the upper bound, solve the remaining LPs by "
+        "dual simplex warm-started from the previous basis (measured ~10x faster per LP there)",
+    )
     distortion: str = _opt(
         "auto",
         "upgrade model of paper 001 per camera (R, t1, t2 known): auto (lowest BIC-like score "
@@ -336,6 +341,7 @@ class KnownRotationConfig:
                 witness_rel=self.witness_rel,
                 max_lps=self.max_lps,
                 lp_form=self.lp_form,
+                hybrid=self.hybrid,
             )
         except ValueError as e:
             raise ConfigError(f"known_rotation: {e}") from None

@@ -119,6 +119,10 @@ def new_highs() -> highspy.Highs:
 _BANNER_SHOWN = False
 
 
+# The bisection switches to warm-started simplex when eps_u - eps_l < HYBRID_GAP * eps_u.
+HYBRID_GAP = 0.1
+
+
 class KnownRotationError(RuntimeError):
     """The problem cannot be solved (HiGHS failure or time limit, infeasible cheirality, ...)."""
 
@@ -139,6 +143,9 @@ class KnownRotationOptions:
     witness_rel: float = 0.5
     max_lps: int = 200  # per bisection (safety)
     lp_form: str = "dual"  # 'dual' (the LP dual passed explicitly) | 'primal' (slack LP with box)
+    # Once the bracket is narrow, the remaining bisection steps by warm-started dual simplex on
+    # the primal LP (see _KnownRotationLP.solve).
+    hybrid: bool = True
 
     def __post_init__(self) -> None:
         if self.lp_method not in ("ipm", "simplex", "auto"):
@@ -420,11 +427,51 @@ class _KnownRotationLP:
         row_upper = np.concatenate([np.where(void_row, INF, 0.0), np.full(m, INF)])
         return values, row_upper
 
-    def solve(self, eps: float):
-        """Returns (t (ni, d), X (nj, 3), slack, status string, LP seconds)."""
+    def solve(self, eps: float, warm_simplex: bool = False):
+        """Returns (t (ni, d), X (nj, 3), slack, status string, LP seconds).
+
+        ``warm_simplex``: the primal slack LP by dual simplex started from the basis of the
+        previous warm-simplex solve (its own HiGHS instance). Only the coefficients of the cone
+        rows change with eps, so near eps* the previous basis is a few pivots from the new
+        optimum: measured on hloc-sacre-coeur 0.06-0.1 s per LP against 1.1-1.4 s for the
+        interior point method (the first, cold, solve ~2 s). Its vertex solutions have max
+        residual ~eps (no tightening of the upper bound), so the bisection uses it only once the
+        bracket is narrow (``HYBRID_GAP``)."""
+        if warm_simplex:
+            return self._solve_primal(eps, warm=True)
         if self.options.lp_form == "dual":
             return self._solve_dual(eps)
         return self._solve_primal(eps)
+
+    def _warm_highs(self):
+        if getattr(self, "_warm", None) is None:
+            h = new_highs()
+            h.setOptionValue("random_seed", int(self.options.seed))
+            h.setOptionValue("time_limit", float(self.options.time_limit))
+            h.setOptionValue("solver", "simplex")
+            self._warm = h
+            self._warm_basis = None
+        return self._warm
+
+    def _run_warm(self, lp, eps):
+        h = self._warm_highs()
+        t0 = time.perf_counter()
+        if h.passModel(lp) == highspy.HighsStatus.kError:
+            raise KnownRotationError("HiGHS rejected the LP (passModel failed)")
+        if self._warm_basis is not None:
+            h.setBasis(self._warm_basis)
+        h.run()
+        status = h.getModelStatus()
+        if status == highspy.HighsModelStatus.kOptimal:
+            self._warm_basis = h.getBasis()
+        dt = time.perf_counter() - t0
+        self.lp_times.append(dt)
+        if status == highspy.HighsModelStatus.kTimeLimit:
+            raise KnownRotationError(
+                f"HiGHS hit the time limit ({self.options.time_limit:g} s) on an LP with "
+                f"{self.num_row} rows and {self.num_col} columns (eps {eps:.4g} px)"
+            )
+        return status, h.modelStatusToString(status), dt
 
     def _run(self, lp, eps):
         h = self.highs
@@ -454,7 +501,7 @@ class _KnownRotationLP:
             )
         return status, name, dt
 
-    def _solve_primal(self, eps: float):
+    def _solve_primal(self, eps: float, warm: bool = False):
         values, row_upper = self.coefficients(eps)
         lp = highspy.HighsLp()
         lp.num_col_ = self.num_col
@@ -470,12 +517,13 @@ class _KnownRotationLP:
         lp.a_matrix_.start_ = self.start
         lp.a_matrix_.index_ = self.index
         lp.a_matrix_.value_ = values
-        status, name, dt = self._run(lp, eps)
+        status, name, dt = self._run_warm(lp, eps) if warm else self._run(lp, eps)
+        h = self._warm if warm else self.highs
         if status == highspy.HighsModelStatus.kInfeasible:
             return None, None, np.inf, name, dt
         if status != highspy.HighsModelStatus.kOptimal:
             raise KnownRotationError(f"HiGHS failed on the LP at eps {eps:.4g} px: {name}")
-        sol = np.asarray(self.highs.getSolution().col_value)
+        sol = np.asarray(h.getSolution().col_value)
         t = sol[: self.col_X].reshape(self.ni, self.d)
         X = sol[self.col_X : self.col_s].reshape(self.nj, 3)
         return t, X, float(sol[self.col_s]), name, dt
@@ -671,6 +719,7 @@ def _bisect(
             eps = min(2 * eps, max_x * (1 + 1e-6) + 1.0)
 
     last_gain = np.inf
+    best_is_vertex = False
     while len(steps) < options.max_lps:
         gap = eps_u - eps_l
         if gap <= tol:
@@ -683,14 +732,18 @@ def _bisect(
             eps = float(np.sqrt(eps_l * eps_u))  # geometric while the bracket is wide
         else:
             eps = 0.5 * (eps_l + eps_u)
-        t, X, s, status, dt = lp.solve(eps)
+        warm = options.hybrid and eps_l > 0.0 and gap < HYBRID_GAP * eps_u
+        t, X, s, status, dt = lp.solve(eps, warm_simplex=warm)
         r = lp.residuals(t, X) if t is not None else None
         rmax = float(np.max(r)) if r is not None else np.inf
         ok = rmax <= eps * (1 + 1e-9) + 1e-12
-        steps.append(LPStep(eps, bool(ok), s, rmax, dt, status))
+        steps.append(
+            LPStep(eps, bool(ok), s, rmax, dt, status + (" (warm simplex)" if warm else ""))
+        )
         prev_u = eps_u
         if r is not None and rmax < eps_u:
             best_t, best_X, best_r, eps_u = t, X, r, rmax
+            best_is_vertex = warm
         if not ok and s > 0:
             eps_l = max(eps_l, eps)
         elif not ok:
@@ -698,6 +751,16 @@ def _bisect(
             # at its own residual (already taken as upper bound), no lower bound.
             pass
         last_gain = prev_u - eps_u if ok else 0.0
+    if best_is_vertex:
+        # A warm-simplex vertex certified the upper bound: its points are an extreme point of
+        # the sublevel set. One interior point solve at that level gives a central solution
+        # (max residual <= eps_u, much closer to the truth), as without the hybrid.
+        t, X, s, status, dt = lp.solve(eps_u * (1 + 1e-9))
+        r = lp.residuals(t, X) if t is not None else None
+        rmax = float(np.max(r)) if r is not None else np.inf
+        steps.append(LPStep(eps_u, rmax <= eps_u * (1 + 1e-6), s, rmax, dt, status + " (central)"))
+        if r is not None and rmax <= eps_u * (1 + 1e-6):
+            best_t, best_X, best_r, eps_u = t, X, r, max(rmax, eps_l)
     return _Bisection(eps_u, best_t, best_X, best_r, eps_l, steps, bool(eps_u - eps_l <= tol))
 
 

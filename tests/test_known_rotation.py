@@ -87,6 +87,17 @@ def independent_feasible(problem: KnownRotationProblem, eps: float, obs=None) ->
     )
     h.run()
     status = h.getModelStatus()
+    if status == highspy.HighsModelStatus.kUnknown:
+        # close to eps* the simplex can stop undecided on this unscaled LP: ask again without
+        # presolve, then by the interior point method with crossover
+        for opt, val in (("presolve", "off"), ("solver", "ipm")):
+            h.setOptionValue(opt, val)
+            h.setOptionValue("run_crossover", "on")
+            h.clearSolver()
+            h.run()
+            status = h.getModelStatus()
+            if status != highspy.HighsModelStatus.kUnknown:
+                break
     assert status in (highspy.HighsModelStatus.kOptimal, highspy.HighsModelStatus.kInfeasible)
     return status == highspy.HighsModelStatus.kOptimal
 
@@ -112,8 +123,9 @@ def test_lp_optimum_is_certified(clean):
     assert used.sum() == problem.num_observations  # nothing dropped, no outliers
     assert np.max(r[used]) <= result.eps + 1e-9
     assert 0.3 < result.eps < 3.0  # 0.5 px noise
-    # independent check: no feasible point 2 tolerances below, feasible 2 tolerances above
-    assert not independent_feasible(problem, result.eps - 2 * tol)
+    # independent check: no feasible point a tolerance below the certified lower bound,
+    # feasible 2 tolerances above the optimum
+    assert not independent_feasible(problem, comp.eps_lower - tol)
     assert independent_feasible(problem, result.eps + 2 * tol)
     # bisection record
     steps = comp.steps
