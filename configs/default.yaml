@@ -132,7 +132,7 @@ known_rotation:
   max_lps: 200
   # dual (the LP dual passed explicitly) or primal (slack LP)
   lp_form: dual
-  # once the bisection bracket is within 10% of the upper bound, solve the remaining LPs by dual simplex warm-started from the previous basis (measured ~10x faster per LP there)
+  # once the bisection bracket is within 10% of the upper bound, solve the remaining LPs by dual simplex warm-started from the previous basis (components of <= 8000 observations: measured 2x faster there, slower on larger ones)
   hybrid: true
   # upgrade model of paper 001 per camera (R, t1, t2 known): auto (lowest BIC-like score over the localize candidates) or one of D(1,0) D(2,0) D(3,0) D(3,3) U(0,1) U(1,0) U(0,2) U(0,3)
   distortion: auto

@@ -290,7 +290,8 @@ class KnownRotationConfig:
     hybrid: bool = _opt(
         True,
         "once the bisection bracket is within 10% of the upper bound, solve the remaining LPs by "
-        "dual simplex warm-started from the previous basis (measured ~10x faster per LP there)",
+        "dual simplex warm-started from the previous basis (components of <= 8000 observations: "
+        "measured 2x faster there, slower on larger ones)",
     )
     distortion: str = _opt(
         "auto",

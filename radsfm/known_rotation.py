@@ -119,8 +119,13 @@ def new_highs() -> highspy.Highs:
 _BANNER_SHOWN = False
 
 
-# The bisection switches to warm-started simplex when eps_u - eps_l < HYBRID_GAP * eps_u.
+# The bisection switches to warm-started simplex when eps_u - eps_l < HYBRID_GAP * eps_u, on
+# components of at most HYBRID_MAX_OBS observations. Measured: hloc-sacre-coeur (5.9k
+# observations) LP time 24.4 s -> 12.6 s (warm steps 0.06-0.9 s against 1.1-1.5 s of IPM); a
+# synthetic 16.5k-observation scene 62 s -> 76 s (the cold simplex took 35 s and warm steps 3-12 s,
+# no faster than the interior point method at that size).
 HYBRID_GAP = 0.1
+HYBRID_MAX_OBS = 8000
 
 
 class KnownRotationError(RuntimeError):
@@ -732,7 +737,9 @@ def _bisect(
             eps = float(np.sqrt(eps_l * eps_u))  # geometric while the bracket is wide
         else:
             eps = 0.5 * (eps_l + eps_u)
-        warm = options.hybrid and eps_l > 0.0 and gap < HYBRID_GAP * eps_u
+        warm = (
+            options.hybrid and lp.m <= HYBRID_MAX_OBS and eps_l > 0.0 and gap < HYBRID_GAP * eps_u
+        )
         t, X, s, status, dt = lp.solve(eps, warm_simplex=warm)
         r = lp.residuals(t, X) if t is not None else None
         rmax = float(np.max(r)) if r is not None else np.inf
