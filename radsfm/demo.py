@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from radsfm.config import DemoConfig, KnownRotationConfig, LocalizeConfig, RetriangulateConfig
+from radsfm.geometry import rotation_angle_deg
 
 
 @dataclass
@@ -105,11 +106,6 @@ def run_demo(
     return DemoResult(input_model, output_model, rows, loc, kr)
 
 
-def _rot_deg(Ra: np.ndarray, Rb: np.ndarray) -> float:
-    c = np.clip((np.trace(Ra @ Rb.T) - 1) / 2, -1.0, 1.0)
-    return float(np.degrees(np.arccos(c)))
-
-
 def _demo_localize(tmp: Path, synth, demo: DemoConfig) -> dict[str, Any]:
     """Localise every image of the re-triangulated model; errors against the true poses."""
     from radsfm import localize
@@ -125,7 +121,7 @@ def _demo_localize(tmp: Path, synth, demo: DemoConfig) -> dict[str, Any]:
             continue
         est = result.reconstruction.images[iid]
         P, T = est.cam_from_world(), synth.cams_from_world[iid]
-        rot.append(_rot_deg(P.rotation.matrix(), T.rotation.matrix()))
+        rot.append(rotation_angle_deg(P.rotation.matrix(), T.rotation.matrix()))
         c_est = -P.rotation.matrix().T @ np.asarray(P.translation)
         c_true = -T.rotation.matrix().T @ np.asarray(T.translation)
         pos.append(float(np.linalg.norm(c_est - c_true)))

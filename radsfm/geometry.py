@@ -18,3 +18,9 @@ def umeyama(src: np.ndarray, dst: np.ndarray, with_scale: bool = True):
     Q = U @ D @ Vt
     s = np.trace(np.diag(S) @ D) / (a * a).sum(1).mean() if with_scale else 1.0
     return s, Q, mu_d - s * Q @ mu_s
+
+
+def rotation_angle_deg(Ra: np.ndarray, Rb: np.ndarray) -> float:
+    """Angle (deg) of the rotation Ra Rb^T."""
+    c = (np.trace(np.asarray(Ra) @ np.asarray(Rb).T) - 1) / 2
+    return float(np.degrees(np.arccos(np.clip(c, -1.0, 1.0))))

@@ -458,6 +458,13 @@ class _KnownRotationLP:
             self._warm_basis = None
         return self._warm
 
+    def _check_time_limit(self, status, eps: float) -> None:
+        if status == highspy.HighsModelStatus.kTimeLimit:
+            raise KnownRotationError(
+                f"HiGHS hit the time limit ({self.options.time_limit:g} s) on an LP with "
+                f"{self.num_row} rows and {self.num_col} columns (eps {eps:.4g} px)"
+            )
+
     def _run_warm(self, lp, eps):
         h = self._warm_highs()
         t0 = time.perf_counter()
@@ -471,11 +478,7 @@ class _KnownRotationLP:
             self._warm_basis = h.getBasis()
         dt = time.perf_counter() - t0
         self.lp_times.append(dt)
-        if status == highspy.HighsModelStatus.kTimeLimit:
-            raise KnownRotationError(
-                f"HiGHS hit the time limit ({self.options.time_limit:g} s) on an LP with "
-                f"{self.num_row} rows and {self.num_col} columns (eps {eps:.4g} px)"
-            )
+        self._check_time_limit(status, eps)
         return status, h.modelStatusToString(status), dt
 
     def _run(self, lp, eps):
@@ -499,11 +502,7 @@ class _KnownRotationLP:
         dt = time.perf_counter() - t0
         self.lp_times.append(dt)
         name = h.modelStatusToString(status)
-        if status == highspy.HighsModelStatus.kTimeLimit:
-            raise KnownRotationError(
-                f"HiGHS hit the time limit ({self.options.time_limit:g} s) on an LP with "
-                f"{self.num_row} rows and {self.num_col} columns (eps {eps:.4g} px)"
-            )
+        self._check_time_limit(status, eps)
         return status, name, dt
 
     def _solve_primal(self, eps: float, warm: bool = False):

@@ -41,7 +41,14 @@ import pycolmap
 
 from radsfm import _core
 from radsfm.config import ConfigError, KnownRotationConfig
-from radsfm.io.colmap import Model, ModelError, apply_points, extract_arrays
+from radsfm.geometry import rotation_angle_deg
+from radsfm.io.colmap import (
+    Model,
+    ModelError,
+    apply_points,
+    detach_observations,
+    extract_arrays,
+)
 from radsfm.known_rotation import (
     KnownRotationError,
     KnownRotationResult,
@@ -74,11 +81,6 @@ class KnownRotationSfMResult:
     errors_after_ba: np.ndarray | None = None
     point_xyz: np.ndarray | None = None  # (K, 3) of the written points
     point_errors: np.ndarray | None = None  # (K,) mean reprojection error per written point
-
-
-def _rot_deg(Ra: np.ndarray, Rb: np.ndarray) -> float:
-    c = np.clip((np.trace(Ra @ Rb.T) - 1) / 2, -1.0, 1.0)
-    return float(np.degrees(np.arccos(c)))
 
 
 def _upgrade_camera(
@@ -218,20 +220,6 @@ def _resolve_pinhole(rec: pycolmap.Reconstruction, image_id: int) -> bool:
         im.cam_from_world().rotation, np.array([g1 / f, g2 / f, t3])
     )
     return True
-
-
-def _detach(rec, tracks, keep_point, keep_obs, drop) -> np.ndarray:
-    """Detach observations ``drop`` from the points of ``rec``; a point left with fewer than 2
-    observations is deleted. Returns the new keep_point."""
-    owner = np.repeat(np.arange(tracks.num_tracks), tracks.track_lengths)
-    left = np.bincount(owner[keep_obs & ~drop], minlength=tracks.num_tracks)
-    gone = keep_point & (left < 2)
-    ids = tracks.point3D_ids
-    for k in np.flatnonzero(gone):
-        rec.delete_point3D(int(ids[k]))
-    for o in np.flatnonzero(drop & ~gone[owner]):
-        rec.delete_observation(int(tracks.obs_image_ids[o]), int(tracks.obs_point2D_idxs[o]))
-    return keep_point & ~gone
 
 
 def _observation_errors(
@@ -632,7 +620,7 @@ def _known_rotation_sfm(
                     "model cannot fit these cameras; try --distortion auto or another model"
                 )
             if big.any():
-                keep_point = _detach(rec, tracks, keep_point, keep_obs, big)
+                keep_point = detach_observations(rec, tracks, keep_point, keep_obs, big)
                 keep_obs &= ~big & keep_point[problem.obs_point]
                 keep_obs_up &= keep_obs
                 out.errors_after_ba[~keep_obs_up] = np.nan
@@ -706,7 +694,7 @@ def _bundle_adjust(
     summary = adjuster.solve()
     index = {int(i): k for k, i in enumerate(all_ids)}
     change = max(
-        (_rot_deg(rec.images[iid].cam_from_world().rotation.matrix(), R_in[index[iid]])
+        (rotation_angle_deg(rec.images[iid].cam_from_world().rotation.matrix(), R_in[index[iid]])
          for iid in image_ids),
         default=0.0,
     )  # fmt: skip

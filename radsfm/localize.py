@@ -37,6 +37,7 @@ import pycolmap
 
 from radsfm import _core
 from radsfm.config import ConfigError, LocalizeConfig
+from radsfm.geometry import rotation_angle_deg
 from radsfm.io.colmap import Model, ModelError, check_model, extract_arrays
 from radsfm.report.stats import error_stats
 
@@ -776,8 +777,7 @@ def localize_image(
         float(np.nanmax(_errors(uv_cam[inl], uv_model[inl]))) if inl.any() else None
     )
     R0 = pose_in[:, :3]
-    cos = np.clip((np.trace(R @ R0.T) - 1) / 2, -1.0, 1.0)
-    rec["rotation_change_deg"] = float(np.degrees(np.arccos(cos)))
+    rec["rotation_change_deg"] = rotation_angle_deg(R, R0)
     c_in, c_new = -R0.T @ pose_in[:, 3], -R.T @ t
     rec["center_change"] = float(np.linalg.norm(c_new - c_in))
     rec["cam_from_world"] = {"R": R.tolist(), "t": t.tolist()}
@@ -1081,10 +1081,12 @@ def main(
     progress: Callable[[int, int], None] | None = None,
     full_config: dict[str, Any] | None = None,
     images: list[str] | tuple[str, ...] | None = None,
+    run: Callable[..., LocalizationResult] | None = None,
 ) -> tuple[LocalizationResult, dict[str, Any]]:
     """Folder in, folder out: reads INPUT, localises the images (by name; default all registered),
     writes OUTPUT atomically, returns the result and the report. Raises ModelError/ConfigError on
-    bad input; never touches INPUT."""
+    bad input; never touches INPUT. ``run(model, config, image_ids, progress=...)`` replaces
+    ``localize`` (``radsfm.engine.localize.localize`` runs it on an engine)."""
     from pathlib import Path
 
     from radsfm.config import to_dict
@@ -1102,7 +1104,7 @@ def main(
     model = read_model(input_path)
     t_read = time.perf_counter() - t0
     image_ids = select_images(model, images)
-    result = localize(model, config, image_ids, progress=progress)
+    result = (run or localize)(model, config, image_ids, progress=progress)
     result.timings = {"read_model_s": t_read, **result.timings}
     report = build_report(
         "localize",

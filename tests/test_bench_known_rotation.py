@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import numpy as np
-import pycolmap
 
 from radsfm.bench.known_rotation import evaluate, problem_from_geometry
 from radsfm.bench.known_rotation_data import make_scene
@@ -47,9 +46,7 @@ def test_problem_from_geometry_reprojects_the_model():
     # distortion (18) is radial), and the cheirality sign holds.
     from radsfm.known_rotation import radial_residuals
 
-    images = [im for im in rec.images.values() if im.has_pose]
-    t = np.array([np.asarray(im.cam_from_world().translation) for im in images])
+    t = np.array([rec.images[int(i)].cam_from_world().translation for i in problem.image_ids])
     r = radial_residuals(problem.R, t, X, problem.obs_cam, problem.obs_point, problem.centred())
     assert problem.num_observations > 50
     assert np.max(r) < 1e-8
-    assert isinstance(rec, pycolmap.Reconstruction)

@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from radsfm.bench.known_rotation_data import K_DIRECTION, distort_project, make_scene
+from radsfm.bench.known_rotation_data import K_DIRECTION, make_scene
 from radsfm.known_rotation import KnownRotationOptions, KnownRotationProblem, solve_known_rotation
 
 DATA_ROOT = Path("../shared/data")
@@ -38,36 +38,38 @@ PAPER_CORNER = {
 
 
 def problem_from_geometry(rec, seed: int, noise: float = 0.5, max_r2: float = 0.36):
-    """A Table 1 problem from a COLMAP reconstruction's geometry: (problem, X_true)."""
+    """A Table 1 problem from a COLMAP reconstruction's geometry: (problem, X_true). The tracks
+    come from ``problem_from_model`` (bulk arrays); every observation is re-projected with (18)
+    at a random strength per image, observations past r^2 = max_r2 or behind the camera dropped."""
+    from radsfm.io.colmap import Model, extract_arrays
+    from radsfm.known_rotation import problem_from_model
+
+    model = Model.from_reconstruction(rec)
+    views, tracks = extract_arrays(model)
+    base = problem_from_model(model)
+    X = np.array([rec.points3D[int(p)].xyz for p in tracks.point3D_ids]).reshape(-1, 3)
     rng = np.random.default_rng(seed)
-    ids = sorted(rec.points3D)
-    index = {p: k for k, p in enumerate(ids)}
-    X = np.array([rec.points3D[p].xyz for p in ids])
-    images = [im for im in rec.images.values() if im.has_pose]
-    R, pp, focal, cams, pts, xy = [], [], [], [], [], []
-    for im in images:
-        P = im.cam_from_world()
-        Ri, ti = P.rotation.matrix(), np.asarray(P.translation)
-        cam = im.camera
-        f = float(cam.mean_focal_length())
-        c = np.array([cam.principal_point_x, cam.principal_point_y])
-        k = rng.uniform(0, 1) * K_DIRECTION
-        obs = [index[p.point3D_id] for p in im.points2D if p.has_point3D()]
-        if not obs:
-            continue
-        j = np.array(obs)
-        px, r2, z = distort_project(Ri, ti, X[j], f, c, k)
-        ok = (z > 0) & (r2 < max_r2)
-        R.append(Ri)
-        pp.append(c)
-        focal.append(f)
-        n = len(R) - 1
-        cams.append(np.full(ok.sum(), n))
-        pts.append(j[ok])
-        xy.append(px[ok] + rng.normal(size=(ok.sum(), 2)) * noise)
-    cam_a, pt_a = np.concatenate(cams), np.concatenate(pts)
+    k = rng.uniform(0, 1, base.num_cameras)[:, None] * K_DIRECTION  # per image, (18)
+    cam, pt = base.obs_cam, base.obs_point
+    Y = np.einsum("mab,mb->ma", views.R[cam], X[pt]) + views.t[cam]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u = Y[:, :2] / Y[:, 2:3]
+    r2 = (u * u).sum(1)
+    kc = k[cam]
+    fr = 1 + kc[:, 0] * r2 + kc[:, 1] * r2**2 + kc[:, 2] * r2**3
+    xy = base.focal[cam][:, None] * u * fr[:, None] + base.principal_point[cam]
+    ok = (Y[:, 2] > 0) & (r2 < max_r2)
+    xy = xy[ok] + rng.normal(size=(int(ok.sum()), 2)) * noise
     problem = KnownRotationProblem(
-        np.array(R), np.array(pp), cam_a, pt_a, np.concatenate(xy), len(X), focal=np.array(focal)
+        base.R,
+        base.principal_point,
+        cam[ok],
+        pt[ok],
+        xy,
+        len(X),
+        focal=base.focal,
+        image_ids=base.image_ids,
+        point3D_ids=base.point3D_ids,
     )
     return problem, X
 

@@ -42,6 +42,7 @@ from radsfm.bench.radial_data import (
     random_rotation,
     rational_h,
 )
+from radsfm.geometry import rotation_angle_deg
 
 # --- paper 001, Table 2 (microseconds; rows lambda, columns mu) -----------------------------------
 # Univariate-polynomial solvers (Sec. 4.1.1) and polynomial-eigenvalue (PEP, Sec. 4.1.2) versions.
@@ -141,9 +142,7 @@ _rand_rot = random_rotation
 _h = rational_h
 
 
-def rotation_error_deg(Ra: np.ndarray, Rb: np.ndarray) -> float:
-    c = (np.trace(np.asarray(Ra) @ np.asarray(Rb).T) - 1) / 2
-    return float(np.degrees(np.arccos(np.clip(c, -1.0, 1.0))))
+rotation_error_deg = rotation_angle_deg
 
 
 def _median(v) -> float | None:

@@ -63,41 +63,6 @@ def main(
     images: list[str] | tuple[str, ...] | None = None,
 ) -> tuple[LocalizationResult, dict[str, Any]]:
     """``radsfm.localize.main`` (folder in, folder out, atomic) on ``config.engine``."""
-    from pathlib import Path
-
-    from radsfm.config import to_dict
-    from radsfm.io.colmap import atomic_output_dir, check_output, read_model
-    from radsfm.report.json_report import build_report, write_report
-
-    if not distributes(config.engine, config.workers):
-        return single.main(
-            input_path, output_path, config, overwrite, progress, full_config, images
-        )
-    input_path, output_path = Path(input_path), Path(output_path)
-    config.check()
-    check_output(input_path, output_path, overwrite)
-    t0 = time.perf_counter()
-    model = read_model(input_path)
-    t_read = time.perf_counter() - t0
-    image_ids = single.select_images(model, images)
-    result = localize(model, config, image_ids, progress=progress)
-    result.timings = {"read_model_s": t_read, **result.timings}
-    report = build_report(
-        "localize",
-        full_config if full_config is not None else {"localize": to_dict(config)},
-        config.seed,
-        result.stats,
-        result.timings,
-        extra={
-            "input": str(input_path),
-            "output": str(output_path),
-            "input_format": model.format,
-            "images_requested": list(images) if images else None,
-        },
+    return single.main(
+        input_path, output_path, config, overwrite, progress, full_config, images, run=localize
     )
-    with atomic_output_dir(output_path, overwrite) as tmp:
-        single.write_outputs(tmp, result, model.format, config, report)
-        result.timings["total_s"] = time.perf_counter() - t0
-        report["timings_s"] = dict(result.timings)
-        write_report(tmp / "report.json", report)
-    return result, report

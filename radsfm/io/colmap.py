@@ -309,26 +309,41 @@ def apply_points(
     keep_point: np.ndarray,
     keep_obs: np.ndarray,
 ) -> np.ndarray:
-    """Write new positions into ``rec``; delete failed points and detach outlier observations.
-
-    A kept point left with fewer than 2 kept observations is deleted too (COLMAP would delete it
-    on the detach that leaves it with one); returns the points actually kept.
-    One Python step per point (positions) and per removed observation; never per kept observation.
-    """
+    """Write new positions into ``rec``; delete failed points and detach outlier observations
+    (``detach_observations``). Returns the points actually kept."""
     ids = tracks.point3D_ids
-    owner = np.repeat(np.arange(tracks.num_tracks), tracks.track_lengths)
-    remaining = np.bincount(owner[keep_obs & keep_point[owner]], minlength=tracks.num_tracks)
-    keep_point = keep_point & (remaining >= 2)
     for k in np.flatnonzero(~keep_point):
         rec.delete_point3D(int(ids[k]))
-    drop = np.flatnonzero(~keep_obs & keep_point[owner])
-    for o in drop:
-        rec.delete_observation(int(tracks.obs_image_ids[o]), int(tracks.obs_point2D_idxs[o]))
+    every = np.ones(len(keep_obs), bool)
+    keep_point = detach_observations(rec, tracks, keep_point, every, ~keep_obs)
     pts = rec.points3D
     for k in np.flatnonzero(keep_point):
         pts[int(ids[k])].xyz = xyz[k]
     rec.update_point_3d_errors()
     return keep_point
+
+
+def detach_observations(
+    rec: pycolmap.Reconstruction,
+    tracks: TrackArrays,
+    keep_point: np.ndarray,
+    attached: np.ndarray,
+    drop: np.ndarray,
+) -> np.ndarray:
+    """Detach the observations ``drop`` from ``rec``, whose points ``keep_point`` hold the
+    observations ``attached``. A point left with fewer than 2 is deleted (COLMAP would delete it
+    on the detach that leaves it with one, and the next detach would fail). Returns the points
+    kept. One Python step per removed point or observation; never per kept observation."""
+    ids = tracks.point3D_ids
+    owner = np.repeat(np.arange(tracks.num_tracks), tracks.track_lengths)
+    attached = attached & keep_point[owner]
+    left = np.bincount(owner[attached & ~drop], minlength=tracks.num_tracks)
+    gone = keep_point & (left < 2)
+    for k in np.flatnonzero(gone):
+        rec.delete_point3D(int(ids[k]))
+    for o in np.flatnonzero(drop & attached & ~gone[owner]):
+        rec.delete_observation(int(tracks.obs_image_ids[o]), int(tracks.obs_point2D_idxs[o]))
+    return keep_point & ~gone
 
 
 def write_model(rec: pycolmap.Reconstruction, path: Path, fmt: str) -> None:
