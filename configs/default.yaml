@@ -112,7 +112,7 @@ known_rotation:
   tolerance: 0.001
   # outlier rounds until the L-infinity radial error is <= this (px)
   max_error: 4.0
-  # HiGHS LP method: ipm, simplex or auto
+  # LP method: structured (radsfm's IPM), ipm or simplex (HiGHS), or auto
   lp_method: auto
   # initial upper bound of the bisection (px); 0: from the data (max |x - pp|)
   eps_upper: 200.0

@@ -273,7 +273,9 @@ class LocalizeConfig:
 class KnownRotationConfig:
     tolerance: float = _opt(1e-3, "bisection stops when eps_upper - eps_lower <= this (px)")
     max_error: float = _opt(4.0, "outlier rounds until the L-infinity radial error is <= this (px)")
-    lp_method: str = _opt("auto", "HiGHS LP method: ipm, simplex or auto")
+    lp_method: str = _opt(
+        "auto", "LP method: structured (radsfm's IPM), ipm or simplex (HiGHS), or auto"
+    )
     eps_upper: float = _opt(
         200.0, "initial upper bound of the bisection (px); 0: from the data (max |x - pp|)"
     )
@@ -355,8 +357,10 @@ class KnownRotationConfig:
                 raise ConfigError(f"known_rotation.{name} must be a finite number > 0")
         if not 0 <= self.eps_upper < float("inf"):
             raise ConfigError("known_rotation.eps_upper must be a finite number >= 0")
-        if self.lp_method not in ("ipm", "simplex", "auto"):
-            raise ConfigError("known_rotation.lp_method must be ipm, simplex or auto")
+        if self.lp_method not in ("auto", "structured", "ipm", "simplex"):
+            raise ConfigError(
+                "known_rotation.lp_method must be auto, structured, ipm or simplex"
+            )
         if self.scheme not in ("bisection", "dinkelbach"):
             raise ConfigError("known_rotation.scheme must be bisection or dinkelbach")
         if self.lp_form not in ("dual", "primal"):

@@ -83,6 +83,10 @@ LP_UPDATE = "passModel"
 # (Illinois) on the LP's optimal slack s*(eps) was measured worse than both (15 LPs against 11 on
 # hloc-sacre-coeur): s* is far steeper above eps* than below it.
 SCHEMES = ("bisection", "dinkelbach")
+# 'structured': the interior point method of the C++ core on the LP's bundle-adjustment
+# structure (HiGHS when it does not fit or is undecided); 'ipm' / 'simplex': HiGHS only;
+# 'auto': structured where it fits, else HiGHS.
+LP_METHODS = ("auto", "structured", "ipm", "simplex")
 
 
 def new_highs() -> highspy.Highs:
@@ -136,7 +140,7 @@ class KnownRotationError(RuntimeError):
 class KnownRotationOptions:
     tolerance: float = 1e-3  # px: bisection stops when eps_u - eps_l <= tolerance
     max_error: float = 4.0  # px: outlier rounds until the L-infinity radial error is <= this
-    lp_method: str = "auto"  # 'ipm' | 'simplex' | 'auto'
+    lp_method: str = "auto"  # see LP_METHODS
     eps_upper: float | None = 200.0  # px: initial upper bound; None: from the data (max |x|)
     time_limit: float = 300.0  # s per LP
     seed: int = 0  # HiGHS random seed
@@ -153,8 +157,10 @@ class KnownRotationOptions:
     hybrid: bool = True
 
     def __post_init__(self) -> None:
-        if self.lp_method not in ("ipm", "simplex", "auto"):
-            raise ValueError(f"lp_method must be ipm, simplex or auto, not {self.lp_method!r}")
+        if self.lp_method not in LP_METHODS:
+            raise ValueError(
+                f"lp_method must be one of {', '.join(LP_METHODS)}, not {self.lp_method!r}"
+            )
         if self.scheme not in SCHEMES:
             raise ValueError(f"scheme must be one of {', '.join(SCHEMES)}, not {self.scheme!r}")
         if not self.tolerance > 0:
@@ -327,6 +333,7 @@ class _KnownRotationLP:
             H = e3
         nc = A.shape[1]
         self.nc = nc
+        self.A, self.B, self.H = A, B, H  # (m, nc, d), (m, nc, d), (m, d): the structured IPM
         self.num_cone_rows = nc * m
         self.num_row = (nc + 1) * m
         # rows: cone rows of obs o are o*nc + k; cheirality rows nc*m + o.
@@ -398,13 +405,27 @@ class _KnownRotationLP:
         h.setOptionValue("random_seed", int(options.seed))
         h.setOptionValue("time_limit", float(options.time_limit))
         method = options.lp_method
+        structured_fits = self.num_col - 1 <= STRUCTURED_MAX_UNKNOWNS and (
+            d * ni + 1 <= STRUCTURED_MAX_CAMERA_UNKNOWNS
+        )
+        if method == "structured" and not structured_fits:
+            method = "auto"  # too many cameras for its dense Schur complement: HiGHS
         if method == "auto":
-            method = (
-                "ipm" if options.lp_form == "dual" or self.num_row > AUTO_IPM_ROWS else "simplex"
-            )
+            if structured_fits:
+                method = "structured"
+            else:
+                method = (
+                    "ipm"
+                    if options.lp_form == "dual" or self.num_row > AUTO_IPM_ROWS
+                    else "simplex"
+                )
         self.method = method
-        h.setOptionValue("solver", method)
-        if method == "ipm":
+        # HiGHS: the method itself, or the fallback of the structured solver.
+        highs_method = "ipm" if method == "structured" else method
+        self.highs_method = highs_method
+        h.setOptionValue("solver", highs_method)
+        self.structured_fallbacks = 0
+        if highs_method == "ipm":
             # The solution is only used through its residuals: an interior (central) point is
             # what the bisection wants, a vertex from crossover costs time and has worse margins.
             h.setOptionValue("run_crossover", "off")
@@ -412,27 +433,29 @@ class _KnownRotationLP:
         self.fallbacks = 0
         self.last_obs_weight: np.ndarray | None = None
 
-    def coefficients(self, eps: float) -> tuple[np.ndarray, np.ndarray]:
-        """Matrix values and row upper bounds at eps."""
-        m, nc = self.m, self.nc
+    def cone_constants(self, eps: float) -> tuple[np.ndarray, np.ndarray]:
+        """Per observation: the constant c of its cone rows at eps (15) and whether the rows
+        are void (eps >= |x|: only cheirality)."""
         if self.model == "radial":
             nx = self.norm_x
             with np.errstate(divide="ignore", invalid="ignore"):
                 c = eps / np.sqrt(np.maximum(nx * nx - eps * eps, 0.0))
             void = ~(c <= C_MAX)  # eps >= |x| (or nearly): only cheirality for this obs
-            c = np.where(void, 0.0, c)
-            c_row = np.repeat(c, nc)
-            void_row = np.repeat(void, nc)
-        else:
-            c = eps / self.focal[self.obs_cam]
-            c_row = np.repeat(c, nc)
-            void_row = np.zeros(nc * m, bool)
+            return np.where(void, 0.0, c), void
+        return eps / self.focal[self.obs_cam], np.zeros(self.m, bool)
+
+    def coefficients(self, eps: float) -> tuple[np.ndarray, np.ndarray]:
+        """Matrix values and row upper bounds at eps."""
+        m, nc = self.m, self.nc
+        c, void = self.cone_constants(eps)
+        c_row = np.repeat(c, nc)
+        void_row = np.repeat(void, nc)
         c_all = np.concatenate([c_row, np.zeros(m)])
         values = self.va - c_all[self.nz_row] * self.vb
         row_upper = np.concatenate([np.where(void_row, INF, 0.0), np.full(m, INF)])
         return values, row_upper
 
-    def solve(self, eps: float, warm_simplex: bool = False):
+    def solve(self, eps: float, warm_simplex: bool = False, need_duals: bool = False):
         """Returns (t (ni, d), X (nj, 3), slack, status string, LP seconds).
 
         ``warm_simplex``: the primal slack LP by dual simplex started from the basis of the
@@ -442,11 +465,91 @@ class _KnownRotationLP:
         interior point method (the first, cold, solve ~2 s). Its vertex solutions have max
         residual ~eps (no tightening of the upper bound), so the bisection uses it only once the
         bracket is narrow (``HYBRID_GAP``)."""
+        self.last_eps = eps
+        self.last_not_central = False
         if warm_simplex:
             return self._solve_primal(eps, warm=True)
+        if self.method == "structured":
+            out = self._solve_structured(eps, need_duals)
+            if out is None and not need_duals:
+                # Undecided: eps is within the solver's accuracy of eps* (|s*| ~ 1e-4 and
+                # less). A level half a tolerance lower is as useful to the bisection and
+                # easier to decide (infeasible by a wider margin, or feasible: then eps* is
+                # lower still); the caller reads the level actually solved from last_eps.
+                lower = eps - 0.5 * self.options.tolerance
+                spent = self._structured_dt
+                if lower > 0:
+                    out = self._solve_structured(lower, need_duals)
+                    if out is not None:
+                        self.last_eps = lower
+                        out = (*out[:4], out[4] + spent)
+            if out is not None:
+                return out
+            self.structured_fallbacks += 1
         if self.options.lp_form == "dual":
             return self._solve_dual(eps)
         return self._solve_primal(eps)
+
+    def _solve_structured(self, eps: float, need_duals: bool = False):
+        """The LP at eps by the structured interior point method of the C++ core
+        (``lp/known_rotation_ipm.h``: Schur complement on the points, as in bundle
+        adjustment). Returns None when its answer is not decisive (not converged and |s*|
+        within its duality gap): the caller then tries a slightly lower level, then HiGHS.
+
+        Its LP has the same rows as the HiGHS one, each cone row scaled to unit norm in v (same
+        feasible set, same sign of s*) and the slack bounded by s >= -1 as in the dual form.
+        Unless ``need_duals`` (the outlier test reads the multipliers), the solver stops as
+        soon as its multipliers certify infeasibility (weak-duality bound > 0, returned as s).
+        """
+        from radsfm import _core
+
+        c, void = self.cone_constants(eps)
+        if not hasattr(self, "_Rd_obs"):
+            d = self.d
+            self._Rd_obs = np.ascontiguousarray(self.R[:, :d, :][self.obs_cam])
+            self._A = np.ascontiguousarray(self.A)
+            self._B = np.ascontiguousarray(self.B)
+            self._H = np.ascontiguousarray(self.H)
+            self._cam64 = np.ascontiguousarray(self.obs_cam, np.int64)
+            self._pt64 = np.ascontiguousarray(self.obs_point, np.int64)
+        X0 = t0 = None  # a previous solution as start was measured no faster (same iterations)
+        t_start = time.perf_counter()
+        r = _core.known_rotation_lp_ipm(
+            self._Rd_obs,
+            self._cam64,
+            self._pt64,
+            self._A,
+            self._B,
+            self._H,
+            np.ascontiguousarray(c, float),
+            np.ascontiguousarray(void, bool),
+            self.ni,
+            self.nj,
+            self.gauge_point,
+            float(self.options.box),
+            X0,
+            t0,
+            early_stop=not need_duals,
+        )
+        dt = time.perf_counter() - t_start
+        self.lp_times.append(dt)
+        self._structured_dt = dt
+        s_val = float(r["s"])
+        reason = int(r["stop_reason"])
+        if reason == 2:
+            s_val = float(r["lower_bound"])  # > 0: certified infeasible
+            self.last_not_central = True
+        decisive = reason in (1, 2) or (
+            r["primal_residual"] <= 1e-6 and abs(s_val) > 10 * r["gap"] * (1 + abs(s_val))
+        )
+        if not decisive:
+            return None
+        t = np.asarray(r["t"])
+        X = np.asarray(r["X"])
+        self.last_obs_weight = np.asarray(r["lam_obs"])
+        how = {1: "optimal", 2: "infeasible certified"}.get(reason, "best iterate")
+        name = f"Optimal (structured IPM, {how}, {r['iterations']} it)"
+        return t, X, s_val, name, dt
 
     def _warm_highs(self):
         if getattr(self, "_warm", None) is None:
@@ -488,7 +591,7 @@ class _KnownRotationLP:
             raise KnownRotationError("HiGHS rejected the LP (passModel failed)")
         h.run()
         status = h.getModelStatus()
-        if status == highspy.HighsModelStatus.kUnknown and self.method == "ipm":
+        if status == highspy.HighsModelStatus.kUnknown and self.highs_method == "ipm":
             # IPX without crossover sometimes stops with "no progress": crossover, then simplex.
             for opt, val, back in (("run_crossover", "on", "off"), ("solver", "simplex", "ipm")):
                 h.setOptionValue(opt, val)
@@ -641,6 +744,11 @@ class _KnownRotationLP:
 # dual at 2.1k observations 0.1-0.16 s per LP against 0.56-0.77 s for dual simplex, at 19k
 # observations 1.9-2.6 s against 29-36 s. On the primal form simplex is only used below this size.
 AUTO_IPM_ROWS = 20000
+# The structured interior point method (C++ core) is 'auto' wherever its dense Schur complement
+# on the camera unknowns (d I + 1) stays small; measured on a synthetic 27.7k-observation scene
+# (40 cameras): 0.4-1.0 s per LP against 3-5.5 s for HiGHS's IPX on the dual form.
+STRUCTURED_MAX_CAMERA_UNKNOWNS = 4001
+STRUCTURED_MAX_UNKNOWNS = 50_000_000
 
 
 def feasibility_lp(problem: KnownRotationProblem, eps: float, options=None, model="radial"):
@@ -723,7 +831,7 @@ def _bisect(
             eps = min(2 * eps, max_x * (1 + 1e-6) + 1.0)
 
     last_gain = np.inf
-    best_is_vertex = False
+    best_not_central = False
     while len(steps) < options.max_lps:
         gap = eps_u - eps_l
         if gap <= tol:
@@ -737,9 +845,14 @@ def _bisect(
         else:
             eps = 0.5 * (eps_l + eps_u)
         warm = (
-            options.hybrid and lp.m <= HYBRID_MAX_OBS and eps_l > 0.0 and gap < HYBRID_GAP * eps_u
+            options.hybrid
+            and lp.method != "structured"  # already fast; the hybrid is for HiGHS's IPM
+            and lp.m <= HYBRID_MAX_OBS
+            and eps_l > 0.0
+            and gap < HYBRID_GAP * eps_u
         )
         t, X, s, status, dt = lp.solve(eps, warm_simplex=warm)
+        eps = getattr(lp, "last_eps", eps)  # the level actually decided (see solve)
         r = lp.residuals(t, X) if t is not None else None
         rmax = float(np.max(r)) if r is not None else np.inf
         ok = rmax <= eps * (1 + 1e-9) + 1e-12
@@ -749,7 +862,9 @@ def _bisect(
         prev_u = eps_u
         if r is not None and rmax < eps_u:
             best_t, best_X, best_r, eps_u = t, X, r, rmax
-            best_is_vertex = warm
+            # a warm-simplex vertex, or an interior point solve stopped at its infeasibility
+            # certificate: an upper bound, but not a central point of the sublevel set
+            best_not_central = warm or lp.last_not_central
         if not ok and s > 0:
             eps_l = max(eps_l, eps)
         elif not ok:
@@ -757,10 +872,10 @@ def _bisect(
             # at its own residual (already taken as upper bound), no lower bound.
             pass
         last_gain = prev_u - eps_u if ok else 0.0
-    if best_is_vertex:
-        # A warm-simplex vertex certified the upper bound: its points are an extreme point of
-        # the sublevel set. One interior point solve at that level gives a central solution
-        # (max residual <= eps_u, much closer to the truth), as without the hybrid.
+    if best_not_central:
+        # A warm-simplex vertex or an early-stopped interior point iterate certified the upper
+        # bound: not a central point of the sublevel set. One interior point solve at that
+        # level gives a central solution (max residual <= eps_u, much closer to the truth).
         t, X, s, status, dt = lp.solve(eps_u * (1 + 1e-9))
         r = lp.residuals(t, X) if t is not None else None
         rmax = float(np.max(r)) if r is not None else np.inf
@@ -943,7 +1058,7 @@ def solve_known_rotation(
             # a set of observations that cannot be fitted together within max_error (it bounds
             # the optimum from below): detach it and start again. Feasible: no outlier round
             # is needed, and its solution is the first upper bound of the bisection.
-            t, X, s_val, status, dt = lp.solve(options.max_error)
+            t, X, s_val, status, dt = lp.solve(options.max_error, need_duals=True)
             r = lp.residuals(t, X) if t is not None else None
             rmax = float(np.max(r)) if r is not None else np.inf
             feasible = rmax <= options.max_error * (1 + 1e-9)

@@ -39,9 +39,11 @@ from radsfm.cli.common import config_options, flag_overrides, user_errors
 )
 @click.option(
     "--lp-method",
-    type=click.Choice(["ipm", "simplex", "auto"]),
+    type=click.Choice(["auto", "structured", "ipm", "simplex"]),
     default=None,
-    help="HiGHS LP method [default: auto].",
+    help="LP method: 'structured' = radsfm's interior point method on the LP's bundle-"
+    "adjustment structure (C++ core; HiGHS where it does not fit or is undecided), 'ipm' / "
+    "'simplex' = HiGHS only, 'auto' = structured where it fits [default: auto].",
 )
 @click.option(
     "--no-upgrade",

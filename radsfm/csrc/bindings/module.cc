@@ -9,6 +9,7 @@ void register_triangulation(nb::module_& m);
 void register_model_io(nb::module_& m);
 void register_solvers(nb::module_& m);
 void register_localize(nb::module_& m);
+void register_known_rotation(nb::module_& m);
 }  // namespace radsfm::bindings
 
 NB_MODULE(_core, m) {
@@ -19,4 +20,5 @@ NB_MODULE(_core, m) {
   radsfm::bindings::register_model_io(m);
   radsfm::bindings::register_solvers(m);
   radsfm::bindings::register_localize(m);
+  radsfm::bindings::register_known_rotation(m);
 }

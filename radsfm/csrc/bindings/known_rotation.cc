@@ -1,0 +1,98 @@
+// Known-rotation SfM (paper 002): the structured interior point solver of its feasibility LP
+// (lp/known_rotation_ipm.h), used by radsfm.known_rotation for lp_method "structured".
+#include <nanobind/stl/optional.h>
+
+#include <optional>
+
+#include "bindings/common.h"
+#include "lp/known_rotation_ipm.h"
+
+namespace radsfm::bindings {
+namespace {
+
+template <typename T>
+std::vector<T> copy_array(const CArray<T>& a) {
+  return std::vector<T>(a.data(), a.data() + a.size());
+}
+
+}  // namespace
+
+void register_known_rotation(nb::module_& m) {
+  m.def(
+      "known_rotation_lp_ipm",
+      [](const CArray<double>& Rd, const CArray<int64_t>& cam, const CArray<int64_t>& pt,
+         const CArray<double>& A, const CArray<double>& B, const CArray<double>& H,
+         const CArray<double>& c, const CArray<bool>& void_obs, int num_cameras, int num_points,
+         int gauge, double box, std::optional<CArray<double>> X0,
+         std::optional<CArray<double>> t0, int max_iterations, double tolerance, bool same_step,
+         bool verbose, bool early_stop) {
+        check_shape(Rd, {-1, -1, 3}, "Rd");
+        const long m = static_cast<long>(Rd.shape(0));
+        const long d = static_cast<long>(Rd.shape(1));
+        check_shape(cam, {m}, "cam");
+        check_shape(pt, {m}, "pt");
+        check_shape(A, {m, -1, d}, "A");
+        check_shape(B, {m, static_cast<long>(A.shape(1)), d}, "B");
+        check_shape(H, {m, d}, "H");
+        check_shape(c, {m}, "c");
+        check_shape(void_obs, {m}, "void_obs");
+        lp::KnownRotationLPData data;
+        data.d = static_cast<int>(d);
+        data.nc = static_cast<int>(A.shape(1));
+        data.num_cameras = num_cameras;
+        data.num_points = num_points;
+        data.cam = copy_array(cam);
+        data.pt = copy_array(pt);
+        data.Rd = copy_array(Rd);
+        data.A = copy_array(A);
+        data.B = copy_array(B);
+        data.H = copy_array(H);
+        data.gauge = gauge;
+        data.box = box;
+        std::vector<uint8_t> vo(m);
+        for (long o = 0; o < m; ++o) vo[o] = void_obs.data()[o] ? 1 : 0;
+        const double* x0 = nullptr;
+        const double* tt0 = nullptr;
+        if (X0 && t0) {
+          check_shape(*X0, {num_points, 3}, "X0");
+          check_shape(*t0, {num_cameras, d}, "t0");
+          x0 = X0->data();
+          tt0 = t0->data();
+        }
+        lp::IpmOptions opt;
+        opt.max_iterations = max_iterations;
+        opt.tolerance = tolerance;
+        opt.same_step = same_step;
+        opt.verbose = verbose;
+        opt.early_stop = early_stop;
+        lp::IpmResult r;
+        {
+          nb::gil_scoped_release release;
+          r = lp::solve_known_rotation_lp(data, c.data(), vo.data(), x0, tt0, opt);
+        }
+        nb::dict out;
+        out["t"] = to_numpy(std::move(r.t), {static_cast<size_t>(num_cameras), static_cast<size_t>(d)});
+        out["X"] = to_numpy(std::move(r.X), {static_cast<size_t>(num_points), 3});
+        out["s"] = r.s;
+        out["lam_obs"] = to_numpy(std::move(r.lam_obs), {static_cast<size_t>(m)});
+        out["converged"] = r.converged;
+        out["stop_reason"] = r.stop_reason;
+        out["lower_bound"] = r.lower_bound;
+        out["iterations"] = r.iterations;
+        out["primal_residual"] = r.primal_residual;
+        out["dual_residual"] = r.dual_residual;
+        out["gap"] = r.gap;
+        return out;
+      },
+      nb::arg("Rd"), nb::arg("cam"), nb::arg("pt"), nb::arg("A"), nb::arg("B"), nb::arg("H"),
+      nb::arg("c"), nb::arg("void_obs"), nb::arg("num_cameras"), nb::arg("num_points"),
+      nb::arg("gauge"), nb::arg("box"), nb::arg("X0").none() = nb::none(),
+      nb::arg("t0").none() = nb::none(), nb::arg("max_iterations") = 100,
+      nb::arg("tolerance") = 1e-9, nb::arg("same_step") = true, nb::arg("verbose") = false,
+      nb::arg("early_stop") = false,
+      "Solve the known-rotation feasibility LP at one eps by the structured interior point "
+      "method (Schur complement on the points); returns t, X, s, per-observation multipliers, "
+      "convergence flag, iterations and final residuals.");
+}
+
+}  // namespace radsfm::bindings

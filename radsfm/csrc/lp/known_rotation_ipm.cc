@@ -1,0 +1,553 @@
+// Mehrotra predictor-corrector for the known-rotation LP; see the header for the LP and the
+// Schur complement. Notation (Nocedal & Wright, Sec. 14.2, inequality form):
+//   primal residual rp = G y + w - h, dual residual rd = G^T lam + c_cost, complementarity w lam,
+//   Newton:  G dy + dw = -rp,  G^T dlam = -rd,  lam dw + w dlam = rc
+//   => dlam = D (G dy + rp) + rc / w,  N dy = -rd - G^T (D rp + rc / w),  D = lam / w.
+#include "lp/known_rotation_ipm.h"
+
+#include <Eigen/Cholesky>
+#include <Eigen/Core>
+#include <Eigen/LU>
+#include <algorithm>
+#include <cstdio>
+#include <cmath>
+#include <limits>
+#include <stdexcept>
+
+namespace radsfm::lp {
+namespace {
+
+using Eigen::Matrix3d;
+using Eigen::MatrixXd;
+using Eigen::Vector3d;
+using Eigen::VectorXd;
+
+// Slack / multiplier pairs of the box rows (+y <= U and -y <= U per boxed variable).
+struct BoxPair {
+  VectorXd wp, wm, lp, lm;
+};
+
+template <int D>
+class Solver {
+ public:
+  using VecD = Eigen::Matrix<double, D, 1>;
+  using MatD = Eigen::Matrix<double, D, D>;
+  using Mat3D = Eigen::Matrix<double, 3, D>;
+  using MatD3 = Eigen::Matrix<double, D, 3>;
+
+  Solver(const KnownRotationLPData& data, const double* c, const uint8_t* void_obs,
+         const IpmOptions& options)
+      : data_(data), opt_(options) {
+    m_ = data.num_observations();
+    ni_ = data.num_cameras;
+    nj_ = data.num_points;
+    nu_ = D * ni_ + 1;
+    U_ = data.box;
+    R_.resize(m_);
+    for (int o = 0; o < m_; ++o) {
+      for (int a = 0; a < D; ++a)
+        for (int b = 0; b < 3; ++b) R_[o](a, b) = data.Rd[(o * D + a) * 3 + b];
+      if (data.pt[o] == data.gauge) R_[o].setZero();
+    }
+    // Rows grouped by observation: cone rows (unless void), then cheirality.
+    obs_start_.assign(m_ + 1, 0);
+    const int nc = data.nc;
+    for (int o = 0; o < m_; ++o) {
+      if (!void_obs[o]) {
+        for (int k = 0; k < nc; ++k) {
+          VecD g;
+          for (int a = 0; a < D; ++a)
+            g[a] = data.A[(o * nc + k) * D + a] - c[o] * data.B[(o * nc + k) * D + a];
+          const double n = g.norm();
+          if (!(n > 0)) continue;  // 0 <= s: not a constraint on v (cannot happen for eps < |x|)
+          g_.push_back(g / n);
+          sc_.push_back(-1.0 / n);
+          h_.push_back(0.0);
+        }
+      }
+      VecD hv;
+      for (int a = 0; a < D; ++a) hv[a] = -data.H[o * D + a];
+      g_.push_back(hv);
+      sc_.push_back(0.0);
+      h_.push_back(-1.0);
+      obs_start_[o + 1] = static_cast<int>(g_.size());
+    }
+    nr_ = static_cast<int>(g_.size());
+    // Observations grouped by point (CSR) for the elimination of the points.
+    pt_start_.assign(nj_ + 1, 0);
+    for (int o = 0; o < m_; ++o) ++pt_start_[data.pt[o] + 1];
+    for (int j = 0; j < nj_; ++j) pt_start_[j + 1] += pt_start_[j];
+    pt_obs_.resize(m_);
+    std::vector<int> fill(pt_start_.begin(), pt_start_.end() - 1);
+    for (int o = 0; o < m_; ++o) pt_obs_[fill[data.pt[o]]++] = o;
+    maskX_ = VectorXd::Ones(3 * nj_);
+    maskX_.segment<3>(3 * data.gauge).setZero();
+  }
+
+  IpmResult run(const double* X0, const double* t0) {
+    VectorXd X = VectorXd::Zero(3 * nj_), t = VectorXd::Zero(D * ni_);
+    double s = 0.0;
+    std::vector<VecD> v(m_);
+    if (X0 && t0) start_from(X0, t0, X, t, s, v);
+    VectorXd Gy(nr_);
+    apply_G(X, t, s, v, Gy);
+    VectorXd w(nr_), lam(nr_);
+    const int ncone = nr_ - m_;
+    for (int r = 0; r < nr_; ++r) {
+      w[r] = std::max(h_[r] - Gy[r], 1.0);
+      // Multipliers summing to the cost of s: its dual residual starts at ~0.
+      lam[r] = 0.5 / std::max(ncone, 1);
+    }
+    BoxPair bx{VectorXd::Constant(3 * nj_, U_), VectorXd::Constant(3 * nj_, U_),
+               maskX_ / U_, maskX_ / U_};
+    BoxPair bt{VectorXd::Constant(D * ni_, U_), VectorXd::Constant(D * ni_, U_),
+               VectorXd::Constant(D * ni_, 1.0 / U_), VectorXd::Constant(D * ni_, 1.0 / U_)};
+    double ws = std::max(1.0 + s, 1.0), ls = 0.5;
+    const double n_comp = nr_ + 2.0 * maskX_.sum() + 2.0 * D * ni_ + 1.0;
+
+    IpmResult res;
+    VectorXd rp(nr_), rdX(3 * nj_), rdt(D * ni_);
+    VectorXd rpXp(3 * nj_), rpXm(3 * nj_), rptp(D * ni_), rptm(D * ni_);
+    VectorXd Dr(nr_);
+    int it = 0;
+    double rp_norm = INFINITY, rd_norm = INFINITY, gap = INFINITY;
+    double lower_bound = -INFINITY;
+    double best_merit = INFINITY, bs = s, b_rp = INFINITY, b_rd = INFINITY, b_gap = INFINITY;
+    VectorXd bX = X, bt_ = t, blam = lam;
+    for (it = 1; it <= opt_.max_iterations; ++it) {
+      apply_G(X, t, s, v, Gy);
+      rp = Gy + w - Eigen::Map<const VectorXd>(h_.data(), nr_);
+      rpXp = (X + bx.wp - VectorXd::Constant(3 * nj_, U_)).cwiseProduct(maskX_);
+      rpXm = (-X + bx.wm - VectorXd::Constant(3 * nj_, U_)).cwiseProduct(maskX_);
+      rptp = t + bt.wp - VectorXd::Constant(D * ni_, U_);
+      rptm = -t + bt.wm - VectorXd::Constant(D * ni_, U_);
+      const double rps = -s + ws - 1.0;
+      double gs = apply_GT(lam, rdX, rdt);
+      // A rigorous lower bound on s* from the row multipliers alone (weak duality): for any
+      // kappa lam >= 0 with kappa sum lam_r |sc_r| <= 1, minimising the Lagrangian over the box
+      // and s gives  kappa sum_cheirality lam_r - (1 - kappa sum lam_r |sc_r|)
+      //              - U kappa |G^T lam|_1   (G^T lam restricted to the boxed X, t).
+      {
+        const double sum_sc = -gs;
+        const double kappa = sum_sc > 1.0 ? 1.0 / sum_sc : 1.0;
+        double cheir = 0.0;
+        for (int o = 0; o < m_; ++o) cheir += lam[obs_start_[o + 1] - 1];
+        lower_bound = kappa * cheir - (1.0 - kappa * sum_sc) -
+                      U_ * kappa * (rdX.cwiseProduct(maskX_).lpNorm<1>() + rdt.lpNorm<1>());
+      }
+      rdX = (rdX + bx.lp - bx.lm).cwiseProduct(maskX_);
+      rdt += bt.lp - bt.lm;
+      const double rds = gs - ls + 1.0;
+      const double comp = w.dot(lam) + bx.wp.dot(bx.lp) + bx.wm.dot(bx.lm) + bt.wp.dot(bt.lp) +
+                          bt.wm.dot(bt.lm) + ws * ls;
+      const double mu = comp / n_comp;
+      rp_norm = std::max({rp.lpNorm<Eigen::Infinity>(), rpXp.lpNorm<Eigen::Infinity>(),
+                          rpXm.lpNorm<Eigen::Infinity>(), rptp.lpNorm<Eigen::Infinity>(),
+                          rptm.lpNorm<Eigen::Infinity>(), std::abs(rps)});
+      rd_norm = std::max({rdX.lpNorm<Eigen::Infinity>(), rdt.lpNorm<Eigen::Infinity>(),
+                          std::abs(rds)});
+      double hl = 0.0;
+      for (int r = 0; r < nr_; ++r) hl += h_[r] * lam[r];
+      const double dual_obj = -hl - U_ * (bx.lp.sum() + bx.lm.sum() + bt.lp.sum() + bt.lm.sum()) - ls;
+      gap = std::abs(s - dual_obj) / (1.0 + std::abs(s));
+      const double tol = opt_.tolerance;
+      if (!std::isfinite(rp_norm) || !std::isfinite(rd_norm) || !std::isfinite(mu)) break;
+      // Keep the best iterate by its worst scaled optimality measure: past the attainable
+      // accuracy the iterates of a degenerate LP can drift (mu ~ 1e-20 with growing rd).
+      const double merit = std::max({rp_norm / (1 + U_), rd_norm / 10, gap / 100});
+      if (merit < best_merit) {
+        best_merit = merit;
+        bX = X;
+        bt_ = t;
+        bs = s;
+        blam = lam;
+        b_rp = rp_norm;
+        b_rd = rd_norm;
+        b_gap = gap;
+      }
+      if (merit <= tol) {
+        res.converged = true;
+        res.stop_reason = 1;
+        break;
+      }
+      if (opt_.early_stop) {
+        // The bisection only needs the sign of s*: stop once the multipliers certify s* > 0.
+        // (Feasible levels run to convergence: their central solution is the one kept, and
+        // an early primal feasible iterate was measured to recover the geometry worse.)
+        if (lower_bound > 0) {
+          bX = X;
+          bt_ = t;
+          bs = s;
+          blam = lam;
+          b_rp = rp_norm;
+          b_rd = rd_norm;
+          b_gap = gap;
+          res.stop_reason = 2;
+          break;
+        }
+      }
+      if (mu < 1e-18) break;
+
+      for (int r = 0; r < nr_; ++r) Dr[r] = lam[r] / w[r];
+      const VectorXd DXp = bx.lp.cwiseQuotient(bx.wp), DXm = bx.lm.cwiseQuotient(bx.wm);
+      const VectorXd Dtp = bt.lp.cwiseQuotient(bt.wp), Dtm = bt.lm.cwiseQuotient(bt.wm);
+      const double Ds = ls / ws;
+      if (!factorise(Dr, DXp + DXm, Dtp + Dtm, Ds)) break;
+
+      // One Newton direction for complementarity targets rc (rows, boxes, slack bound).
+      struct Dir {
+        VectorXd dX, dt, dw, dl, dwXp, dwXm, dlXp, dlXm, dwtp, dwtm, dltp, dltm;
+        double ds, dws, dls;
+      };
+      auto direction = [&](const VectorXd& rc, const VectorXd& rcXp, const VectorXd& rcXm,
+                           const VectorXd& rctp, const VectorXd& rctm, double rcs) {
+        Dir dd;
+        VectorXd q = Dr.cwiseProduct(rp) + rc.cwiseQuotient(w);
+        VectorXd qX(3 * nj_), qt(D * ni_);
+        const double qs = apply_GT(q, qX, qt);
+        const VectorXd qXp = DXp.cwiseProduct(rpXp) + rcXp.cwiseQuotient(bx.wp);
+        const VectorXd qXm = DXm.cwiseProduct(rpXm) + rcXm.cwiseQuotient(bx.wm);
+        const VectorXd qtp = Dtp.cwiseProduct(rptp) + rctp.cwiseQuotient(bt.wp);
+        const VectorXd qtm = Dtm.cwiseProduct(rptm) + rctm.cwiseQuotient(bt.wm);
+        const double qsb = Ds * rps + rcs / ws;
+        VectorXd rX = (-rdX - (qX + qXp - qXm)).cwiseProduct(maskX_);
+        VectorXd rt = -rdt - (qt + qtp - qtm);
+        const double rs = -rds - (qs - qsb);
+        solve_normal(rX, rt, rs, dd.dX, dd.dt, dd.ds);
+        // Iterative refinement against N applied as G^T D G (+ box terms): near the optimum D
+        // spans ~20 orders of magnitude and the Schur solve alone loses the dual residual.
+        for (int ref = 0; ref < opt_.refinement_steps; ++ref) {
+          VectorXd eX, et;
+          double es;
+          apply_normal(Dr, DXp + DXm, Dtp + Dtm, Ds, dd.dX, dd.dt, dd.ds, eX, et, es);
+          eX = (rX - eX).cwiseProduct(maskX_);
+          et = rt - et;
+          es = rs - es;
+          VectorXd cX, ct;
+          double cs;
+          solve_normal(eX, et, es, cX, ct, cs);
+          dd.dX += cX;
+          dd.dt += ct;
+          dd.ds += cs;
+        }
+        VectorXd Gdy(nr_);
+        std::vector<VecD> dv(m_);
+        apply_G(dd.dX, dd.dt, dd.ds, dv, Gdy);
+        dd.dw = -rp - Gdy;
+        dd.dwXp = (-rpXp - dd.dX).cwiseProduct(maskX_);
+        dd.dwXm = (-rpXm + dd.dX).cwiseProduct(maskX_);
+        dd.dwtp = -rptp - dd.dt;
+        dd.dwtm = -rptm + dd.dt;
+        dd.dws = -rps + dd.ds;
+        dd.dl = (rc - lam.cwiseProduct(dd.dw)).cwiseQuotient(w);
+        dd.dlXp = (rcXp - bx.lp.cwiseProduct(dd.dwXp)).cwiseQuotient(bx.wp).cwiseProduct(maskX_);
+        dd.dlXm = (rcXm - bx.lm.cwiseProduct(dd.dwXm)).cwiseQuotient(bx.wm).cwiseProduct(maskX_);
+        dd.dltp = (rctp - bt.lp.cwiseProduct(dd.dwtp)).cwiseQuotient(bt.wp);
+        dd.dltm = (rctm - bt.lm.cwiseProduct(dd.dwtm)).cwiseQuotient(bt.wm);
+        dd.dls = (rcs - ls * dd.dws) / ws;
+        return dd;
+      };
+      auto max_steps = [&](const Dir& dd, double& ap, double& ad) {
+        ap = ad = INFINITY;
+        step_bound(w, dd.dw, ap);
+        step_bound(bx.wp, dd.dwXp, ap);
+        step_bound(bx.wm, dd.dwXm, ap);
+        step_bound(bt.wp, dd.dwtp, ap);
+        step_bound(bt.wm, dd.dwtm, ap);
+        if (dd.dws < 0) ap = std::min(ap, -ws / dd.dws);
+        step_bound(lam, dd.dl, ad);
+        step_bound(bx.lp, dd.dlXp, ad);
+        step_bound(bx.lm, dd.dlXm, ad);
+        step_bound(bt.lp, dd.dltp, ad);
+        step_bound(bt.lm, dd.dltm, ad);
+        if (dd.dls < 0) ad = std::min(ad, -ls / dd.dls);
+      };
+      // Predictor (affine scaling): rc = -w lam.
+      const Dir aff = direction(-w.cwiseProduct(lam), -bx.wp.cwiseProduct(bx.lp),
+                                -bx.wm.cwiseProduct(bx.lm), -bt.wp.cwiseProduct(bt.lp),
+                                -bt.wm.cwiseProduct(bt.lm), -ws * ls);
+      double ap, ad;
+      max_steps(aff, ap, ad);
+      ap = std::min(ap, 1.0);
+      ad = std::min(ad, 1.0);
+      const double comp_aff =
+          (w + ap * aff.dw).dot(lam + ad * aff.dl) +
+          (bx.wp + ap * aff.dwXp).dot(bx.lp + ad * aff.dlXp) +
+          (bx.wm + ap * aff.dwXm).dot(bx.lm + ad * aff.dlXm) +
+          (bt.wp + ap * aff.dwtp).dot(bt.lp + ad * aff.dltp) +
+          (bt.wm + ap * aff.dwtm).dot(bt.lm + ad * aff.dltm) + (ws + ap * aff.dws) * (ls + ad * aff.dls);
+      const double sigma = std::pow(std::max(comp_aff, 0.0) / comp, 3);
+      const double sm = sigma * mu;
+      // Corrector: rc = -w lam - dw_aff dl_aff + sigma mu.
+      const Dir dir = direction(
+          (-w.cwiseProduct(lam) - aff.dw.cwiseProduct(aff.dl)).array() + sm,
+          ((-bx.wp.cwiseProduct(bx.lp) - aff.dwXp.cwiseProduct(aff.dlXp)).array() + sm).matrix().cwiseProduct(maskX_),
+          ((-bx.wm.cwiseProduct(bx.lm) - aff.dwXm.cwiseProduct(aff.dlXm)).array() + sm).matrix().cwiseProduct(maskX_),
+          (-bt.wp.cwiseProduct(bt.lp) - aff.dwtp.cwiseProduct(aff.dltp)).array() + sm,
+          (-bt.wm.cwiseProduct(bt.lm) - aff.dwtm.cwiseProduct(aff.dltm)).array() + sm,
+          -ws * ls - aff.dws * aff.dls + sm);
+      max_steps(dir, ap, ad);
+      ap = std::min(1.0, 0.995 * ap);
+      ad = std::min(1.0, 0.995 * ad);
+      if (opt_.same_step) ap = ad = std::min(ap, ad);
+      if (opt_.verbose)
+        std::fprintf(stderr, "it %d mu %.3g rp %.3g rd %.3g gap %.3g s %.9g sigma %.3g ap %.3g ad %.3g\n",
+                     it, mu, rp_norm, rd_norm, gap, s, sigma, ap, ad);
+      X += ap * dir.dX;
+      t += ap * dir.dt;
+      s += ap * dir.ds;
+      w += ap * dir.dw;
+      bx.wp += ap * dir.dwXp;
+      bx.wm += ap * dir.dwXm;
+      bt.wp += ap * dir.dwtp;
+      bt.wm += ap * dir.dwtm;
+      ws += ap * dir.dws;
+      lam += ad * dir.dl;
+      bx.lp += ad * dir.dlXp;
+      bx.lm += ad * dir.dlXm;
+      bt.lp += ad * dir.dltp;
+      bt.lm += ad * dir.dltm;
+      ls += ad * dir.dls;
+      // The eliminated gauge coordinates carry no box rows: keep their slacks inert.
+      for (int k = 0; k < 3; ++k) {
+        bx.wp[3 * data_.gauge + k] = bx.wm[3 * data_.gauge + k] = U_;
+      }
+    }
+    res.iterations = std::min(it, opt_.max_iterations);
+    X = bX;
+    t = bt_;
+    s = bs;
+    lam = blam;
+    rp_norm = b_rp;
+    rd_norm = b_rd;
+    gap = b_gap;
+    X.segment<3>(3 * data_.gauge).setZero();
+    res.X.assign(X.data(), X.data() + X.size());
+    res.t.assign(t.data(), t.data() + t.size());
+    res.s = s;
+    res.lam_obs.assign(m_, 0.0);
+    for (int o = 0; o < m_; ++o)
+      for (int r = obs_start_[o]; r < obs_start_[o + 1]; ++r) res.lam_obs[o] += lam[r];
+    res.lower_bound = lower_bound;
+    res.primal_residual = rp_norm;
+    res.dual_residual = rd_norm;
+    res.gap = gap;
+    return res;
+  }
+
+ private:
+  static void step_bound(const VectorXd& x, const VectorXd& dx, double& alpha) {
+    for (Eigen::Index k = 0; k < x.size(); ++k)
+      if (dx[k] < 0) alpha = std::min(alpha, -x[k] / dx[k]);
+  }
+
+  // Scales a previous solution so every cheirality row has margin >= 1 and sets s so every cone
+  // row has margin >= 1 (a strictly feasible start), when that fits in the box.
+  void start_from(const double* X0, const double* t0, VectorXd& X, VectorXd& t, double& s,
+                  std::vector<VecD>& v) {
+    VectorXd Xi = Eigen::Map<const VectorXd>(X0, 3 * nj_);
+    VectorXd ti = Eigen::Map<const VectorXd>(t0, D * ni_);
+    Xi.segment<3>(3 * data_.gauge).setZero();
+    if (!Xi.allFinite() || !ti.allFinite()) return;
+    double min_ch = INFINITY;
+    for (int o = 0; o < m_; ++o) {
+      const VecD vo = R_[o] * Xi.segment<3>(3 * data_.pt[o]) + ti.template segment<D>(D * data_.cam[o]);
+      min_ch = std::min(min_ch, -g_[obs_start_[o + 1] - 1].dot(vo));
+    }
+    if (!(min_ch > 0)) return;
+    const double k = 2.0 / min_ch;
+    const double big = std::max(Xi.lpNorm<Eigen::Infinity>(), ti.lpNorm<Eigen::Infinity>());
+    if (!(k * big < 0.5 * U_)) return;
+    X = k * Xi;
+    t = k * ti;
+    VectorXd Gy(nr_);
+    apply_G(X, t, 0.0, v, Gy);
+    double smax = 0.0;
+    for (int r = 0; r < nr_; ++r)
+      if (sc_[r] != 0.0) smax = std::max(smax, Gy[r] / -sc_[r]);
+    s = smax + 1.0;
+  }
+
+  // Gy = G y (rows), also v per observation.
+  void apply_G(const VectorXd& X, const VectorXd& t, double s, std::vector<VecD>& v,
+               VectorXd& Gy) const {
+    for (int o = 0; o < m_; ++o) {
+      v[o] = R_[o] * X.segment<3>(3 * data_.pt[o]) + t.template segment<D>(D * data_.cam[o]);
+      for (int r = obs_start_[o]; r < obs_start_[o + 1]; ++r) Gy[r] = g_[r].dot(v[o]) + sc_[r] * s;
+    }
+  }
+
+  // (gX, gt) = G^T lam on X and t (no box rows); returns the s component.
+  double apply_GT(const VectorXd& lam, VectorXd& gX, VectorXd& gt) const {
+    gX.setZero(3 * nj_);
+    gt.setZero(D * ni_);
+    double gs = 0.0;
+    for (int o = 0; o < m_; ++o) {
+      VecD u = VecD::Zero();
+      for (int r = obs_start_[o]; r < obs_start_[o + 1]; ++r) {
+        u += lam[r] * g_[r];
+        gs += sc_[r] * lam[r];
+      }
+      gX.segment<3>(3 * data_.pt[o]) += R_[o].transpose() * u;
+      gt.template segment<D>(D * data_.cam[o]) += u;
+    }
+    return gs;
+  }
+
+  // (oX, ot, os) = N (dX, dt, ds) with N = G^T diag(Dr) G + diag(box) + Ds e_s e_s^T.
+  void apply_normal(const VectorXd& Dr, const VectorXd& boxX, const VectorXd& boxt, double Ds,
+                    const VectorXd& dX, const VectorXd& dt, double ds, VectorXd& oX,
+                    VectorXd& ot, double& os) const {
+    VectorXd Gd(nr_);
+    std::vector<VecD> v(m_);
+    apply_G(dX, dt, ds, v, Gd);
+    Gd = Gd.cwiseProduct(Dr);
+    os = apply_GT(Gd, oX, ot) + Ds * ds;
+    oX = (oX + boxX.cwiseProduct(dX)).cwiseProduct(maskX_);
+    ot += boxt.cwiseProduct(dt);
+  }
+
+  // Builds the Schur complement of the points and factorises it.
+  bool factorise(const VectorXd& Dr, const VectorXd& boxX, const VectorXd& boxt, double Ds) {
+    P_.resize(m_);
+    K_.resize(m_);
+    Minv_.resize(nj_);
+    kj_.resize(nj_);
+    S_.setZero(nu_, nu_);
+    std::vector<VecD> e(m_);
+    for (int o = 0; o < m_; ++o) {
+      MatD Q = MatD::Zero();
+      VecD eo = VecD::Zero();
+      for (int r = obs_start_[o]; r < obs_start_[o + 1]; ++r) {
+        Q.noalias() += Dr[r] * g_[r] * g_[r].transpose();
+        eo += (Dr[r] * sc_[r]) * g_[r];
+      }
+      const int i = static_cast<int>(data_.cam[o]);
+      S_.template block<D, D>(D * i, D * i) += Q;
+      S_.template block<D, 1>(D * i, nu_ - 1) += eo;
+      P_[o] = R_[o].transpose() * Q;  // N_{X_j t_i} (3 x D)
+      e[o] = eo;
+    }
+    double Nss = Ds;
+    for (int r = 0; r < nr_; ++r) Nss += Dr[r] * sc_[r] * sc_[r];
+    for (int i = 0; i < ni_; ++i)
+      for (int a = 0; a < D; ++a) S_(D * i + a, D * i + a) += boxt[D * i + a];
+    S_(nu_ - 1, nu_ - 1) = Nss;
+    for (int j = 0; j < nj_; ++j) {
+      Matrix3d M = Matrix3d::Zero();
+      Vector3d cj = Vector3d::Zero();
+      for (int p = pt_start_[j]; p < pt_start_[j + 1]; ++p) {
+        const int o = pt_obs_[p];
+        M.noalias() += P_[o] * R_[o];
+        cj.noalias() += R_[o].transpose() * e[o];
+      }
+      if (j == data_.gauge) {
+        Minv_[j].setZero();
+        kj_[j].setZero();
+        for (int p = pt_start_[j]; p < pt_start_[j + 1]; ++p) K_[pt_obs_[p]].setZero();
+        continue;
+      }
+      M.diagonal() += boxX.segment<3>(3 * j);
+      Minv_[j] = M.inverse();
+      kj_[j] = Minv_[j] * cj;
+      for (int p = pt_start_[j]; p < pt_start_[j + 1]; ++p) {
+        const int o = pt_obs_[p];
+        K_[o] = Minv_[j] * P_[o];
+      }
+      // S -= C_j^T Minv_j C_j over the pairs of the track (and the s row / column).
+      for (int p = pt_start_[j]; p < pt_start_[j + 1]; ++p) {
+        const int a = pt_obs_[p];
+        const int ia = static_cast<int>(data_.cam[a]);
+        S_.template block<D, 1>(D * ia, nu_ - 1) -= P_[a].transpose() * kj_[j];
+        for (int q = p; q < pt_start_[j + 1]; ++q) {
+          const int b = pt_obs_[q];
+          const int ib = static_cast<int>(data_.cam[b]);
+          const MatD blk = P_[a].transpose() * K_[b];
+          S_.template block<D, D>(D * ia, D * ib) -= blk;
+          if (q != p) S_.template block<D, D>(D * ib, D * ia) -= blk.transpose();
+        }
+      }
+      S_(nu_ - 1, nu_ - 1) -= cj.dot(kj_[j]);
+    }
+    // Mirror the s column into the s row.
+    for (int k = 0; k < nu_ - 1; ++k) S_(nu_ - 1, k) = S_(k, nu_ - 1);
+    // Near the optimum D spans many orders of magnitude and S can lose definiteness in
+    // floating point: retry with a growing diagonal regularisation (relative to diag(S)).
+    llt_.compute(S_);
+    const double scale = std::max(S_.diagonal().cwiseAbs().maxCoeff(), 1e-300);
+    for (double delta = 1e-14; llt_.info() != Eigen::Success && delta <= 1e-6; delta *= 100) {
+      MatrixXd Sr = S_;
+      Sr.diagonal().array() += delta * scale;
+      llt_.compute(Sr);
+    }
+    return llt_.info() == Eigen::Success;
+  }
+
+  void solve_normal(const VectorXd& rX, const VectorXd& rt, double rs, VectorXd& dX,
+                    VectorXd& dt, double& ds) const {
+    VectorXd ru(nu_);
+    ru.head(D * ni_) = rt;
+    ru[nu_ - 1] = rs;
+    std::vector<Vector3d> Mr(nj_);
+    for (int j = 0; j < nj_; ++j) {
+      Mr[j] = Minv_[j] * rX.segment<3>(3 * j);
+      ru[nu_ - 1] -= kj_[j].dot(rX.segment<3>(3 * j));
+      for (int p = pt_start_[j]; p < pt_start_[j + 1]; ++p) {
+        const int o = pt_obs_[p];
+        ru.template segment<D>(D * data_.cam[o]) -= P_[o].transpose() * Mr[j];
+      }
+    }
+    const VectorXd du = llt_.solve(ru);
+    dt = du.head(D * ni_);
+    ds = du[nu_ - 1];
+    dX.resize(3 * nj_);
+    for (int j = 0; j < nj_; ++j) {
+      Vector3d x = Mr[j] - kj_[j] * ds;
+      for (int p = pt_start_[j]; p < pt_start_[j + 1]; ++p) {
+        const int o = pt_obs_[p];
+        x -= K_[o] * du.template segment<D>(D * data_.cam[o]);
+      }
+      dX.segment<3>(3 * j) = x;
+    }
+    dX.segment<3>(3 * data_.gauge).setZero();
+  }
+
+  const KnownRotationLPData& data_;
+  IpmOptions opt_;
+  int m_ = 0, ni_ = 0, nj_ = 0, nu_ = 0, nr_ = 0;
+  double U_ = 1e3;
+  std::vector<MatD3> R_;
+  std::vector<VecD> g_;
+  std::vector<double> sc_, h_;
+  std::vector<int> obs_start_, pt_start_, pt_obs_;
+  VectorXd maskX_;
+  // factorisation state
+  std::vector<Mat3D> P_, K_;
+  std::vector<Matrix3d> Minv_;
+  std::vector<Vector3d> kj_;
+  MatrixXd S_;
+  Eigen::LLT<MatrixXd> llt_;
+};
+
+}  // namespace
+
+IpmResult solve_known_rotation_lp(const KnownRotationLPData& data, const double* c,
+                                  const uint8_t* void_obs, const double* X0, const double* t0,
+                                  const IpmOptions& options) {
+  const size_t m = data.cam.size();
+  if (data.pt.size() != m || data.Rd.size() != m * data.d * 3 ||
+      data.A.size() != m * data.nc * data.d || data.B.size() != data.A.size() ||
+      data.H.size() != m * data.d)
+    throw std::invalid_argument("known-rotation LP: inconsistent array sizes");
+  if (data.gauge < 0 || data.gauge >= data.num_points)
+    throw std::invalid_argument("known-rotation LP: gauge point out of range");
+  for (size_t o = 0; o < m; ++o)
+    if (data.cam[o] < 0 || data.cam[o] >= data.num_cameras || data.pt[o] < 0 ||
+        data.pt[o] >= data.num_points)
+      throw std::invalid_argument("known-rotation LP: observation index out of range");
+  if (data.d == 2) return Solver<2>(data, c, void_obs, options).run(X0, t0);
+  if (data.d == 3) return Solver<3>(data, c, void_obs, options).run(X0, t0);
+  throw std::invalid_argument("known-rotation LP: d must be 2 or 3");
+}
+
+}  // namespace radsfm::lp

@@ -1,0 +1,73 @@
+// A primal-dual interior point method (Mehrotra predictor-corrector) for the feasibility LP of
+// known-rotation L-infinity SfM (paper 002, Sec. 4.4, the sublevel set (16) of the residual (4)),
+// exploiting its bundle-adjustment structure.
+//
+// Unknowns: per camera t_i (d = 2 for radial cameras, 3 for the pinhole baseline), per point X_j
+// (3), one slack s. Observation o = (i, j) sees v_o = R_i[:d] X_j + t_i. Rows, as G y <= h:
+//   cone rows        g_ok^T v_o - s_ok s <= 0     g_ok = (a_ok - c_o b_ok) / |a_ok - c_o b_ok|,
+//                                                  s_ok = 1 / |a_ok - c_o b_ok|  (row scaled to
+//                                                  unit norm in v: same feasible set, same sign
+//                                                  of the optimal s, better conditioned)
+//   cheirality       -h_o^T v_o <= -1
+//   slack bound      -s <= 1                       (the "margin 1" face: central solutions)
+//   box              +-X, +-t <= U                  (X of the gauge point fixed at 0)
+// minimise s. The eps-sublevel set is non-empty iff s* <= 0.
+//
+// Each Newton step solves N dy = r with N = G^T diag(lam / w) G. N is block-arrow: 3x3 blocks
+// per point, d x d per camera, point-camera blocks where a camera sees a point, a dense row for
+// s. The points are eliminated (Schur complement, as in bundle adjustment), leaving a dense
+// SPD system of d I + 1 unknowns factorised once per iteration (Cholesky) and used by both the
+// predictor and the corrector. Cost per iteration: O(sum over points of track length^2) plus
+// O((d I)^3); memory O(m + (d I)^2).
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+namespace radsfm::lp {
+
+struct KnownRotationLPData {
+  int d = 2;   // 2: radial cameras, 3: pinhole
+  int nc = 2;  // cone rows per observation
+  int num_cameras = 0;
+  int num_points = 0;
+  std::vector<int64_t> cam, pt;  // (m)
+  std::vector<double> Rd;        // (m, d, 3): R_i[:d] of the observation's camera
+  std::vector<double> A, B;      // (m, nc, d): cone row k is (A_ok - c_o B_ok)^T v_o
+  std::vector<double> H;         // (m, d): cheirality H_o^T v_o >= 1
+  int gauge = 0;                 // point whose X is fixed at 0
+  double box = 1e3;
+  int num_observations() const { return static_cast<int>(cam.size()); }
+};
+
+struct IpmOptions {
+  int max_iterations = 100;
+  double tolerance = 1e-9;  // primal / dual residuals and relative gap
+  bool same_step = true;    // one step length for primal and dual (robust tails here)
+  bool verbose = false;     // one line per iteration on stderr
+  // Stop as soon as the multipliers certify s* > 0 (stop_reason 2).
+  bool early_stop = false;
+  int refinement_steps = 1;  // iterative refinement of each normal-equations solve
+};
+
+struct IpmResult {
+  std::vector<double> t;        // (I, d)
+  std::vector<double> X;        // (J, 3)
+  double s = 0.0;
+  std::vector<double> lam_obs;  // (m): sum of each observation's row multipliers
+  bool converged = false;
+  // 0: iteration limit or numerical end, 1: converged, 2: infeasible certified by the
+  // multipliers (lower_bound > 0, with early_stop)
+  int stop_reason = 0;
+  double lower_bound = 0.0;  // weak-duality bound on s* of the last iterate
+  int iterations = 0;
+  double primal_residual = 0.0, dual_residual = 0.0, gap = 0.0;
+};
+
+// c: (m) cone constants at eps; void_obs: (m) 1 where the observation has no cone rows
+// (eps >= |x|). X0 (J, 3) / t0 (I, d): an optional start (another eps's solution), or null.
+IpmResult solve_known_rotation_lp(const KnownRotationLPData& data, const double* c,
+                                  const uint8_t* void_obs, const double* X0, const double* t0,
+                                  const IpmOptions& options);
+
+}  // namespace radsfm::lp
