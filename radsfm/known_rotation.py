@@ -485,6 +485,10 @@ class _KnownRotationLP:
                         out = (*out[:4], out[4] + spent)
             if out is not None:
                 return out
+            if not need_duals and self.m > STRUCTURED_FALLBACK_MAX_OBS:
+                # HiGHS would take minutes to hours on this LP this close to eps*: report the
+                # level as undecided; the bisection stops with its bracket so far.
+                return None, None, np.nan, "undecided (structured IPM)", self._structured_dt
             self.structured_fallbacks += 1
         if self.options.lp_form == "dual":
             return self._solve_dual(eps)
@@ -749,6 +753,9 @@ AUTO_IPM_ROWS = 20000
 # (40 cameras): 0.4-1.0 s per LP against 3-5.5 s for HiGHS's IPX on the dual form.
 STRUCTURED_MAX_CAMERA_UNKNOWNS = 4001
 STRUCTURED_MAX_UNKNOWNS = 50_000_000
+# Above this many observations an undecided structured solve is not handed to HiGHS (which
+# took 5 s at 28k observations but hit a 300 s limit at 104k, both within 1e-4 of eps*).
+STRUCTURED_FALLBACK_MAX_OBS = 30_000
 
 
 def feasibility_lp(problem: KnownRotationProblem, eps: float, options=None, model="radial"):
@@ -853,6 +860,11 @@ def _bisect(
         )
         t, X, s, status, dt = lp.solve(eps, warm_simplex=warm)
         eps = getattr(lp, "last_eps", eps)  # the level actually decided (see solve)
+        if t is None and np.isnan(s):
+            # undecided at the solver's accuracy: stop with the bracket so far (reported as
+            # not certified when it is wider than the tolerance)
+            steps.append(LPStep(eps, False, s, np.inf, dt, status))
+            break
         r = lp.residuals(t, X) if t is not None else None
         rmax = float(np.max(r)) if r is not None else np.inf
         ok = rmax <= eps * (1 + 1e-9) + 1e-12

@@ -22,6 +22,9 @@ using Eigen::MatrixXd;
 using Eigen::Vector3d;
 using Eigen::VectorXd;
 
+// Largest stacked point-camera coupling (entries) eliminated by one dense rank update.
+constexpr double kMaxDenseCoupling = 2.5e7;
+
 // Slack / multiplier pairs of the box rows (+y <= U and -y <= U per boxed variable).
 struct BoxPair {
   VectorXd wp, wm, lp, lm;
@@ -104,6 +107,15 @@ class Solver {
                VectorXd::Constant(D * ni_, 1.0 / U_), VectorXd::Constant(D * ni_, 1.0 / U_)};
     double ws = std::max(1.0 + s, 1.0), ls = 0.5;
     const double n_comp = nr_ + 2.0 * maskX_.sum() + 2.0 * D * ni_ + 1.0;
+    if (opt_.mehrotra_start && !(X0 && t0)) {
+      if (!mehrotra_start(X, t, s, w, lam, bx, bt, ws, ls)) {
+        IpmResult fail;
+        fail.t.assign(D * ni_, 0.0);
+        fail.X.assign(3 * nj_, 0.0);
+        fail.lam_obs.assign(m_, 0.0);
+        return fail;
+      }
+    }
 
     IpmResult res;
     VectorXd rp(nr_), rdX(3 * nj_), rdt(D * ni_);
@@ -336,6 +348,85 @@ class Solver {
   }
 
  private:
+  // Mehrotra's starting point (Nocedal & Wright, Sec. 14.2, adapted to the inequality form):
+  // y0 = argmin |G y - h| and lam0 = argmin |lam| s.t. G^T lam = -c (both through
+  // N = G^T G, one factorisation), then w = h - G y0 and lam0 shifted to be positive and
+  // balanced.
+  bool mehrotra_start(VectorXd& X, VectorXd& t, double& s, VectorXd& w, VectorXd& lam,
+                      BoxPair& bx, BoxPair& bt, double& ws, double& ls) {
+    const VectorXd ones = VectorXd::Ones(nr_);
+    if (!factorise(ones, 2.0 * maskX_, VectorXd::Constant(D * ni_, 2.0), 1.0)) return false;
+    // y0: N y0 = G^T h (the box rows' +U and -U cancel; the slack bound row gives -1 on s).
+    VectorXd hX, ht;
+    const VectorXd hv = Eigen::Map<const VectorXd>(h_.data(), nr_);
+    const double hs = apply_GT(hv, hX, ht) - 1.0;
+    double s0;
+    solve_normal(hX.cwiseProduct(maskX_), ht, hs, X, t, s0);
+    s = s0;
+    std::vector<VecD> v(m_);
+    VectorXd Gy(nr_);
+    apply_G(X, t, s, v, Gy);
+    w = hv - Gy;
+    bx.wp = (VectorXd::Constant(3 * nj_, U_) - X);
+    bx.wm = (VectorXd::Constant(3 * nj_, U_) + X);
+    bt.wp = VectorXd::Constant(D * ni_, U_) - t;
+    bt.wm = VectorXd::Constant(D * ni_, U_) + t;
+    ws = 1.0 + s;
+    // lam0 = -G z with N z = c = e_s.
+    VectorXd zX, zt;
+    double zs;
+    solve_normal(VectorXd::Zero(3 * nj_), VectorXd::Zero(D * ni_), 1.0, zX, zt, zs);
+    VectorXd Gz(nr_);
+    apply_G(zX, zt, zs, v, Gz);
+    lam = -Gz;
+    bx.lp = -zX;
+    bx.lm = zX;
+    bt.lp = -zt;
+    bt.lm = zt;
+    ls = zs;
+    // Shifts: every slack and multiplier positive, then balanced complementarity. (The gauge
+    // point's box entries are exactly U and 0 here: they never set the minimum below 0.)
+    const double mw = std::min({w.minCoeff(), bx.wp.minCoeff(), bx.wm.minCoeff(),
+                                bt.wp.minCoeff(), bt.wm.minCoeff(), ws, 0.0});
+    const double ml = std::min({lam.minCoeff(), bx.lp.minCoeff(), bx.lm.minCoeff(),
+                                bt.lp.minCoeff(), bt.lm.minCoeff(), ls, 0.0});
+    const double dw = std::max(-1.5 * mw, 0.0) + 1e-8, dl = std::max(-1.5 * ml, 0.0) + 1e-8;
+    w.array() += dw;
+    bx.wp.array() += dw;
+    bx.wm.array() += dw;
+    bt.wp.array() += dw;
+    bt.wm.array() += dw;
+    ws += dw;
+    lam.array() += dl;
+    bx.lp.array() += dl;
+    bx.lm.array() += dl;
+    bt.lp.array() += dl;
+    bt.lm.array() += dl;
+    ls += dl;
+    bx.lp = bx.lp.cwiseProduct(maskX_);
+    bx.lm = bx.lm.cwiseProduct(maskX_);
+    const double wl = w.dot(lam) + bx.wp.dot(bx.lp) + bx.wm.dot(bx.lm) + bt.wp.dot(bt.lp) +
+                      bt.wm.dot(bt.lm) + ws * ls;
+    const double sum_w = w.sum() + bx.wp.dot(maskX_) + bx.wm.dot(maskX_) + bt.wp.sum() +
+                         bt.wm.sum() + ws;
+    const double sum_l = lam.sum() + bx.lp.sum() + bx.lm.sum() + bt.lp.sum() + bt.lm.sum() + ls;
+    const double dw2 = 0.5 * wl / sum_l, dl2 = 0.5 * wl / sum_w;
+    w.array() += dw2;
+    bx.wp.array() += dw2;
+    bx.wm.array() += dw2;
+    bt.wp.array() += dw2;
+    bt.wm.array() += dw2;
+    ws += dw2;
+    lam.array() += dl2;
+    bx.lp = (bx.lp.array() + dl2).matrix().cwiseProduct(maskX_);
+    bx.lm = (bx.lm.array() + dl2).matrix().cwiseProduct(maskX_);
+    bt.lp.array() += dl2;
+    bt.lm.array() += dl2;
+    ls += dl2;
+    for (int k = 0; k < 3; ++k) bx.wp[3 * data_.gauge + k] = bx.wm[3 * data_.gauge + k] = U_;
+    return w.allFinite() && lam.allFinite();
+  }
+
   static void step_bound(const VectorXd& x, const VectorXd& dx, double& alpha) {
     for (Eigen::Index k = 0; k < x.size(); ++k)
       if (dx[k] < 0) alpha = std::min(alpha, -x[k] / dx[k]);
@@ -433,6 +524,15 @@ class Solver {
     for (int i = 0; i < ni_; ++i)
       for (int a = 0; a < D; ++a) S_(D * i + a, D * i + a) += boxt[D * i + a];
     S_(nu_ - 1, nu_ - 1) = Nss;
+    // Two ways to subtract sum_j C_j^T Minv_j C_j: with M_j = L_j L_j^T and
+    // W_j = L_j^{-1} C_j (3 rows per point), it is W^T W for the stacked W (3J x (dI+1)),
+    // one symmetric rank update (vectorised GEMM) where W fits in memory; otherwise a loop over
+    // the pairs of observations of each track (sum of squared track lengths blocks).
+    const bool dense = 3.0 * nj_ * nu_ <= kMaxDenseCoupling;
+    if (dense) {
+      for (int k = 0; k < nu_ - 1; ++k) S_(nu_ - 1, k) = S_(k, nu_ - 1);
+      W_.setZero(3 * nj_, nu_);
+    }
     for (int j = 0; j < nj_; ++j) {
       Matrix3d M = Matrix3d::Zero();
       Vector3d cj = Vector3d::Zero();
@@ -454,6 +554,15 @@ class Solver {
         const int o = pt_obs_[p];
         K_[o] = Minv_[j] * P_[o];
       }
+      if (dense) {
+        const Eigen::LLT<Matrix3d> Lm(M);
+        for (int p = pt_start_[j]; p < pt_start_[j + 1]; ++p) {
+          const int o = pt_obs_[p];
+          W_.template block<3, D>(3 * j, D * data_.cam[o]) += Lm.matrixL().solve(P_[o]);
+        }
+        W_.template block<3, 1>(3 * j, nu_ - 1) = Lm.matrixL().solve(cj);
+        continue;
+      }
       // S -= C_j^T Minv_j C_j over the pairs of the track (and the s row / column).
       for (int p = pt_start_[j]; p < pt_start_[j + 1]; ++p) {
         const int a = pt_obs_[p];
@@ -469,8 +578,13 @@ class Solver {
       }
       S_(nu_ - 1, nu_ - 1) -= cj.dot(kj_[j]);
     }
-    // Mirror the s column into the s row.
-    for (int k = 0; k < nu_ - 1; ++k) S_(nu_ - 1, k) = S_(k, nu_ - 1);
+    if (dense) {
+      S_.template selfadjointView<Eigen::Lower>().rankUpdate(W_.transpose(), -1.0);
+      S_.template triangularView<Eigen::StrictlyUpper>() = S_.transpose();
+    } else {
+      // Mirror the s column into the s row.
+      for (int k = 0; k < nu_ - 1; ++k) S_(nu_ - 1, k) = S_(k, nu_ - 1);
+    }
     // Near the optimum D spans many orders of magnitude and S can lose definiteness in
     // floating point: retry with a growing diagonal regularisation (relative to diag(S)).
     llt_.compute(S_);
@@ -525,7 +639,7 @@ class Solver {
   std::vector<Mat3D> P_, K_;
   std::vector<Matrix3d> Minv_;
   std::vector<Vector3d> kj_;
-  MatrixXd S_;
+  MatrixXd S_, W_;
   Eigen::LLT<MatrixXd> llt_;
 };
 

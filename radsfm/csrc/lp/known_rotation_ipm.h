@@ -47,6 +47,7 @@ struct IpmOptions {
   bool verbose = false;     // one line per iteration on stderr
   // Stop as soon as the multipliers certify s* > 0 (stop_reason 2).
   bool early_stop = false;
+  bool mehrotra_start = true;  // else: rows 1 inside, uniform multipliers
   int refinement_steps = 1;  // iterative refinement of each normal-equations solve
 };
 
