@@ -311,6 +311,32 @@ def test_generic_matches_specialised():
             assert abs(sa["f"] - sb["f"]) < 1e-8 * sa["f"]
 
 
+def test_fixed_nonminimal_matches_generic():
+    """Non-minimal noisy samples: the fixed-size solvers (Gram compression of the N equations onto
+    the structurally nonzero coefficients, radial_upgrade_impl.h) and the runtime-sized generic
+    code (SVD compression of all K (n + 1) columns) polish to the same least-squares solution."""
+    rng = np.random.default_rng(zlib.crc32(b"fixed-vs-generic-nonminimal"))
+    for name, (model, mu0, lam0, _m) in UPGRADES.items():
+        if name == "u01":  # linear, no compression (its own closed form)
+            continue
+        agree = 0
+        for _ in range(20):
+            mu, lam = _random_params(rng, mu0, lam0)
+            x, X, R, t, f = instance(rng, 40, model, mu, lam)
+            x = x + rng.normal(scale=1e-3, size=x.shape)
+            a = _core.radial_upgrade(name, x, X, R, t[:2])
+            b = _core.radial_upgrade_generic(model, len(mu), len(lam), x, X, R, t[:2])
+            if not a or not b:
+                continue
+            sa = min(a, key=lambda s: abs(s["f"] - f))
+            sb = min(b, key=lambda s: abs(s["f"] - f))
+            assert abs(sa["f"] - f) < 0.05 * f  # both near the truth (noise 1e-3)
+            agree += abs(sa["f"] - sb["f"]) < 1e-7 * f and abs(sa["t"][2] - sb["t"][2]) < 1e-7 * (
+                1 + abs(sb["t"][2])
+            )
+        assert agree >= 18, name
+
+
 # ----------------------------------------------------------------------------------------------
 # Polynomial eigenvalue problem (solvers/pep.h) and the D(3,3) upgrade (PEP formulation (14))
 
@@ -322,7 +348,7 @@ def _pep_residual(A, t, v):
     )
 
 
-@pytest.mark.parametrize("K,deg", [(1, 5), (3, 1), (3, 3), (5, 2), (4, 4)])
+@pytest.mark.parametrize("K,deg", [(1, 5), (3, 1), (3, 3), (5, 2), (4, 4), (7, 4), (1, 28)])
 def test_pep_random_known_roots(K, deg):
     """Random dense matrix polynomials: the real solutions equal the real eigenvalues of the
     textbook block companion matrix (numpy), and each v is a unit null vector of A(t)."""

@@ -193,12 +193,14 @@ struct FixedLm {
   using VecP = Eigen::Matrix<double, P, 1>;
   using MatP = Eigen::Matrix<double, P, P>;
 
+  // warm[k]: per point idx[k], the last root of the inverse of g (U models; see project_warm).
   static bool cost(const Points2D& x, const Points3D& X, const std::vector<int>& idx,
-                   const Cam& cam, double* c_out) {
+                   const Cam& cam, double* c_out, double* warm) {
     double c = 0;
     Eigen::Vector2d xp;
-    for (int i : idx) {
-      if (!cam.project(X[i], &xp)) return false;
+    for (size_t k = 0; k < idx.size(); ++k) {
+      const int i = idx[k];
+      if (!cam.project_warm(X[i], &xp, &warm[k])) return false;
       c += (xp - x[i]).squaredNorm();
     }
     *c_out = c;
@@ -206,12 +208,13 @@ struct FixedLm {
   }
 
   static bool normal_equations(const Points2D& x, const Points3D& X, const std::vector<int>& idx,
-                               const Cam& cam, MatP* H, VecP* g) {
+                               const Cam& cam, MatP* H, VecP* g, double* warm) {
     H->setZero();
     g->setZero();
     Eigen::Matrix<double, 2, P> J;
     double dmu[NP > 0 ? NP : 1], dlam[ND > 0 ? ND : 1];
-    for (int i : idx) {
+    for (size_t kk = 0; kk < idx.size(); ++kk) {
+      const int i = idx[kk];
       const Eigen::Vector3d Y = cam.R * X[i];
       const Eigen::Vector3d Xc = Y + cam.t;
       if (!(Xc(2) > 0)) return false;
@@ -219,7 +222,7 @@ struct FixedLm {
       const Eigen::Vector2d p = Xc.head<2>() * iz;
       const double r = p.norm();
       double S, dS;
-      if (!cam.model.scale_derivs(r, &S, &dS, dmu, dlam)) return false;
+      if (!cam.model.scale_derivs(r, &S, &dS, dmu, dlam, &warm[kk])) return false;
       const Eigen::Vector2d res = cam.f * S * p - x[i];
       // dx/dp = f (S I + (S_r / r) p p^T)
       Eigen::Matrix2d dxdp = cam.f * S * Eigen::Matrix2d::Identity();
@@ -235,8 +238,12 @@ struct FixedLm {
       J.col(6) = S * p;
       for (int k = 0; k < NP; ++k) J.col(7 + k) = cam.f * dmu[k] * p;
       for (int k = 0; k < ND; ++k) J.col(7 + NP + k) = cam.f * dlam[k] * p;
-      H->template selfadjointView<Eigen::Lower>().rankUpdate(J.transpose());
-      g->noalias() += J.transpose() * res;
+      // Lower triangle of J^T J and J^T r, coefficient-wise: at these sizes Eigen's rankUpdate
+      // and J^T J go through its blocked GEMM kernels, whose per-call packing dominated LM.
+      for (int a = 0; a < P; ++a) {
+        for (int b = 0; b <= a; ++b) (*H)(a, b) += J(0, a) * J(0, b) + J(1, a) * J(1, b);
+        (*g)(a) += J(0, a) * res(0) + J(1, a) * res(1);
+      }
     }
     H->template triangularView<Eigen::StrictlyUpper>() = H->transpose();
     return H->allFinite() && g->allFinite();
@@ -268,15 +275,20 @@ struct FixedLm {
       for (int i : idx_in)
         if (i >= 0 && static_cast<size_t>(i) < n && cam.project(X[i], &xp)) idx.push_back(i);
     }
+    // Warm starts of the inverse of g: the measured radius |x| / f (within the noise of the
+    // root for inliers), then the previous evaluation's root.
+    std::vector<double> warm(idx.size());
+    for (size_t k = 0; k < idx.size(); ++k) warm[k] = x[idx[k]].norm() / cam.f;
     double c;
-    if (idx.empty() || !cost(x, X, idx, cam, &c)) return std::numeric_limits<double>::infinity();
+    if (idx.empty() || !cost(x, X, idx, cam, &c, warm.data()))
+      return std::numeric_limits<double>::infinity();
     if (static_cast<int>(idx.size()) * 2 < P) return c;
     MatP H;
     VecP g;
     double lm = 1e-4;
     bool need_jac = true;
     for (int it = 0; it < max_iterations; ++it) {
-      if (need_jac && !normal_equations(x, X, idx, cam, &H, &g)) break;
+      if (need_jac && !normal_equations(x, X, idx, cam, &H, &g, warm.data())) break;
       need_jac = false;
       MatP A = H;
       for (int k = 0; k < P; ++k) A(k, k) += lm * std::max(H(k, k), 1e-12);
@@ -285,7 +297,7 @@ struct FixedLm {
       if (d.allFinite()) {
         const Cam cand = apply(cam, d);
         double c2;
-        if (cand.f > 0 && cost(x, X, idx, cand, &c2) && c2 < c) {
+        if (cand.f > 0 && cost(x, X, idx, cand, &c2, warm.data()) && c2 < c) {
           const double rel = (c - c2) / std::max(c, 1e-300);
           cam = cand;
           c = c2;

@@ -5,6 +5,8 @@
 #include <algorithm>
 #include <cmath>
 
+#include "misc/hessenberg_eigenvalues.h"
+
 namespace radsfm {
 namespace {
 
@@ -101,17 +103,22 @@ int solve_pep_real(const std::vector<Eigen::MatrixXd>& A, std::vector<double>* t
   }
   const int S = off[q];
   if (stats) stats->size = S;
-  Eigen::MatrixXd L0 = Eigen::MatrixXd::Zero(S, S), L1 = Eigen::MatrixXd::Zero(S, S);
-  for (int i = 0; i < q; ++i) {
-    for (int k = 0; k < mm[i]; ++k) L0.block(0, off[i] + k, q, 1) = P[k].col(i);
-    L1.block(0, off[i] + mm[i] - 1, q, 1) = -P[mm[i]].col(i);
-  }
-  int row = q;
+  // L0 / L1 are formed only for the fallback paths; the fast path needs the top q rows of L0.
+  Eigen::MatrixXd L0top = Eigen::MatrixXd::Zero(q, S);
   for (int i = 0; i < q; ++i)
-    for (int k = 0; k + 1 < mm[i]; ++k, ++row) {
-      L1(row, off[i] + k) = 1.0;   // s w_k = w_{k+1}
-      L0(row, off[i] + k + 1) = 1.0;
-    }
+    for (int k = 0; k < mm[i]; ++k) L0top.col(off[i] + k) = P[k].col(i);
+  auto pencil = [&](Eigen::MatrixXd* L0, Eigen::MatrixXd* L1) {
+    L0->setZero(S, S);
+    L1->setZero(S, S);
+    L0->topRows(q) = L0top;
+    for (int i = 0; i < q; ++i) L1->block(0, off[i] + mm[i] - 1, q, 1) = -P[mm[i]].col(i);
+    int row = q;
+    for (int i = 0; i < q; ++i)
+      for (int k = 0; k + 1 < mm[i]; ++k, ++row) {
+        (*L1)(row, off[i] + k) = 1.0;  // s w_k = w_{k+1}
+        (*L0)(row, off[i] + k + 1) = 1.0;
+      }
+  };
 
   std::vector<double> ts;
   auto accept = [&](double re, double im) {
@@ -121,15 +128,36 @@ int solve_pep_real(const std::vector<Eigen::MatrixXd>& A, std::vector<double>* t
     if (!(tt > opt.t_min && tt <= opt.t_max)) return;
     ts.push_back(tt);
   };
-  Eigen::PartialPivLU<Eigen::MatrixXd> lu1(L1);
+  // Fast path. L1 is, up to a permutation, diag(-Lead, I) with Lead = [P_{m_i}(:, i)]_i the
+  // column-wise leading coefficients, so L1^-1 L0 is the block companion matrix: shift rows
+  // t w_{i,k} = w_{i,k+1}, and rows t w_{i,m_i-1} = -(Lead^-1 L0top w)_i. It is formed with a
+  // q x q LU, balanced (misc/hessenberg_eigenvalues.h), reduced to Hessenberg form and its
+  // eigenvalues found by Francis QR restricted to the active window (eigenvalues only).
+  Eigen::MatrixXd Lead(q, q);
+  for (int i = 0; i < q; ++i) Lead.col(i) = P[mm[i]].col(i);
+  Eigen::PartialPivLU<Eigen::MatrixXd> lu1(Lead);
   if (lu1.rcond() > opt.rcond_tol) {
     if (stats) stats->path = 0;
-    const Eigen::MatrixXd M = lu1.solve(L0);
-    Eigen::EigenSolver<Eigen::MatrixXd> es(M, false);
-    if (es.info() != Eigen::Success) return 0;
-    const Eigen::VectorXcd ev = es.eigenvalues();
-    for (int i = 0; i < S; ++i) accept(ev(i).real(), ev(i).imag());
+    const Eigen::MatrixXd top = -lu1.solve(L0top);
+    Eigen::MatrixXd M = Eigen::MatrixXd::Zero(S, S);
+    for (int i = 0; i < q; ++i) {
+      for (int k = 0; k + 1 < mm[i]; ++k) M(off[i] + k, off[i] + k + 1) = 1.0;
+      M.row(off[i] + mm[i] - 1) = top.row(i);
+    }
+    balance_matrix(M);
+    Eigen::MatrixXd H = Eigen::HessenbergDecomposition<Eigen::MatrixXd>(M).matrixH();
+    Eigen::VectorXd re(S), im(S);
+    if (hessenberg_eigenvalues(H, re.data(), im.data())) {
+      for (int i = 0; i < S; ++i) accept(re(i), im(i));
+    } else {  // no convergence (not seen in practice): the full real Schur route
+      Eigen::EigenSolver<Eigen::MatrixXd> es(M, false);
+      if (es.info() != Eigen::Success) return 0;
+      const Eigen::VectorXcd ev = es.eigenvalues();
+      for (int i = 0; i < S; ++i) accept(ev(i).real(), ev(i).imag());
+    }
   } else {
+    Eigen::MatrixXd L0, L1;
+    pencil(&L0, &L1);
     Eigen::PartialPivLU<Eigen::MatrixXd> lu0(L0);
     if (lu0.rcond() > opt.rcond_tol) {
       if (stats) stats->path = 1;

@@ -13,7 +13,10 @@
 // only contain zeros" never appear), and the PEP becomes the generalised eigenproblem L0 w = t L1 w
 // (q projected equations + S - q shift equations t w_{j,k} = w_{j,k+1}).
 //   * If L1 (i.e. the matrix of column-wise leading coefficients) is well conditioned, the
-//     standard eigenproblem of L1^{-1} L0 is solved with Eigen::EigenSolver (fast path).
+//     standard eigenproblem of the block companion matrix L1^{-1} L0 (formed with a q x q LU) is
+//     balanced, reduced to Hessenberg form and solved by Francis QR for the eigenvalues only
+//     (misc/hessenberg_eigenvalues.h; about twice as fast as Eigen::EigenSolver's full real
+//     Schur form at size 28, which remains the fallback) (fast path).
 //   * Else, if L0 is well conditioned, the reversed problem L0^{-1} L1 w = (1/t) w is solved
 //     (eigenvalues 1/t ~ 0 are the infinite ones and are dropped).
 //   * Else Eigen::GeneralizedEigenSolver (real QZ) on (L0, L1); beta ~ 0 -> infinite, dropped.

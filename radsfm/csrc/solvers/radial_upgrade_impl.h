@@ -8,9 +8,10 @@
 // minimal sample (no heap allocation per call on the minimal path; the output cameras reuse the
 // slots of *out), per-point coefficients computed once. Non-minimal samples (N > K) compress the
 // N equations to K rows: U_K^T S = Sigma_K V_K^T for the SVD S = U Sigma V^T of S = [A_0 ... A_n],
-// computed from the SVD of the triangular factor of S = QR (the same dominant row combinations as
-// the generic code without forming U; the Gram matrix S^T S would square the conditioning, which
-// D(3,3) does not survive).
+// computed from the eigen-decomposition of the Gram matrix S^T S (the same dominant row
+// combinations as the generic code without forming U or S; the squared conditioning only
+// affects the non-dominant directions, which are dropped; D(3,3) does not survive it and uses
+// the generic code for N > K).
 #pragma once
 
 #include <Eigen/Dense>
@@ -274,12 +275,21 @@ struct Upgrade {
     return c;
   }
 
-  // Gauss-Newton on (tau, theta) over all points (radial_upgrade.cc's polish).
-  static void polish(const Prepared& P, double damping, int iters, double* tau) {
+  // Gauss-Newton on (tau, theta) over all points (radial_upgrade.cc's polish). A minimal sample
+  // whose residuals are already at rounding level (|e| RMS below kExactRms, e.g. a PEP root) is
+  // left as it is: returns true with *theta_out = the recovery at the unchanged *tau. Otherwise
+  // returns false (the caller recovers theta at the polished tau).
+  static constexpr double kExactRms = 1e-12;
+  static bool polish(const Prepared& P, double damping, int iters, double* tau,
+                     VecT* theta_out = nullptr) {
     VecT theta;
-    if (!solve_recovery(P, *tau, damping, &theta)) return;
+    if (!solve_recovery(P, *tau, damping, &theta)) return false;
     const int N = P.pts.size();
     double cost = cost_at(P, *tau, theta);
+    if (theta_out && N == K && cost <= kExactRms * kExactRms * N) {
+      *theta_out = theta;
+      return true;
+    }
     for (int it = 0; it < iters; ++it) {
       MatK H = MatK::Zero();
       VecK g = VecK::Zero();
@@ -302,17 +312,18 @@ struct Upgrade {
         }
       }
       const VecK delta = -H.ldlt().solve(g);
-      if (!delta.allFinite()) return;
+      if (!delta.allFinite()) return false;
       const double tn = *tau + delta(0);
       const VecT thn = theta + delta.template tail<K - 1>();
       const double cn = cost_at(P, tn, thn);
-      if (!(cn <= cost)) return;
+      if (!(cn <= cost)) return false;
       const bool done = std::abs(delta(0)) < 1e-15 * std::max(1.0, std::abs(*tau));
       *tau = tn;
       theta = thn;
       cost = cn;
-      if (done) return;
+      if (done) return false;
     }
+    return false;
   }
 
   static bool finish(const Prepared& P, const RadialPose1D& pose, double tau, const VecT& theta,
@@ -366,24 +377,32 @@ struct Upgrade {
         row(P.pts[i], [&](int k, int j, double v) { (*A)[k](i, j) = v; });
       return;
     }
-    constexpr int W = K * (n + 1);
-    Eigen::MatrixXd S(N, W);
+    // U_K^T S = Sigma_K V_K^T with V, Sigma^2 the eigenvectors / eigenvalues of the Gram matrix
+    // S^T S = sum_i s_i s_i^T (W x W, accumulated row by row without forming S: N W^2 / 2
+    // flops instead of the 2 N W^2 of a QR of S, and a symmetric tridiagonal eigensolver instead
+    // of a Jacobi SVD). Only the K dominant directions are kept, which the Gram matrix resolves
+    // to ~ eps sigma_1^2 / sigma_K^2; the roots are then polished on all N equations (polish),
+    // so this only affects the starting points. (D(3,3), whose compressed system is too poorly
+    // conditioned for this, uses the runtime-sized SVD compression of radial_upgrade.cc.)
+    // Only the coefficients (k, j) with k <= deg(j) can be nonzero: S has kDetDegree + K
+    // structurally nonzero columns out of K (n + 1) (e.g. D(3,0): 24 of 40), packed column by
+    // column at cs[j] + k, which shrinks the eigenproblem (cubic cost) without changing it.
+    constexpr int W = kDetDegree + K;
+    int cs[K];
+    for (int j = 0, c = 0; j < K; c += deg(j) + 1, ++j) cs[j] = c;
+    using MatW = Eigen::Matrix<double, W, W>;
+    MatW G = MatW::Zero();
     Eigen::Matrix<double, W, 1> srow;
     for (int i = 0; i < N; ++i) {
-      srow.setZero();
-      row(P.pts[i], [&](int k, int j, double v) { srow(k * K + j) = v; });
-      S.row(i) = srow.transpose();
+      row(P.pts[i], [&](int k, int j, double v) { srow(cs[j] + k) = v; });  // fills all W
+      G.template selfadjointView<Eigen::Lower>().rankUpdate(srow);
     }
-    // S = Q R, R = U_R Sigma V^T  =>  U_K^T S = Sigma_K V_K^T: only the small R is decomposed.
-    Eigen::HouseholderQR<Eigen::Ref<Eigen::MatrixXd>> qr(S);
-    Eigen::Matrix<double, W, W> Rm = Eigen::Matrix<double, W, W>::Zero();
-    const int rr = std::min(N, W);
-    Rm.topRows(rr) = S.topRows(rr).template triangularView<Eigen::Upper>();
-    Eigen::JacobiSVD<Eigen::Matrix<double, W, W>> svd(Rm, Eigen::ComputeFullV);
+    Eigen::SelfAdjointEigenSolver<MatW> es(G);  // reads the lower triangle; ascending
     for (int r = 0; r < K; ++r) {
-      const double sv = svd.singularValues()(r);  // descending
-      for (int k = 0; k <= n; ++k)
-        for (int j = 0; j < K; ++j) (*A)[k](r, j) = sv * svd.matrixV()(k * K + j, r);
+      const int c = W - 1 - r;
+      const double sv = std::sqrt(std::max(es.eigenvalues()(c), 0.0));
+      for (int j = 0; j < K; ++j)
+        for (int k = 0; k <= deg(j); ++k) (*A)[k](r, j) = sv * es.eigenvectors()(cs[j] + k, c);
     }
   }
 
@@ -480,17 +499,18 @@ struct Upgrade {
     int kept = 0;
     for (int r = 0; r < nr; ++r) {
       double tau = roots[r];
+      VecT theta;
+      bool have_theta = false;
       // Non-minimal: Gauss-Newton over all points. Minimal: Newton on the square system, which
       // recovers digits lost in the monomial-basis polynomial (high degree for D models).
       if (opt.polish_iterations > 0 && (N > K || !kUndist))
-        polish(P, opt.damping, N > K ? opt.polish_iterations : 2, &tau);
+        have_theta = polish(P, opt.damping, N > K ? opt.polish_iterations : 2, &tau, &theta);
       bool dup = false;  // polishing can merge roots
       for (int q2 = 0; q2 < kept && !dup; ++q2)
         dup = std::abs(roots[q2] - tau) <= 1e-10 * std::max(1.0, std::abs(tau));
       if (dup) continue;
       roots[kept++] = tau;
-      VecT theta;
-      if (!solve_recovery(P, tau, opt.damping, &theta)) continue;
+      if (!have_theta && !solve_recovery(P, tau, opt.damping, &theta)) continue;
       if (finish(P, pose, tau, theta, sink->slot())) sink->commit();
     }
     return kept;

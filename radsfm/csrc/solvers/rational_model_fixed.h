@@ -132,12 +132,14 @@ struct FixedRationalModel {
     return true;
   }
 
-  // radial_scale with dS/dr, dS/dmu_k, dS/dlambda_k.
+  // radial_scale with dS/dr, dS/dmu_k, dS/dlambda_k. U models: *r_warm, if given and > 0, is
+  // the start of the inverse of g (e.g. its value at a nearby camera) and receives the root.
   inline bool scale_derivs(double r, double* S, double* dS_dr, double* dS_dmu,
-                           double* dS_dlam) const {
+                           double* dS_dlam, double* r_warm = nullptr) const {
     double rr = r;
     if constexpr (kUndist) {
-      if (!invert_g(r, &rr)) return false;
+      if (!invert_g(r, &rr, 100, r_warm ? *r_warm : 0)) return false;
+      if (r_warm) *r_warm = rr;
     }
     const double rr2 = rr * rr;
     double dg, n, d, dh_over_r;
@@ -221,6 +223,27 @@ struct FixedRadialCamera {
     if (!model.scale(p.norm(), &S)) return false;
     *x = f * S * p;
     return true;
+  }
+
+  // project() for Levenberg-Marquardt: U models start the inverse of g at *r_warm (if > 0; the
+  // root at a nearby camera converges in one or two Newton steps instead of four or five) and
+  // store the root there; the full iteration budget of scale_derivs, not the scoring one.
+  inline bool project_warm(const Eigen::Vector3d& X, Eigen::Vector2d* x, double* r_warm) const {
+    if constexpr (!FixedRationalModel<M, NP, ND>::kUndist) {
+      return project(X, x);
+    } else {
+      const Eigen::Vector3d Xc = R * X + t;
+      if (!(Xc(2) > 0)) return false;
+      const Eigen::Vector2d p = Xc.head<2>() / Xc(2);
+      double rr;
+      if (!model.invert_g(p.norm(), &rr, 100, *r_warm)) return false;
+      *r_warm = rr;
+      double dg;
+      const double h = model.h_dg(rr * rr, &dg);
+      if (!(h > 0) || !(dg > 0) || !std::isfinite(h)) return false;
+      *x = (f / h) * p;
+      return true;
+    }
   }
 };
 
