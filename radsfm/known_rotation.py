@@ -754,8 +754,9 @@ AUTO_IPM_ROWS = 20000
 STRUCTURED_MAX_CAMERA_UNKNOWNS = 4001
 STRUCTURED_MAX_UNKNOWNS = 50_000_000
 # Above this many observations an undecided structured solve is not handed to HiGHS (which
-# took 5 s at 28k observations but hit a 300 s limit at 104k, both within 1e-4 of eps*).
-STRUCTURED_FALLBACK_MAX_OBS = 30_000
+# took 5 s at 28k observations within 1e-4 of eps*, but hit its 300 s limit on BAL ladybug
+# (25k observations, points at the box) and at 104k).
+STRUCTURED_FALLBACK_MAX_OBS = 10_000
 
 
 def feasibility_lp(problem: KnownRotationProblem, eps: float, options=None, model="radial"):

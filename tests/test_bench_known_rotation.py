@@ -50,3 +50,15 @@ def test_problem_from_geometry_reprojects_the_model():
     r = radial_residuals(problem.R, t, X, problem.obs_cam, problem.obs_point, problem.centred())
     assert problem.num_observations > 50
     assert np.max(r) < 1e-8
+
+
+def test_scaling_rows_use_the_structured_solver_and_time_highs_on_the_same_lp():
+    from radsfm.bench.known_rotation import scaling
+
+    rows = scaling(quick=True, seed=0)
+    assert [r["cameras"] for r in rows] == [10, 20]
+    for r in rows:
+        assert r["lp_method"] == "structured"
+        assert r["observations"] > 0 and r["lps"] >= 2
+        assert r["one_lp_structured_s"] > 0 and r["one_lp_highs_s"] > 0
+        assert np.isclose(r["highs_ratio"], r["one_lp_highs_s"] / r["one_lp_structured_s"])

@@ -125,17 +125,44 @@ def table1(
     return rows
 
 
+# Largest problem on which one LP is also handed to HiGHS for the side-by-side LP time (HiGHS
+# took > 300 s on one LP of the 104k-observation scene).
+HIGHS_COMPARE_MAX_OBS = 30_000
+
+
+def _same_lp_times(problem, eps: float) -> tuple[float, float]:
+    """Seconds for one LP at eps: the structured interior point method, then HiGHS's IPM on
+    the dual form, same LP, same process (their optima agree: see the tests)."""
+    from radsfm.known_rotation import _KnownRotationLP
+
+    times = []
+    for method in ("structured", "ipm"):
+        options = KnownRotationOptions(lp_method=method)
+        lp = _KnownRotationLP(problem.R, problem.obs_cam, problem.obs_point, problem.centred(),
+                              problem.num_points, options)  # fmt: skip
+        t0 = time.perf_counter()
+        lp.solve(eps)
+        times.append(time.perf_counter() - t0)
+    return times[0], times[1]
+
+
 def scaling(quick: bool, seed: int) -> list[dict[str, Any]]:
-    """Radial solve time against problem size (synthetic, 0.5 px noise, no outliers)."""
+    """Radial solve time against problem size (synthetic, 0.5 px noise, no outliers), and one
+    LP (at 1.1 x the optimum) by the structured solver and by HiGHS side by side."""
     sizes = [(10, 100), (20, 400)] if quick else [(10, 100), (20, 400), (40, 1000), (60, 2500)]
     out = []
     for cams, pts in sizes:
         problem, _ = make_scene(cams, pts, seed=seed)
         t0 = time.perf_counter()
         res = solve_known_rotation(problem, KnownRotationOptions(max_error=4.0, tolerance=1e-2))
-        out.append({"cameras": cams, "points": pts, "observations": problem.num_observations,
-                    "lps": res.num_lps, "lp_time_s": res.lp_time,
-                    "wall_s": time.perf_counter() - t0})  # fmt: skip
+        row = {"cameras": cams, "points": pts, "observations": problem.num_observations,
+               "lps": res.num_lps, "lp_time_s": res.lp_time,
+               "lp_method": res.components[0].lp_method if res.components else "-",
+               "wall_s": time.perf_counter() - t0}  # fmt: skip
+        if problem.num_observations <= HIGHS_COMPARE_MAX_OBS:
+            ours, highs = _same_lp_times(problem, 1.1 * res.eps)
+            row.update(one_lp_structured_s=ours, one_lp_highs_s=highs, highs_ratio=highs / ours)
+        out.append(row)
     return out
 
 
@@ -167,9 +194,16 @@ def print_figures(figures: dict[str, Any], console) -> None:
                   str(p["rms_inliers"] or "-"), "", "")  # fmt: skip
     console.print(t)
     s = Table(title="radial known-rotation: time against size")
-    for c in ("cameras", "points", "observations", "LPs", "LP s", "wall s"):
+    for c in ("cameras", "points", "observations", "LPs", "LP s", "wall s", "method",
+              "1 LP ours s", "1 LP HiGHS s", "HiGHS / ours"):  # fmt: skip
         s.add_column(c)
     for r in figures["scaling"]:
+        cmp = (
+            (f"{r['one_lp_structured_s']:.3f}", f"{r['one_lp_highs_s']:.3f}",
+             f"{r['highs_ratio']:.1f}x")
+            if "highs_ratio" in r else ("-", "-", "-")
+        )  # fmt: skip
         s.add_row(str(r["cameras"]), str(r["points"]), str(r["observations"]), str(r["lps"]),
-                  f"{r['lp_time_s']:.2f}", f"{r['wall_s']:.2f}")  # fmt: skip
+                  f"{r['lp_time_s']:.2f}", f"{r['wall_s']:.2f}", r.get("lp_method", "-"),
+                  *cmp)  # fmt: skip
     console.print(s)

@@ -25,7 +25,7 @@ void register_known_rotation(nb::module_& m) {
          const CArray<double>& c, const CArray<bool>& void_obs, int num_cameras, int num_points,
          int gauge, double box, std::optional<CArray<double>> X0,
          std::optional<CArray<double>> t0, int max_iterations, double tolerance, bool same_step,
-         bool verbose, bool early_stop) {
+         bool verbose, bool early_stop, int refinement_steps) {
         check_shape(Rd, {-1, -1, 3}, "Rd");
         const long m = static_cast<long>(Rd.shape(0));
         const long d = static_cast<long>(Rd.shape(1));
@@ -65,6 +65,7 @@ void register_known_rotation(nb::module_& m) {
         opt.same_step = same_step;
         opt.verbose = verbose;
         opt.early_stop = early_stop;
+        opt.refinement_steps = refinement_steps;
         lp::IpmResult r;
         {
           nb::gil_scoped_release release;
@@ -89,7 +90,7 @@ void register_known_rotation(nb::module_& m) {
       nb::arg("gauge"), nb::arg("box"), nb::arg("X0").none() = nb::none(),
       nb::arg("t0").none() = nb::none(), nb::arg("max_iterations") = 100,
       nb::arg("tolerance") = 1e-9, nb::arg("same_step") = true, nb::arg("verbose") = false,
-      nb::arg("early_stop") = false,
+      nb::arg("early_stop") = false, nb::arg("refinement_steps") = 3,
       "Solve the known-rotation feasibility LP at one eps by the structured interior point "
       "method (Schur complement on the points); returns t, X, s, per-observation multipliers, "
       "convergence flag, iterations and final residuals.");

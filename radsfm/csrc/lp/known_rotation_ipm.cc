@@ -235,6 +235,11 @@ class Solver {
           eX = (rX - eX).cwiseProduct(maskX_);
           et = rt - et;
           es = rs - es;
+          const double rnorm = std::max({rX.lpNorm<Eigen::Infinity>(),
+                                         rt.lpNorm<Eigen::Infinity>(), std::abs(rs)});
+          const double enorm = std::max({eX.lpNorm<Eigen::Infinity>(),
+                                         et.lpNorm<Eigen::Infinity>(), std::abs(es)});
+          if (ref > 0 && enorm <= 1e-13 * (1.0 + rnorm)) break;  // accurate enough
           VectorXd cX, ct;
           double cs;
           solve_normal(eX, et, es, cX, ct, cs);

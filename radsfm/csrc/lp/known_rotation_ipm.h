@@ -48,7 +48,10 @@ struct IpmOptions {
   // Stop as soon as the multipliers certify s* > 0 (stop_reason 2).
   bool early_stop = false;
   bool mehrotra_start = true;  // else: rows 1 inside, uniform multipliers
-  int refinement_steps = 1;  // iterative refinement of each normal-equations solve
+  // Iterative refinement of each normal-equations solve: at least one step, more while the
+  // residual stays above 1e-13 relative (measured: with the box active, one step let the dual
+  // residual drift to 1e-4 and left levels near eps* undecided; three certified them).
+  int refinement_steps = 3;
 };
 
 struct IpmResult {
