@@ -39,6 +39,12 @@ array is recomputed in bulk (``A + c * B``) and the model passed again (see ``LP
 the
 measurement against ``changeCoeff``).
 
+Solvers: by default (``lp_method='auto'``) each LP is solved by the structured primal-dual
+interior point method of the C++ core (``radsfm/csrc/lp/known_rotation_ipm.h``): the points are
+eliminated from every Newton system as in bundle adjustment, infeasibility is certified by a
+weak-duality bound, and HiGHS (the LP passed as below) is the reference used by the tests and the
+fallback for undecided small LPs. ``lp_method='ipm'|'simplex'`` uses HiGHS only.
+
 The same machinery solves the classic pinhole known-rotation L-infinity problem (the paper's
 baseline:
 full t_i, normalised coordinates with a known focal length, distortion ignored, per-coordinate error

@@ -29,12 +29,13 @@ def _lp(problem, method, model="radial"):
     )
 
 
-def _structured(lp, eps, early_stop=False):
+def _structured(lp, eps, early_stop=False, cam=None):
     c, void = lp.cone_constants(eps)
     Rd = np.ascontiguousarray(lp.R[:, : lp.d, :][lp.obs_cam])
+    cam = np.ascontiguousarray(lp.obs_cam, np.int64) if cam is None else cam
     return _core.known_rotation_lp_ipm(
         Rd,
-        np.ascontiguousarray(lp.obs_cam, np.int64),
+        cam,
         np.ascontiguousarray(lp.obs_point, np.int64),
         np.ascontiguousarray(lp.A),
         np.ascontiguousarray(lp.B),
@@ -116,22 +117,7 @@ def test_too_many_cameras_falls_back_to_highs(monkeypatch):
 def test_bad_arrays_raise():
     problem, _ = make_scene(6, 60, seed=7)
     lp = _lp(problem, "structured")
-    c, void = lp.cone_constants(1.0)
-    Rd = np.ascontiguousarray(lp.R[:, :2, :][lp.obs_cam])
     cam = np.ascontiguousarray(lp.obs_cam, np.int64).copy()
     cam[0] = 99
     with pytest.raises(ValueError, match="out of range"):
-        _core.known_rotation_lp_ipm(
-            Rd,
-            cam,
-            np.ascontiguousarray(lp.obs_point, np.int64),
-            np.ascontiguousarray(lp.A),
-            np.ascontiguousarray(lp.B),
-            np.ascontiguousarray(lp.H),
-            c,
-            void,
-            lp.ni,
-            lp.nj,
-            lp.gauge_point,
-            1e3,
-        )
+        _structured(lp, 1.0, cam=cam)

@@ -167,8 +167,7 @@ class Solver {
       // Keep the best iterate by its worst scaled optimality measure: past the attainable
       // accuracy the iterates of a degenerate LP can drift (mu ~ 1e-20 with growing rd).
       const double merit = std::max({rp_norm / (1 + U_), rd_norm / 10, gap / 100});
-      if (merit < best_merit) {
-        best_merit = merit;
+      auto keep = [&] {
         bX = X;
         bt_ = t;
         bs = s;
@@ -176,6 +175,10 @@ class Solver {
         b_rp = rp_norm;
         b_rd = rd_norm;
         b_gap = gap;
+      };
+      if (merit < best_merit) {
+        best_merit = merit;
+        keep();
       }
       if (merit <= tol) {
         res.converged = true;
@@ -187,13 +190,7 @@ class Solver {
         // (Feasible levels run to convergence: their central solution is the one kept, and
         // an early primal feasible iterate was measured to recover the geometry worse.)
         if (lower_bound > 0) {
-          bX = X;
-          bt_ = t;
-          bs = s;
-          blam = lam;
-          b_rp = rp_norm;
-          b_rd = rd_norm;
-          b_gap = gap;
+          keep();
           res.stop_reason = 2;
           break;
         }
