@@ -496,6 +496,13 @@ class _KnownRotationLP:
                 # level as undecided; the bisection stops with its bracket so far.
                 return None, None, np.nan, "undecided (structured IPM)", self._structured_dt
             self.structured_fallbacks += 1
+            if not need_duals:
+                # Near eps* on real data with points at the box (hloc-sacre-coeur): the
+                # warm-started dual simplex decides in 0.06-0.9 s where a cold IPX solve took
+                # 4-7 s; its vertex is not central (the bisection ends with a central solve).
+                out = self._solve_primal(eps, warm=True)
+                self.last_not_central = True
+                return out
         if self.options.lp_form == "dual":
             return self._solve_dual(eps)
         return self._solve_primal(eps)

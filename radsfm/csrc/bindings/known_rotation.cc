@@ -90,7 +90,7 @@ void register_known_rotation(nb::module_& m) {
       nb::arg("gauge"), nb::arg("box"), nb::arg("X0").none() = nb::none(),
       nb::arg("t0").none() = nb::none(), nb::arg("max_iterations") = 100,
       nb::arg("tolerance") = 1e-9, nb::arg("same_step") = true, nb::arg("verbose") = false,
-      nb::arg("early_stop") = false, nb::arg("refinement_steps") = 3,
+      nb::arg("early_stop") = false, nb::arg("refinement_steps") = 8,
       "Solve the known-rotation feasibility LP at one eps by the structured interior point "
       "method (Schur complement on the points); returns t, X, s, per-observation multipliers, "
       "convergence flag, iterations and final residuals.");

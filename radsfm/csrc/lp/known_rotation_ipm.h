@@ -50,8 +50,9 @@ struct IpmOptions {
   bool mehrotra_start = true;  // else: rows 1 inside, uniform multipliers
   // Iterative refinement of each normal-equations solve: at least one step, more while the
   // residual stays above 1e-13 relative (measured: with the box active, one step let the dual
-  // residual drift to 1e-4 and left levels near eps* undecided; three certified them).
-  int refinement_steps = 3;
+  // residual drift to 1e-4 and left levels near eps* undecided; three certified them on BAL,
+  // eight more of them on hloc-sacre-coeur).
+  int refinement_steps = 8;
 };
 
 struct IpmResult {
