@@ -411,9 +411,7 @@ class _KnownRotationLP:
         h.setOptionValue("random_seed", int(options.seed))
         h.setOptionValue("time_limit", float(options.time_limit))
         method = options.lp_method
-        structured_fits = self.num_col - 1 <= STRUCTURED_MAX_UNKNOWNS and (
-            d * ni + 1 <= STRUCTURED_MAX_CAMERA_UNKNOWNS
-        )
+        structured_fits = d * ni + 1 <= STRUCTURED_MAX_CAMERA_UNKNOWNS
         if method == "structured" and not structured_fits:
             method = "auto"  # too many cameras for its dense Schur complement: HiGHS
         if method == "auto":
@@ -529,7 +527,6 @@ class _KnownRotationLP:
             self._H = np.ascontiguousarray(self.H)
             self._cam64 = np.ascontiguousarray(self.obs_cam, np.int64)
             self._pt64 = np.ascontiguousarray(self.obs_point, np.int64)
-        X0 = t0 = None  # a previous solution as start was measured no faster (same iterations)
         t_start = time.perf_counter()
         r = _core.known_rotation_lp_ipm(
             self._Rd_obs,
@@ -544,8 +541,6 @@ class _KnownRotationLP:
             self.nj,
             self.gauge_point,
             float(self.options.box),
-            X0,
-            t0,
             early_stop=not need_duals,
         )
         dt = time.perf_counter() - t_start
@@ -765,7 +760,6 @@ AUTO_IPM_ROWS = 20000
 # on the camera unknowns (d I + 1) stays small; measured on a synthetic 27.7k-observation scene
 # (40 cameras): 0.4-1.0 s per LP against 3-5.5 s for HiGHS's IPX on the dual form.
 STRUCTURED_MAX_CAMERA_UNKNOWNS = 4001
-STRUCTURED_MAX_UNKNOWNS = 50_000_000
 # Above this many observations an undecided structured solve is not handed to HiGHS (which
 # took 5 s at 28k observations within 1e-4 of eps*, but hit its 300 s limit on BAL ladybug
 # (25k observations, points at the box) and at 104k).

@@ -11,8 +11,7 @@ import numpy as np
 import pytest
 
 from radsfm import _core
-from radsfm.bench.radial_data import radial_instance
-from radsfm.bench.radial_data import random_rotation as rand_rot
+from radsfm.bench.radial_data import radial_instance, radial_instance_wide
 from radsfm.bench.radial_data import rational_h as h
 
 # name -> (model, mu template, lambda template, minimal sample size)
@@ -409,20 +408,6 @@ def test_pep_planted_roots_and_singular_leading():
 D33_MU, D33_LAM = [-0.3, 0.08, -0.01], [0.2, 0.05, 0.01]
 
 
-def d33_instance(rng, n, mu, lam, rmax=1.0):
-    """Wide-angle (|p| up to rmax = 1, i.e. 90 deg FOV) FULL_OPENCV-rational instance."""
-    R = rand_rot(rng)
-    f = rng.uniform(0.8, 1.5)
-    t = rng.normal(size=3) * 2
-    z = rng.uniform(2, 8, size=n)
-    r = np.sqrt(rng.uniform(0.01, 1.0, size=n)) * rmax
-    a = rng.uniform(0, 2 * np.pi, size=n)
-    p = np.column_stack([r * np.cos(a), r * np.sin(a)])
-    x = f * h(r, mu, lam)[:, None] * p
-    Xc = np.column_stack([p * z[:, None], z])
-    return x, (Xc - t) @ R, R, t, f
-
-
 def d33_err(s, R, t, f, mu, lam, rmax=1.0):
     """Pose, focal and distortion-function error. The 6 coefficients themselves are poorly
     identifiable from 8 points (numerator/denominator trade-off of the rational function, cf. Pade
@@ -441,7 +426,7 @@ def test_upgrade_d33_recovers_camera(n):
     trials, good = 300, 0
     for _ in range(trials):
         mu, lam = _random_params(rng, D33_MU, D33_LAM)
-        x, X, R, t, f = d33_instance(rng, n, mu, lam)
+        x, X, R, t, f = radial_instance_wide(rng, n, mu, lam)
         sols = _core.radial_upgrade("d33", x, X, R, t[:2])
         assert len(sols) <= 28  # Table 1
         for s in sols:
@@ -465,7 +450,7 @@ def test_upgrade_d33_degenerate():
     m = 8
     for _ in range(30):
         mu, lam = _random_params(rng, D33_MU, D33_LAM)
-        x, X, R, t, f = d33_instance(rng, m + 2, mu, lam)
+        x, X, R, t, f = radial_instance_wide(rng, m + 2, mu, lam)
         Xc = X @ R.T + t
         zc = rng.uniform(3, 6)
         Xc = np.column_stack([Xc[:, :2] / Xc[:, 2:] * zc, np.full(len(Xc), zc)])

@@ -1,9 +1,5 @@
 // Known-rotation SfM (paper 002): the structured interior point solver of its feasibility LP
 // (lp/known_rotation_ipm.h), used by radsfm.known_rotation for lp_method "structured".
-#include <nanobind/stl/optional.h>
-
-#include <optional>
-
 #include "bindings/common.h"
 #include "lp/known_rotation_ipm.h"
 
@@ -23,9 +19,7 @@ void register_known_rotation(nb::module_& m) {
       [](const CArray<double>& Rd, const CArray<int64_t>& cam, const CArray<int64_t>& pt,
          const CArray<double>& A, const CArray<double>& B, const CArray<double>& H,
          const CArray<double>& c, const CArray<bool>& void_obs, int num_cameras, int num_points,
-         int gauge, double box, std::optional<CArray<double>> X0,
-         std::optional<CArray<double>> t0, int max_iterations, double tolerance, bool same_step,
-         bool verbose, bool early_stop, int refinement_steps) {
+         int gauge, double box, int max_iterations, double tolerance, bool verbose, bool early_stop, int refinement_steps) {
         check_shape(Rd, {-1, -1, 3}, "Rd");
         const long m = static_cast<long>(Rd.shape(0));
         const long d = static_cast<long>(Rd.shape(1));
@@ -51,25 +45,16 @@ void register_known_rotation(nb::module_& m) {
         data.box = box;
         std::vector<uint8_t> vo(m);
         for (long o = 0; o < m; ++o) vo[o] = void_obs.data()[o] ? 1 : 0;
-        const double* x0 = nullptr;
-        const double* tt0 = nullptr;
-        if (X0 && t0) {
-          check_shape(*X0, {num_points, 3}, "X0");
-          check_shape(*t0, {num_cameras, d}, "t0");
-          x0 = X0->data();
-          tt0 = t0->data();
-        }
         lp::IpmOptions opt;
         opt.max_iterations = max_iterations;
         opt.tolerance = tolerance;
-        opt.same_step = same_step;
         opt.verbose = verbose;
         opt.early_stop = early_stop;
         opt.refinement_steps = refinement_steps;
         lp::IpmResult r;
         {
           nb::gil_scoped_release release;
-          r = lp::solve_known_rotation_lp(data, c.data(), vo.data(), x0, tt0, opt);
+          r = lp::solve_known_rotation_lp(data, c.data(), vo.data(), opt);
         }
         nb::dict out;
         out["t"] = to_numpy(std::move(r.t), {static_cast<size_t>(num_cameras), static_cast<size_t>(d)});
@@ -87,9 +72,8 @@ void register_known_rotation(nb::module_& m) {
       },
       nb::arg("Rd"), nb::arg("cam"), nb::arg("pt"), nb::arg("A"), nb::arg("B"), nb::arg("H"),
       nb::arg("c"), nb::arg("void_obs"), nb::arg("num_cameras"), nb::arg("num_points"),
-      nb::arg("gauge"), nb::arg("box"), nb::arg("X0").none() = nb::none(),
-      nb::arg("t0").none() = nb::none(), nb::arg("max_iterations") = 100,
-      nb::arg("tolerance") = 1e-9, nb::arg("same_step") = true, nb::arg("verbose") = false,
+      nb::arg("gauge"), nb::arg("box"), nb::arg("max_iterations") = 100,
+      nb::arg("tolerance") = 1e-9, nb::arg("verbose") = false,
       nb::arg("early_stop") = false, nb::arg("refinement_steps") = 8,
       "Solve the known-rotation feasibility LP at one eps by the structured interior point "
       "method (Schur complement on the points); returns t, X, s, per-observation multipliers, "

@@ -87,11 +87,10 @@ class Solver {
     maskX_.segment<3>(3 * data.gauge).setZero();
   }
 
-  IpmResult run(const double* X0, const double* t0) {
+  IpmResult run() {
     VectorXd X = VectorXd::Zero(3 * nj_), t = VectorXd::Zero(D * ni_);
     double s = 0.0;
     std::vector<VecD> v(m_);
-    if (X0 && t0) start_from(X0, t0, X, t, s, v);
     VectorXd Gy(nr_);
     apply_G(X, t, s, v, Gy);
     VectorXd w(nr_), lam(nr_);
@@ -107,7 +106,7 @@ class Solver {
                VectorXd::Constant(D * ni_, 1.0 / U_), VectorXd::Constant(D * ni_, 1.0 / U_)};
     double ws = std::max(1.0 + s, 1.0), ls = 0.5;
     const double n_comp = nr_ + 2.0 * maskX_.sum() + 2.0 * D * ni_ + 1.0;
-    if (opt_.mehrotra_start && !(X0 && t0)) {
+    if (opt_.mehrotra_start) {
       if (!mehrotra_start(X, t, s, w, lam, bx, bt, ws, ls)) {
         IpmResult fail;
         fail.t.assign(D * ni_, 0.0);
@@ -303,7 +302,7 @@ class Solver {
       max_steps(dir, ap, ad);
       ap = std::min(1.0, 0.995 * ap);
       ad = std::min(1.0, 0.995 * ad);
-      if (opt_.same_step) ap = ad = std::min(ap, ad);
+      ap = ad = std::min(ap, ad);  // one step length: separate ones stalled the dual here
       if (opt_.verbose)
         std::fprintf(stderr, "it %d mu %.3g rp %.3g rd %.3g gap %.3g s %.9g sigma %.3g ap %.3g ad %.3g\n",
                      it, mu, rp_norm, rd_norm, gap, s, sigma, ap, ad);
@@ -432,33 +431,6 @@ class Solver {
   static void step_bound(const VectorXd& x, const VectorXd& dx, double& alpha) {
     for (Eigen::Index k = 0; k < x.size(); ++k)
       if (dx[k] < 0) alpha = std::min(alpha, -x[k] / dx[k]);
-  }
-
-  // Scales a previous solution so every cheirality row has margin >= 1 and sets s so every cone
-  // row has margin >= 1 (a strictly feasible start), when that fits in the box.
-  void start_from(const double* X0, const double* t0, VectorXd& X, VectorXd& t, double& s,
-                  std::vector<VecD>& v) {
-    VectorXd Xi = Eigen::Map<const VectorXd>(X0, 3 * nj_);
-    VectorXd ti = Eigen::Map<const VectorXd>(t0, D * ni_);
-    Xi.segment<3>(3 * data_.gauge).setZero();
-    if (!Xi.allFinite() || !ti.allFinite()) return;
-    double min_ch = INFINITY;
-    for (int o = 0; o < m_; ++o) {
-      const VecD vo = R_[o] * Xi.segment<3>(3 * data_.pt[o]) + ti.template segment<D>(D * data_.cam[o]);
-      min_ch = std::min(min_ch, -g_[obs_start_[o + 1] - 1].dot(vo));
-    }
-    if (!(min_ch > 0)) return;
-    const double k = 2.0 / min_ch;
-    const double big = std::max(Xi.lpNorm<Eigen::Infinity>(), ti.lpNorm<Eigen::Infinity>());
-    if (!(k * big < 0.5 * U_)) return;
-    X = k * Xi;
-    t = k * ti;
-    VectorXd Gy(nr_);
-    apply_G(X, t, 0.0, v, Gy);
-    double smax = 0.0;
-    for (int r = 0; r < nr_; ++r)
-      if (sc_[r] != 0.0) smax = std::max(smax, Gy[r] / -sc_[r]);
-    s = smax + 1.0;
   }
 
   // Gy = G y (rows), also v per observation.
@@ -648,7 +620,7 @@ class Solver {
 }  // namespace
 
 IpmResult solve_known_rotation_lp(const KnownRotationLPData& data, const double* c,
-                                  const uint8_t* void_obs, const double* X0, const double* t0,
+                                  const uint8_t* void_obs,
                                   const IpmOptions& options) {
   const size_t m = data.cam.size();
   if (data.pt.size() != m || data.Rd.size() != m * data.d * 3 ||
@@ -661,8 +633,8 @@ IpmResult solve_known_rotation_lp(const KnownRotationLPData& data, const double*
     if (data.cam[o] < 0 || data.cam[o] >= data.num_cameras || data.pt[o] < 0 ||
         data.pt[o] >= data.num_points)
       throw std::invalid_argument("known-rotation LP: observation index out of range");
-  if (data.d == 2) return Solver<2>(data, c, void_obs, options).run(X0, t0);
-  if (data.d == 3) return Solver<3>(data, c, void_obs, options).run(X0, t0);
+  if (data.d == 2) return Solver<2>(data, c, void_obs, options).run();
+  if (data.d == 3) return Solver<3>(data, c, void_obs, options).run();
   throw std::invalid_argument("known-rotation LP: d must be 2 or 3");
 }
 

@@ -43,7 +43,6 @@ struct KnownRotationLPData {
 struct IpmOptions {
   int max_iterations = 100;
   double tolerance = 1e-9;  // primal / dual residuals and relative gap
-  bool same_step = true;    // one step length for primal and dual (robust tails here)
   bool verbose = false;     // one line per iteration on stderr
   // Stop as soon as the multipliers certify s* > 0 (stop_reason 2).
   bool early_stop = false;
@@ -70,9 +69,9 @@ struct IpmResult {
 };
 
 // c: (m) cone constants at eps; void_obs: (m) 1 where the observation has no cone rows
-// (eps >= |x|). X0 (J, 3) / t0 (I, d): an optional start (another eps's solution), or null.
+// (eps >= |x|).
 IpmResult solve_known_rotation_lp(const KnownRotationLPData& data, const double* c,
-                                  const uint8_t* void_obs, const double* X0, const double* t0,
+                                  const uint8_t* void_obs,
                                   const IpmOptions& options);
 
 }  // namespace radsfm::lp

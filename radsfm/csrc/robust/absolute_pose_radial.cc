@@ -29,6 +29,26 @@ using radial::RadialPose1D;
 
 namespace {
 
+// Columns 0-6 of the Jacobian of x = f S(|p|) p, p = (Y + t)_{12} / (Y + t)_3, Y = R X: the left
+// rotation update R <- exp([dw]x) R (dXc/ddw = -[Y]x), the translation (dXc/dt = I) and f.
+// Shared by the generic and the fixed-size Levenberg-Marquardt normal equations.
+template <typename JMat>
+inline void pose_focal_jacobian(double f, double S, double dS, const Eigen::Vector2d& p,
+                                double r, double iz, const Eigen::Vector3d& Y, JMat& J) {
+  // dx/dp = f (S I + (S_r / r) p p^T)
+  Eigen::Matrix2d dxdp = f * S * Eigen::Matrix2d::Identity();
+  if (r > 1e-12) dxdp += (f * dS / r) * (p * p.transpose());
+  Eigen::Matrix<double, 2, 3> dpdX;
+  dpdX << iz, 0, -p(0) * iz, 0, iz, -p(1) * iz;
+  const Eigen::Matrix<double, 2, 3> dxdX = dxdp * dpdX;
+  Eigen::Matrix3d Yx;
+  Yx << 0, -Y(2), Y(1), Y(2), 0, -Y(0), -Y(1), Y(0), 0;
+  J.template block<2, 3>(0, 0) = -dxdX * Yx;
+  J.template block<2, 3>(0, 3) = dxdX;
+  J.col(6) = S * p;
+}
+
+
 template <RadialModel M, int NP, int ND>
 struct ModelTag {
   static constexpr RadialModel kModel = M;
@@ -152,18 +172,7 @@ bool lm_normal_equations(const Points2D& x, const Points3D& X, const std::vector
     if (!radial::radial_scale(cam.model, cam.mu, cam.lambda, r, &S, &dS, dmu.data(), dlam.data()))
       return false;
     const Eigen::Vector2d res = cam.f * S * p - x[i];
-    // dx/dp = f (S I + (S_r / r) p p^T)
-    Eigen::Matrix2d dxdp = cam.f * S * Eigen::Matrix2d::Identity();
-    if (r > 1e-12) dxdp += (cam.f * dS / r) * (p * p.transpose());
-    Eigen::Matrix<double, 2, 3> dpdX;
-    dpdX << iz, 0, -p(0) * iz, 0, iz, -p(1) * iz;
-    const Eigen::Matrix<double, 2, 3> dxdX = dxdp * dpdX;
-    // Left update R <- exp([dw]x) R: dXc/ddw = -[Y]x, dXc/dt = I.
-    Eigen::Matrix3d Yx;
-    Yx << 0, -Y(2), Y(1), Y(2), 0, -Y(0), -Y(1), Y(0), 0;
-    J.block<2, 3>(0, 0) = -dxdX * Yx;
-    J.block<2, 3>(0, 3) = dxdX;
-    J.col(6) = S * p;
+    pose_focal_jacobian(cam.f, S, dS, p, r, iz, Y, J);
     for (int k = 0; k < np; ++k) J.col(7 + k) = cam.f * dmu[k] * p;
     for (int k = 0; k < nd; ++k) J.col(7 + np + k) = cam.f * dlam[k] * p;
     H->noalias() += J.transpose() * J;
@@ -224,18 +233,7 @@ struct FixedLm {
       double S, dS;
       if (!cam.model.scale_derivs(r, &S, &dS, dmu, dlam, &warm[kk])) return false;
       const Eigen::Vector2d res = cam.f * S * p - x[i];
-      // dx/dp = f (S I + (S_r / r) p p^T)
-      Eigen::Matrix2d dxdp = cam.f * S * Eigen::Matrix2d::Identity();
-      if (r > 1e-12) dxdp += (cam.f * dS / r) * (p * p.transpose());
-      Eigen::Matrix<double, 2, 3> dpdX;
-      dpdX << iz, 0, -p(0) * iz, 0, iz, -p(1) * iz;
-      const Eigen::Matrix<double, 2, 3> dxdX = dxdp * dpdX;
-      // Left update R <- exp([dw]x) R: dXc/ddw = -[Y]x, dXc/dt = I.
-      Eigen::Matrix3d Yx;
-      Yx << 0, -Y(2), Y(1), Y(2), 0, -Y(0), -Y(1), Y(0), 0;
-      J.template block<2, 3>(0, 0) = -dxdX * Yx;
-      J.template block<2, 3>(0, 3) = dxdX;
-      J.col(6) = S * p;
+      pose_focal_jacobian(cam.f, S, dS, p, r, iz, Y, J);
       for (int k = 0; k < NP; ++k) J.col(7 + k) = cam.f * dmu[k] * p;
       for (int k = 0; k < ND; ++k) J.col(7 + NP + k) = cam.f * dlam[k] * p;
       // Lower triangle of J^T J and J^T r, coefficient-wise: at these sizes Eigen's rankUpdate

@@ -1,5 +1,7 @@
 #include "solvers/rational_model.h"
 
+#include "solvers/radial_newton_inverse.h"
+
 #include <cmath>
 #include <limits>
 
@@ -58,39 +60,15 @@ bool invert_rational_g(const std::vector<double>& mu, const std::vector<double>&
     *r_out = y;
     return true;
   }
-  // Safeguarded Newton on the first increasing branch of g: [lo, hi] brackets the root. lo: g < y
-  // seen with h > 0, g' > 0. hi: g > y seen, or an invalid point (h <= 0: beyond a pole or zero of
-  // h, e.g. U(0,1) with lambda < 0 past 1/sqrt(-lambda); g' <= 0: past a fold), which lies beyond
-  // the branch. Steps leaving the bracket are replaced by bisection (or doubling while no upper
-  // bound is known).
-  double r = y, lo = 0, hi = std::numeric_limits<double>::infinity();
-  const double tol = 1e-13 * std::max(1.0, y);
-  for (int it = 0; it < 100; ++it) {
-    double dh;
-    const double h = rational_h(mu, lambda, r, &dh);
-    const double dg = h + r * dh;
-    const double res = r * h - y;
-    double rn;
-    if (!(h > 0) || !(dg > 0) || !std::isfinite(res)) {
-      hi = std::min(hi, r);
-      rn = 0.5 * (lo + hi);
-    } else {
-      // converged: residual small, or the Newton correction below the resolution of r
-      if (std::abs(res) <= tol || std::abs(res) <= 4e-16 * r * dg) {
-        *r_out = r;
-        return true;
-      }
-      if (res < 0)
-        lo = std::max(lo, r);
-      else
-        hi = std::min(hi, r);
-      rn = r - res / dg;
-      if (!(rn > lo && rn < hi)) rn = std::isfinite(hi) ? 0.5 * (lo + hi) : 2 * r;
-    }
-    if (std::abs(rn - r) <= 1e-16 * std::max(1.0, r)) return false;  // bracket collapsed
-    r = rn;
-  }
-  return false;
+  return newton_invert_g(
+      y, y, 100,
+      [&](double r, double* dg) {
+        double dh;
+        const double h = rational_h(mu, lambda, r, &dh);
+        *dg = h + r * dh;
+        return h;
+      },
+      r_out);
 }
 
 bool distort_radius(RadialModel model, const std::vector<double>& mu,

@@ -12,6 +12,7 @@
 #include <cmath>
 #include <limits>
 
+#include "solvers/radial_newton_inverse.h"
 #include "solvers/radial_types.h"
 
 namespace radsfm::radial {
@@ -80,8 +81,8 @@ struct FixedRationalModel {
       return true;
     } else {
       // Start at the fixed-point step y / h(y) (closer than y for strong distortion; the
-      // iteration and its safeguards are those of invert_rational_g).
-      double r = y, lo = 0, hi = std::numeric_limits<double>::infinity();
+      // iteration and its safeguards: newton_invert_g).
+      double r = y;
       if (r_start > 0) {
         r = r_start;  // caller's guess, e.g. the measured radius
       } else {
@@ -89,31 +90,8 @@ struct FixedRationalModel {
         const double h0 = h_dg(y * y, &dg0);
         if (h0 > 0 && dg0 > 0 && std::isfinite(h0)) r = y / h0;
       }
-      const double tol = 1e-13 * std::max(1.0, y);
-      for (int it = 0; it < max_iter; ++it) {
-        double dg;
-        const double h = h_dg(r * r, &dg);
-        const double res = r * h - y;
-        double rn;
-        if (!(h > 0) || !(dg > 0) || !std::isfinite(res)) {
-          hi = std::min(hi, r);
-          rn = 0.5 * (lo + hi);
-        } else {
-          if (std::abs(res) <= tol || std::abs(res) <= 4e-16 * r * dg) {
-            *r_out = r;
-            return true;
-          }
-          if (res < 0)
-            lo = std::max(lo, r);
-          else
-            hi = std::min(hi, r);
-          rn = r - res / dg;
-          if (!(rn > lo && rn < hi)) rn = std::isfinite(hi) ? 0.5 * (lo + hi) : 2 * r;
-        }
-        if (std::abs(rn - r) <= 1e-16 * std::max(1.0, r)) return false;
-        r = rn;
-      }
-      return false;
+      return newton_invert_g(
+          y, r, max_iter, [this](double rr, double* dg) { return h_dg(rr * rr, dg); }, r_out);
     }
   }
 
