@@ -139,6 +139,9 @@ int run_radial_upgrade(const RadialModelSpec& spec, const Points2D& x, const Poi
 
 namespace {
 
+// Relative cost decrease (achieved, or predicted by the Gauss-Newton model) that ends LM.
+constexpr double kLmRelTol = 1e-10;
+
 // Sum of squared residuals f S(|p|) p - x over idx; false if a point is not projectable.
 bool lm_cost(const Points2D& x, const Points3D& X, const std::vector<int>& idx,
              const RadialCamera& cam, double* cost) {
@@ -291,6 +294,12 @@ struct FixedLm {
       MatP A = H;
       for (int k = 0; k < P; ++k) A(k, k) += lm * std::max(H(k, k), 1e-12);
       const VecP d = A.ldlt().solve(-g);
+      // Converged when the Gauss-Newton model predicts a relative decrease below the stopping
+      // tolerance for a nearly undamped step: |r + J d|^2 = c + 2 g.d + d.H.d (g = J^T r,
+      // undamped H = J^T J). Without it a converged start costs a cost evaluation to confirm,
+      // and the rejected steps at the optimum (rounding) raise lm by 10x each time up to 1e8.
+      // (A heavily damped step predicts little whether or not the point is optimal: lm <= 1e-3.)
+      if (lm <= 1e-3 && d.allFinite() && -(2 * g.dot(d) + d.dot(H * d)) <= kLmRelTol * c) break;
       bool accepted = false;
       if (d.allFinite()) {
         const Cam cand = apply(cam, d);
@@ -302,7 +311,7 @@ struct FixedLm {
           accepted = true;
           need_jac = true;
           lm = std::max(lm * 0.1, 1e-10);
-          if (rel < 1e-10) break;
+          if (rel < kLmRelTol) break;
         }
       }
       if (!accepted) {
@@ -369,7 +378,7 @@ double refine_radial_camera_lm(const Points2D& x, const Points3D& X, const std::
         accepted = true;
         need_jac = true;
         lm = std::max(lm * 0.1, 1e-10);
-        if (rel < 1e-10) break;
+        if (rel < kLmRelTol) break;
       }
     }
     if (!accepted) {
@@ -401,6 +410,15 @@ void AbsolutePoseRadialEstimator::generate_models(const std::vector<int>& sample
     Xs_[k] = X_[sample[k]];
   }
   radial::p5p_radial_1d(xs_, Xs_, &poses_);
+  // The upgrade gets exactly its minimal K = 2 + np + nd points (the first K of the sample):
+  // for K < 5 (D(1,0), D(2,0), U(0,1), U(1,0), U(0,2)) the remaining P5P points would make it
+  // a non-minimal least-squares solve (Gram compression, eigensolver, Gauss-Newton over all
+  // points), several times the cost of the exact minimal solve, for a model that is scored on
+  // all the data and refined by LO anyway.
+  if (spec_.upgrade_minimal < static_cast<int>(xs_.size())) {
+    xs_.resize(spec_.upgrade_minimal);
+    Xs_.resize(spec_.upgrade_minimal);
+  }
   for (const RadialPose1D& pose : poses_) {
     run_radial_upgrade(spec_, xs_, Xs_, pose, &cams_);
     for (const RadialCamera& c : cams_) models->push_back(c);
@@ -460,15 +478,22 @@ void AbsolutePoseRadialEstimator::squared_errors_px(const Model& m, std::vector<
 }
 
 void AbsolutePoseRadialEstimator::refine_model(const std::vector<int>& idx, Model* m) {
-  // Candidates: the current model and the non-minimal fits on the inliers; the one with the lowest
-  // cost on the inliers (unprojectable points count as large errors) is refined by LM.
-  // The non-minimal fits only for a model that is not the output of the previous call (LO rounds
-  // after the first, and the final refinement of an LO result, start from an LM optimum on
-  // nearly the same inliers, which the linear fits practically never beat) -- except for D(3,3),
-  // whose six poorly identifiable coefficients need the damped fit (eq. (19)) as LM's start.
+  // Candidates: the current model and the non-minimal linear fits on the inliers (non-minimal
+  // P5P, then the damped upgrade (19)); the one with the lowest cost on the inliers
+  // (unprojectable points count as large errors) is refined by LM. The fits are skipped for a
+  // model that is the previous refinement's output (later LO rounds, and the final refinement
+  // of an LO result, start from an LM optimum on nearly the same inliers, which the linear fits
+  // practically never beat). They are linear only -- the SVD P5P and the upgrade's roots with
+  // the linear recovery (18)-(19), without the Gauss-Newton polishing of either -- since LM
+  // refines all parameters jointly right after (with the polishing, the two fits cost as much
+  // as the rest of the localisation, for no change in any result of `radsfm bench localize`).
+  // D(3,3), whose six poorly identifiable coefficients need the damped, polished fit as LM's
+  // start, keeps both polishings and runs the fits in every round.
+  const bool d33 = spec_.id == 3;
   const bool same = have_last_ && m->f == last_refined_.f && m->t == last_refined_.t &&
                     m->R == last_refined_.R;
-  const bool fresh = spec_.id == 3 || !same;
+  const bool fresh = d33 || !same;
+  const bool polish = d33;
   if (refine_.nonminimal && fresh && static_cast<int>(idx.size()) > sample_size_) {
     xs_.resize(idx.size());
     Xs_.resize(idx.size());
@@ -476,9 +501,10 @@ void AbsolutePoseRadialEstimator::refine_model(const std::vector<int>& idx, Mode
       xs_[k] = x_[idx[k]];
       Xs_[k] = X_[idx[k]];
     }
-    radial::p5p_radial_1d_nonminimal(xs_, Xs_, &poses_);
+    radial::p5p_radial_1d_nonminimal(xs_, Xs_, &poses_, polish ? 10 : 0);
     radial::UpgradeOptions uopt;
     uopt.damping = refine_.damping;
+    if (!polish) uopt.polish_iterations = 0;
     // Cost on the inliers with errors capped at a large value (robust to the odd bad point).
     auto capped_cost = [&](const RadialCamera& c) {
       auto loop = [&](const auto& cam) {

@@ -1,11 +1,12 @@
 // Per-image localisation with unknown focal length and rational radial distortion (paper 001,
 // Larsson et al. ICCV 2019): LO-RANSAC (robust/lo_ransac.h) over the two-stage minimal solver
 // (1D radial P5P, then an upgrade solver for t3, f, mu, lambda), scored by the distorted pixel
-// reprojection error, with local optimisation = non-minimal P5P + damped upgrade (eq. (19)) on the
-// inliers followed by Levenberg-Marquardt on (R, t, f, mu, lambda); the non-minimal fits are
-// skipped when the model to refine is the previous refinement's output (later LO rounds; not for
-// D(3,3)). The hot
-// loops (scoring, LM) run on fixed-size models (solvers/rational_model_fixed.h).
+// reprojection error, with local optimisation = non-minimal linear fits (non-minimal P5P +
+// damped upgrade, eq. (19)) on the inliers followed by Levenberg-Marquardt on (R, t, f, mu,
+// lambda); the non-minimal fits are skipped when the model to refine is the previous
+// refinement's output (later LO rounds). The RANSAC samples feed the upgrade solver exactly its
+// minimal number of points. The hot loops (scoring, LM) run on fixed-size models
+// (solvers/rational_model_fixed.h).
 //
 // Units: pixels are centred on the principal point and divided by `scale` (e.g. the image
 // half-diagonal) before solving; the estimator works in these normalised units and reports the

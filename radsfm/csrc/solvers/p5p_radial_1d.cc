@@ -11,7 +11,8 @@ namespace radsfm::radial {
 namespace {
 
 constexpr double kPlanarTol = 1e-8;  // sqrt(lambda_min / lambda_max) of the point scatter
-constexpr double kRankTol = 1e-10;   // relative, on the R diagonal of the rank-revealing QR
+constexpr double kRankTol = 1e-10;   // relative: smallest over largest pivot (elimination, QR)
+constexpr double kRefineRelTol = 1e-12;  // relative cost decrease that ends the refinement
 
 // Normalised world frame: Y_i = Rp (X_i - c) / sigma. Rp maps the best-fit plane to Z = 0.
 struct Frame {
@@ -32,6 +33,10 @@ Frame make_frame(const Points3D& X, int n) {
   }
   const double tr = S.trace();
   fr.sigma = tr > 0 ? std::sqrt(tr / n) : 1.0;
+  // Quick non-planar certificate (skips the eigensolver in the common case): with eigenvalues
+  // l0 <= l1 <= l2 <= tr, l0 / l2 >= det / (l1 l2^2) >= det(S) / tr^3, so det(S) well above
+  // kPlanarTol^2 tr^3 (and above its own rounding, ~1e-16 tr^3) means not planar.
+  if (S.determinant() > 1e3 * kPlanarTol * kPlanarTol * tr * tr * tr) return fr;
   Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> es(S);
   const Eigen::Vector3d ev = es.eigenvalues();  // ascending
   if (ev(2) > 0 && std::sqrt(std::max(ev(0), 0.0) / ev(2)) < kPlanarTol) {
@@ -74,6 +79,44 @@ bool finish_pose(Eigen::Matrix<double, 2, 4> P, const Points2D& x, const std::ve
   R->row(1) = r2.transpose();
   R->row(2) = r1.cross(r2).transpose();
   *t = P.col(3);
+  return true;
+}
+
+// Orthonormal basis N of the null space of the 5 x 8 minimal system A p = 0: Gauss-Jordan
+// elimination with complete pivoting brings A (columns permuted by pi) to [I_5 | C], whose null
+// space is spanned by the columns of [-C; I_3]; un-permuted and orthonormalised by modified
+// Gram-Schmidt (any basis serves the conic intersection; an orthonormal one keeps its
+// coefficients as well scaled as the QR basis did, at a fraction of its cost). False if A has
+// rank < 5: a pivot below kRankTol times the first (largest) one.
+bool null_space_5x8(Eigen::Matrix<double, 5, 8> A, Eigen::Matrix<double, 8, 3>* N) {
+  int perm[8] = {0, 1, 2, 3, 4, 5, 6, 7};
+  double first = 0;
+  for (int k = 0; k < 5; ++k) {
+    int pi = k, pj = k;
+    double amax = -1;
+    for (int i = k; i < 5; ++i)
+      for (int j = k; j < 8; ++j)
+        if (std::abs(A(i, j)) > amax) {
+          amax = std::abs(A(i, j));
+          pi = i;
+          pj = j;
+        }
+    if (k == 0) first = amax;
+    if (!(amax > kRankTol * first) || !std::isfinite(amax)) return false;
+    A.row(k).swap(A.row(pi));
+    A.col(k).swap(A.col(pj));
+    std::swap(perm[k], perm[pj]);
+    A.row(k) /= A(k, k);
+    for (int i = 0; i < 5; ++i)
+      if (i != k) A.row(i) -= A(i, k) * A.row(k);
+  }
+  for (int l = 0; l < 3; ++l) {
+    Eigen::Matrix<double, 8, 1> v = Eigen::Matrix<double, 8, 1>::Zero();
+    for (int j = 0; j < 5; ++j) v(perm[j]) = -A(j, 5 + l);
+    v(perm[5 + l]) = 1.0;
+    for (int m = 0; m < l; ++m) v -= N->col(m).dot(v) * N->col(m);
+    N->col(l) = v / v.norm();
+  }
   return true;
 }
 
@@ -223,6 +266,9 @@ void refine(const Points2D& x, const std::vector<Eigen::Vector3d>& Y, int iters,
       Hd.diagonal() *= (1.0 + lm);
       const Eigen::Matrix<double, 5, 1> d = -Hd.ldlt().solve(g);
       if (!d.allFinite()) return;
+      // Converged when the Gauss-Newton model |e + J d|^2 = cost + 2 g.d + d.H.d predicts a
+      // relative decrease below kRefineRelTol (the upgrade and the full LM refine further).
+      if (-(2 * g.dot(d) + d.dot(H * d)) <= kRefineRelTol * cost) return;
       const Eigen::Vector3d dw = d.head<3>();
       const double ang = dw.norm();
       Eigen::Matrix3d dR = Eigen::Matrix3d::Identity();
@@ -237,7 +283,7 @@ void refine(const Points2D& x, const std::vector<Eigen::Vector3d>& Y, int iters,
         cost = cn;
         lm = std::max(lm * 0.1, 1e-12);
         improved = true;
-        if (rel < 1e-14) return;
+        if (rel < kRefineRelTol) return;
       } else {
         lm *= 10;
       }
@@ -258,15 +304,10 @@ int solve_impl(const Points2D& x_in, const Points3D& X_in, int n, bool minimal, 
   if (!fr.planar) {
     Eigen::Matrix<double, 8, 3> N;
     if (minimal) {
-      Eigen::Matrix<double, 8, 5> At;
-      for (int i = 0; i < 5; ++i) {
-        At.col(i) << -x[i](1) * Y[i], -x[i](1), x[i](0) * Y[i], x[i](0);
-      }
-      Eigen::ColPivHouseholderQR<Eigen::Matrix<double, 8, 5>> qr(At);
-      const auto& Rm = qr.matrixR();
-      if (!(std::abs(Rm(4, 4)) > kRankTol * std::abs(Rm(0, 0)))) return 0;
-      const Eigen::Matrix<double, 8, 8> Q = qr.householderQ();
-      N = Q.rightCols<3>();
+      Eigen::Matrix<double, 5, 8> A;
+      for (int i = 0; i < 5; ++i) A.row(i) << -x[i](1) * Y[i].transpose(), -x[i](1),
+                                              x[i](0) * Y[i].transpose(), x[i](0);
+      if (!null_space_5x8(A, &N)) return 0;
     } else {
       Eigen::Matrix<double, 8, 8> AtA = Eigen::Matrix<double, 8, 8>::Zero();
       for (int i = 0; i < n; ++i) {

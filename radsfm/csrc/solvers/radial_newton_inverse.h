@@ -15,8 +15,13 @@
 namespace radsfm::radial {
 
 // eval(r, &dg) returns h(r) and sets dg = g'(r). r: the start (> 0).
+inline constexpr double kAcceptStep = 1e-8;  // see the step test below
+
+// accept_step: a Newton step at most this (relative to max(1, r)) is taken as converged
+// without evaluating at its end (error ~ (g'' / 2 g') accept_step^2).
 template <typename Eval>
-inline bool newton_invert_g(double y, double r, int max_iter, Eval&& eval, double* r_out) {
+inline bool newton_invert_g(double y, double r, int max_iter, Eval&& eval, double* r_out,
+                            double accept_step = kAcceptStep) {
   double lo = 0, hi = std::numeric_limits<double>::infinity();
   const double tol = 1e-13 * std::max(1.0, y);
   for (int it = 0; it < max_iter; ++it) {
@@ -38,7 +43,16 @@ inline bool newton_invert_g(double y, double r, int max_iter, Eval&& eval, doubl
       else
         hi = std::min(hi, r);
       rn = r - res / dg;
-      if (!(rn > lo && rn < hi)) rn = std::isfinite(hi) ? 0.5 * (lo + hi) : 2 * r;
+      if (!(rn > lo && rn < hi)) {
+        rn = std::isfinite(hi) ? 0.5 * (lo + hi) : 2 * r;
+      } else if (std::abs(rn - r) <= accept_step * std::max(1.0, r)) {
+        // Quadratic convergence: the error after a Newton step of size delta is about
+        // (g'' / 2 g') delta^2 (~1e-16 with the default accept_step), so the step is taken
+        // without evaluating at its end (the last of typically 3-4 evaluations from a nearby
+        // start).
+        *r_out = rn;
+        return true;
+      }
     }
     if (std::abs(rn - r) <= 1e-16 * std::max(1.0, r)) return false;  // bracket collapsed
     r = rn;

@@ -53,8 +53,17 @@ struct FixedRationalModel {
                      double* dh_dr_over_r = nullptr) const {
     double n, d, dn, dd;
     num_den(u, &n, &d, &dn, &dd);
-    const double h = n / d;
-    const double dh_du = (dn * d - n * dd) / (d * d);  // dh/dr = 2 r dh/du
+    // h = n / d, dh/du = (n' d - n d') / d^2 (dh/dr = 2 r dh/du); without a denominator
+    // (ND = 0: every D model here, U(1,0)) no division, with one reciprocal otherwise.
+    double h, dh_du;
+    if constexpr (ND == 0) {
+      h = n;
+      dh_du = dn;
+    } else {
+      const double id = 1.0 / d;
+      h = n * id;
+      dh_du = (dn - h * dd) * id;
+    }
     *dg = h + 2 * u * dh_du;
     if (n_out) *n_out = n;
     if (d_out) *d_out = d;
@@ -65,7 +74,8 @@ struct FixedRationalModel {
   // g(rho) = y for rho on the increasing branch through 0 (invert_rational_g's algorithm, at most
   // max_iter steps: the projections used for scoring stop early on points beyond the fold of
   // a wrong model, which the safeguarded iteration would otherwise bisect ~50 times).
-  inline bool invert_g(double y, double* r_out, int max_iter = 100, double r_start = 0) const {
+  inline bool invert_g(double y, double* r_out, int max_iter = 100, double r_start = 0,
+                       double accept_step = kAcceptStep) const {
     if (!(y >= 0) || !std::isfinite(y)) return false;
     if (y == 0) {
       *r_out = 0;
@@ -91,7 +101,8 @@ struct FixedRationalModel {
         if (h0 > 0 && dg0 > 0 && std::isfinite(h0)) r = y / h0;
       }
       return newton_invert_g(
-          y, r, max_iter, [this](double rr, double* dg) { return h_dg(rr * rr, dg); }, r_out);
+          y, r, max_iter, [this](double rr, double* dg) { return h_dg(rr * rr, dg); }, r_out,
+          accept_step);
     }
   }
 
@@ -180,18 +191,25 @@ struct FixedRadialCamera {
     const double cross = xm(0) * p(1) - xm(1) * p(0);
     if (cross * cross >= thr2 * r2 && r2 > 0) return thr2;
     const double r = std::sqrt(r2);
-    double rr = r;
     if constexpr (FixedRationalModel<M, NP, ND>::kUndist) {
-      if (!model.invert_g(r, &rr, FixedRationalModel<M, NP, ND>::kScoringIterations,
-                          xm.norm() / f))
+      // The root rho of g(rho) = r is the distorted radius over f, so the projection is
+      // f rho p / r (no evaluation of h at rho; h > 0, g' > 0 were checked by the iteration
+      // at the point of its last step). Newton steps below kScoringAcceptStep end the
+      // iteration: the projection is then exact to ~1e-12 normalised units (1e-9 px).
+      double rho;
+      if (!(r > 0)) return std::min(xm.squaredNorm(), thr2);
+      if (!model.invert_g(r, &rho, FixedRationalModel<M, NP, ND>::kScoringIterations,
+                          xm.norm() / f, kScoringAcceptStep))
         return thr2;
+      return std::min((((f * rho) / r) * p - xm).squaredNorm(), thr2);
+    } else {
+      double dg;
+      const double h = model.h_dg(r2, &dg);
+      if (!(h > 0) || !(dg > 0) || !std::isfinite(h)) return thr2;
+      return std::min((f * h * p - xm).squaredNorm(), thr2);
     }
-    double dg;
-    const double h = model.h_dg(rr * rr, &dg);
-    if (!(h > 0) || !(dg > 0) || !std::isfinite(h)) return thr2;
-    const double S = FixedRationalModel<M, NP, ND>::kUndist ? 1.0 / h : h;
-    return std::min((f * S * p - xm).squaredNorm(), thr2);
   }
+  static constexpr double kScoringAcceptStep = 1e-6;
 
   inline bool project(const Eigen::Vector3d& X, Eigen::Vector2d* x) const {
     const Eigen::Vector3d Xc = R * X + t;
