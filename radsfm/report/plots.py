@@ -27,6 +27,15 @@ def preload_in_background():
     return t
 
 
+def _save_per_image(fig, path: Path) -> None:
+    """Saves a 7 x 4 in single-axes figure with fixed margins. The per-image plots of
+    `radsfm localize` are drawn two per image: tight_layout (one extra draw) and legend
+    placement by `loc="best"` (a search over every data point) made up about half of their cost,
+    which dominated the command's wall time on models of a few dozen images."""
+    fig.subplots_adjust(left=0.11, right=0.98, bottom=0.12, top=0.92)
+    fig.savefig(path)
+
+
 def plot_error_histograms(
     path: Path, before: np.ndarray, after: np.ndarray, max_error: float
 ) -> None:
@@ -126,9 +135,8 @@ def plot_distortion_curve(path: Path, curves: dict[str, Any], title: str) -> Non
     ax.set_xlim(left=0)
     ax.set_ylim(bottom=0)
     ax.set_title(f"Distortion curve: {title}")
-    ax.legend()
-    fig.tight_layout()
-    fig.savefig(path)
+    ax.legend(loc="upper left")  # the curves rise from the origin: that corner stays empty
+    _save_per_image(fig, path)
     plt.close(fig)
 
 
@@ -154,7 +162,6 @@ def plot_residual_histogram(
     ax.set_xlabel("reprojection error (px); the last bin holds the overflow")
     ax.set_ylabel("matches")
     ax.set_title(f"Residuals: {title}")
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path)
+    ax.legend(fontsize=8, loc="upper right")  # errors pile up at the left
+    _save_per_image(fig, path)
     plt.close(fig)
