@@ -95,6 +95,23 @@ def test_subcommand_help(sub, words):
             assert w in r.output, (sub, w)
 
 
+@pytest.mark.parametrize("debug", [False, True])
+def test_colmap_glog_warnings_quiet_unless_debugging(debug):
+    # In a fresh interpreter: the CLI module sets glog's level before pycolmap loads, so COLMAP /
+    # Ceres warnings (e.g. Ceres's linear solver failures in BA) stay off stderr; RADSFM_DEBUG=1
+    # keeps them.
+    import subprocess
+    import sys
+
+    env = {k: v for k, v in os.environ.items() if k not in ("GLOG_minloglevel", "RADSFM_DEBUG")}
+    if debug:
+        env["RADSFM_DEBUG"] = "1"
+    code = "import radsfm.cli, pycolmap; pycolmap.logging.warning('radsfm-glog-probe')"
+    r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert ("radsfm-glog-probe" in r.stderr) == debug
+
+
 def test_version_reports_core_loaded():
     import radsfm
     from radsfm import _core

@@ -12,6 +12,11 @@ import sys
 # The heavy work runs on radsfm's own C++ threads; numpy's BLAS threads would only spin beside them
 # (a user's explicit setting wins).
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+# COLMAP's and Ceres's glog output below ERROR (e.g. Ceres's "Linear solver failure" warnings
+# from bundle adjustment of poorly constrained cameras, which radsfm reports in its own terms)
+# stays off the terminal unless debugging; glog reads this when pycolmap loads.
+if not os.environ.get("RADSFM_DEBUG"):
+    os.environ.setdefault("GLOG_minloglevel", "2")
 
 import click  # noqa: E402
 
