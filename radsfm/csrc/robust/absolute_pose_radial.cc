@@ -223,7 +223,7 @@ struct FixedLm {
                                const Cam& cam, MatP* H, VecP* g, double* warm) {
     H->setZero();
     g->setZero();
-    Eigen::Matrix<double, 2, P> J;
+    Eigen::Matrix<double, 2, 7> J;  // pose and f columns (the rest: see below)
     double dmu[NP > 0 ? NP : 1], dlam[ND > 0 ? ND : 1];
     for (size_t kk = 0; kk < idx.size(); ++kk) {
       const int i = idx[kk];
@@ -237,13 +237,27 @@ struct FixedLm {
       if (!cam.model.scale_derivs(r, &S, &dS, dmu, dlam, &warm[kk])) return false;
       const Eigen::Vector2d res = cam.f * S * p - x[i];
       pose_focal_jacobian(cam.f, S, dS, p, r, iz, Y, J);
-      for (int k = 0; k < NP; ++k) J.col(7 + k) = cam.f * dmu[k] * p;
-      for (int k = 0; k < ND; ++k) J.col(7 + NP + k) = cam.f * dlam[k] * p;
-      // Lower triangle of J^T J and J^T r, coefficient-wise: at these sizes Eigen's rankUpdate
-      // and J^T J go through its blocked GEMM kernels, whose per-call packing dominated LM.
-      for (int a = 0; a < P; ++a) {
+      // The columns of f and of the distortion parameters are multiples of p:
+      // J(:, 6 + k) = c_k p with c = (S, f dS/dmu, f dS/dlambda). So their blocks of J^T J are
+      // c_k (J_a . p) (pose columns a < 6) and c_k c_l |p|^2, and of J^T r, c_k (p . r).
+      // Lower triangle, coefficient-wise: at these sizes Eigen's rankUpdate and J^T J go
+      // through its blocked GEMM kernels, whose per-call packing dominated LM.
+      constexpr int C = P - 6;
+      double c[C];
+      c[0] = S;
+      for (int k = 0; k < NP; ++k) c[1 + k] = cam.f * dmu[k];
+      for (int k = 0; k < ND; ++k) c[1 + NP + k] = cam.f * dlam[k];
+      double w[6];
+      for (int a = 0; a < 6; ++a) {
         for (int b = 0; b <= a; ++b) (*H)(a, b) += J(0, a) * J(0, b) + J(1, a) * J(1, b);
         (*g)(a) += J(0, a) * res(0) + J(1, a) * res(1);
+        w[a] = J(0, a) * p(0) + J(1, a) * p(1);
+      }
+      const double pp = p.squaredNorm(), pr = p.dot(res);
+      for (int k = 0; k < C; ++k) {
+        for (int a = 0; a < 6; ++a) (*H)(6 + k, a) += c[k] * w[a];
+        for (int l = 0; l <= k; ++l) (*H)(6 + k, 6 + l) += c[k] * c[l] * pp;
+        (*g)(6 + k) += c[k] * pr;
       }
     }
     H->template triangularView<Eigen::StrictlyUpper>() = H->transpose();
