@@ -488,3 +488,136 @@ def test_upgrade_d30_pep_matches_sturm():
                 good[name] += 1
     assert same >= 0.97 * 200
     assert good["d30_pep"] >= good["d30"] - 1 and good["d30_pep"] >= 198
+
+
+@pytest.mark.parametrize("degs", [(6, 5, 3, 1, 4, 2, 7), (2, 2, 1, 3, 3), (1, 4, 1, 4)])
+def test_pep_mixed_column_degrees_vs_pencil(degs):
+    """Columns of different degrees (the column-degree companion form of pep.cc, balanced and
+    solved by misc/hessenberg_eigenvalues.h): the real solutions equal the finite real generalised
+    eigenvalues of the textbook block companion pencil (scipy QZ, independent of pep.cc)."""
+    import scipy.linalg
+
+    rng = np.random.default_rng(zlib.crc32(f"pep-mixed-{degs}".encode()))
+    K, n = len(degs), max(degs)
+    for _ in range(20):
+        A = [rng.normal(size=(K, K)) for _ in range(n + 1)]
+        for k in range(n + 1):
+            for j, m in enumerate(degs):
+                if k > m:
+                    A[k][:, j] = 0
+        t, vs, size, path = _core.solve_pep_real(A)
+        assert size == sum(degs) and path == 0
+        # pencil C0 w = t C1 w, w = (v, t v, ..., t^(n-1) v): n K x n K, infinite eigenvalues
+        # from the singular A_n are dropped
+        C0 = np.zeros((n * K, n * K))
+        C1 = np.eye(n * K)
+        C0[: K * (n - 1), K:] = np.eye(K * (n - 1))
+        for k in range(n):
+            C0[K * (n - 1) :, K * k : K * (k + 1)] = -A[k]
+        C1[K * (n - 1) :, K * (n - 1) :] = A[n]
+        al, be = scipy.linalg.eigvals(C0, C1, homogeneous_eigvals=True)
+        fin = np.abs(be) > 1e-9 * np.abs(al)
+        ev = al[fin] / be[fin]
+        assert len(ev) == sum(degs)
+        ref = np.sort(ev[np.abs(ev.imag) < 1e-8 * np.maximum(1, np.abs(ev))].real)
+        assert len(t) == len(ref)
+        np.testing.assert_allclose(t, ref, rtol=1e-7, atol=1e-7)
+        for ti, vi in zip(t, vs, strict=True):
+            assert _pep_residual(A, ti, vi) < 1e-8
+
+
+# ----------------------------------------------------------------------------------------------
+# U(1,0) minimal closed form (upgrade_u10.cc): quadratic (13) in closed form + closed-form recovery
+
+
+def _u10_reference(x, X, R, t12):
+    """Independent U(1,0) minimal solve in numpy: det of A(t3) (eq. (12), rows
+    (-beta, s^3 d, s d), d = z + t3, camera-frame units) by Laplace expansion with numpy
+    polynomials, numpy roots with all d > 0, then (f, mu') by lstsq; returns [(t3, f, mu)]."""
+    Xc = X @ R.T
+    Xc[:, :2] += t12
+    s = np.linalg.norm(x, axis=1)
+    beta = np.sum(x * Xc[:, :2], axis=1) / s
+    z = Xc[:, 2]
+    d = [np.array([1.0, zi]) for zi in z]  # highest degree first
+    det = np.zeros(3)
+    for i in range(3):
+        j, k = [r for r in range(3) if r != i]
+        minor = np.polysub(
+            np.polymul(s[j] ** 3 * d[j], s[k] * d[k]), np.polymul(s[k] ** 3 * d[k], s[j] * d[j])
+        )
+        det = np.polyadd(det, (-1) ** i * -beta[i] * minor)
+    out = []
+    for r in np.roots(det):
+        if abs(r.imag) > 1e-9 * max(1, abs(r)) or not np.all(z + r.real > 0):
+            continue
+        t3 = r.real
+        M = np.column_stack([-beta / (z + t3), s**3])
+        th = np.linalg.lstsq(M, -s, rcond=None)[0]
+        if th[0] > 0:
+            out.append((t3, th[0], th[1] * th[0] ** 2))
+    return sorted(out)
+
+
+def test_u10_closed_form_vs_numpy_and_sturm():
+    """Exact and perturbed (inconsistent, so that the quadratic has arbitrary roots, often two
+    valid ones) minimal samples: the closed-form path agrees with the independent numpy solve and
+    with the generic Sturm route (radial_upgrade.cc)."""
+    model, mu0, lam0, m = UPGRADES["u10"]
+    rng = np.random.default_rng(zlib.crc32(b"u10-closed-form"))
+    two, compared = 0, 0
+    for trial in range(400):
+        mu, lam = _random_params(rng, mu0, lam0)
+        x, X, R, t, f = instance(rng, m, model, mu, lam)
+        if trial % 2:
+            x = x * (1 + rng.normal(scale=0.2, size=(m, 1)))
+        ref = _u10_reference(x, X, R, t[:2])
+        a = sorted(
+            (s["t"][2], s["f"], s["mu"][0]) for s in _core.radial_upgrade("u10", x, X, R, t[:2])
+        )
+        b = sorted(
+            (s["t"][2], s["f"], s["mu"][0])
+            for s in _core.radial_upgrade_generic("U", 1, 0, x, X, R, t[:2])
+        )
+        # skip near-double roots / roots at the cheirality boundary (ill-posed counts)
+        if len(ref) != len(a) or len(b) != len(a):
+            Xc = X @ R.T + np.r_[t[:2], 0]
+            assert any(
+                abs(r1[0] - r2[0]) < 1e-5 * (1 + abs(r1[0]))
+                for r1 in ref + a + b
+                for r2 in ref + a + b
+                if r1 is not r2
+            ) or any(np.min(Xc[:, 2]) + r[0] < 1e-5 for r in ref + a + b)
+            continue
+        compared += 1
+        two += len(a) == 2
+        for sa, sb, sr in zip(a, b, ref, strict=True):
+            for va, vb, vr in zip(sa, sb, sr, strict=True):
+                assert abs(va - vr) < 1e-7 * (1 + abs(vr))
+                assert abs(va - vb) < 1e-7 * (1 + abs(vb))
+    assert compared >= 390 and two >= 20
+
+
+def test_u10_minimal_damping_and_degenerate_radii():
+    """Minimal samples with damping (the fixed-size damped recovery of eq. (19)) agree with the
+    generic code; equal image radii (mu' column proportional to the constant one, det (13)
+    identically zero) and image directions orthogonal to the points (f column zero) give nothing."""
+    model, mu0, lam0, m = UPGRADES["u10"]
+    rng = np.random.default_rng(zlib.crc32(b"u10-damping-degenerate"))
+    for _ in range(50):
+        mu, lam = _random_params(rng, mu0, lam0)
+        x, X, R, t, f = instance(rng, m, model, mu, lam)
+        a = _core.radial_upgrade("u10", x, X, R, t[:2], damping=1e-3)
+        b = _core.radial_upgrade_generic("U", 1, 0, x, X, R, t[:2], damping=1e-3)
+        assert len(a) == len(b)
+        for sa, sb in zip(
+            sorted(a, key=lambda s: s["f"]), sorted(b, key=lambda s: s["f"]), strict=True
+        ):
+            assert abs(sa["f"] - sb["f"]) < 1e-8 * sb["f"]
+            assert abs(sa["mu"][0] - sb["mu"][0]) < 1e-8 * (1 + abs(sb["mu"][0]))
+        xe = x / np.linalg.norm(x, axis=1, keepdims=True) * 0.5
+        assert _core.radial_upgrade("u10", xe, X, R, t[:2]) == []
+        assert _core.radial_upgrade_generic("U", 1, 0, xe, X, R, t[:2]) == []
+        Xc = X @ R.T + np.r_[t[:2], 0]
+        xo = np.column_stack([-Xc[:, 1], Xc[:, 0]]) * rng.uniform(0.1, 0.3, size=(m, 1))
+        assert _core.radial_upgrade("u10", xo, X, R, t[:2]) == []

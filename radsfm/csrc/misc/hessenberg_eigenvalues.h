@@ -21,6 +21,7 @@
 #include <cmath>
 #include <complex>
 #include <limits>
+#include <vector>
 
 namespace radsfm {
 
@@ -32,25 +33,67 @@ namespace radsfm {
 template <class Derived>
 void balance_matrix(Eigen::MatrixBase<Derived>& M, int max_sweeps = 20) {
   const int n = static_cast<int>(M.rows());
+  // Off-diagonal column / row 1-norms c[i], r[i], computed in one pass at the start of each
+  // sweep and then updated in O(n) whenever index i is rescaled (column i times f changes the
+  // row norms of the other rows, row i divided by f the column norms of the other columns), so
+  // that the per-index test costs O(1) instead of two O(n) sums (one of them strided).
+  constexpr int kStack = 64;
+  double buf[2 * kStack];
+  std::vector<double> heap;
+  double* c = buf;
+  if (n > kStack) {
+    heap.resize(2 * n);
+    c = heap.data();
+  }
+  double* r = c + n;
   for (int sweep = 0; sweep < max_sweeps; ++sweep) {
+    // (The diagonal is skipped, not subtracted: (|d| + |a|) - |d| can round to 0 for |a| << |d|,
+    // which the incremental updates below would then drive negative.)
+    for (int i = 0; i < n; ++i) r[i] = 0;
+    for (int j = 0; j < n; ++j) {
+      const double* col = &M(0, j);
+      double cj = 0;
+      for (int i = 0; i < j; ++i) {
+        const double a = std::abs(col[i]);
+        cj += a;
+        r[i] += a;
+      }
+      for (int i = j + 1; i < n; ++i) {
+        const double a = std::abs(col[i]);
+        cj += a;
+        r[i] += a;
+      }
+      c[j] = cj;
+    }
     bool changed = false;
     for (int i = 0; i < n; ++i) {
-      const double c = M.col(i).cwiseAbs().sum() - std::abs(M(i, i));
-      const double r = M.row(i).cwiseAbs().sum() - std::abs(M(i, i));
-      if (c == 0 || r == 0) continue;
+      const double ci = c[i], ri = r[i];
+      if (!(ci > 0) || !(ri > 0) || !std::isfinite(ci + ri)) continue;
       // f = 2^e with c f ~ r / f, i.e. f^2 ~ r / c
-      double f = 1, cf = c;
-      while (cf < 0.5 * r) {
+      double f = 1, cf = ci;
+      while (cf < 0.5 * ri) {
         f *= 2;
         cf *= 4;
       }
-      while (cf > 2 * r) {
+      while (cf > 2 * ri) {
         f *= 0.5;
         cf *= 0.25;
       }
-      if ((cf + r) / f < 0.95 * (c + r)) {  // column i times f, row i divided by f
-        M.col(i) *= f;
-        M.row(i) /= f;
+      if ((cf + ri) / f < 0.95 * (ci + ri)) {  // column i times f, row i divided by f (exact)
+        const double g = 1.0 / f;
+        // (k = i and j = i included: M(i, i) is scaled by f then g, exactly back; c[i], r[i]
+        // are overwritten below.)
+        double* col = &M(0, i);
+        for (int k = 0; k < n; ++k) {
+          r[k] += std::abs(col[k]) * (f - 1.0);
+          col[k] *= f;
+        }
+        for (int j = 0; j < n; ++j) {
+          c[j] += std::abs(M(i, j)) * (g - 1.0);
+          M(i, j) *= g;
+        }
+        c[i] = ci * f;
+        r[i] = ri * g;
         changed = true;
       }
     }
@@ -130,27 +173,42 @@ bool hessenberg_eigenvalues(Eigen::MatrixBase<Derived>& H, double* re, double* i
     double y = H(lo + 1, lo) * (H(lo, lo) + H(lo + 1, lo + 1) - s);
     double z = H(lo + 1, lo) * H(lo + 2, lo + 1);
     // Chase the bulge down the window with 3 x 3 reflectors P = I - tau v v^T, v = (1, v1, v2).
+    // Column-major raw access (stride ld). Two scheduling details matter at these sizes (the
+    // chase is latency bound): the column update runs bottom-up, so that the entries the next
+    // reflector is built from (rows k+1..k+3 of column k) are final first and its sqrt / divisions
+    // overlap the rest of the update; and column k-1, which the reflector maps to (beta, 0, 0),
+    // is written directly.
+    double* const h = &H(0, 0);
+    const Eigen::Index ld = H.outerStride();
     for (int k = lo; k <= hi - 2; ++k) {
       const double alpha = std::sqrt(x * x + y * y + z * z);
       if (alpha != 0) {
         const double beta = -std::copysign(alpha, x);  // P (x, y, z) = beta e1
         const double tau = (beta - x) / beta;
-        const double v1 = y / (x - beta), v2 = z / (x - beta);
-        const int c0 = std::max(lo, k - 1);
-        for (int j = c0; j <= hi; ++j) {  // rows k..k+2
-          const double w = tau * (H(k, j) + v1 * H(k + 1, j) + v2 * H(k + 2, j));
-          H(k, j) -= w;
-          H(k + 1, j) -= w * v1;
-          H(k + 2, j) -= w * v2;
+        const double inv = 1.0 / (x - beta);
+        const double v1 = y * inv, v2 = z * inv;
+        if (k > lo) {  // exact zeros of the reflection
+          double* cp = h + (k - 1) * ld + k;
+          cp[0] = beta;
+          cp[1] = cp[2] = 0;
+        }
+        double* p = h + k * ld + k;
+        for (int j = k; j <= hi; ++j, p += ld) {  // rows k..k+2
+          const double w = tau * (p[0] + v1 * p[1] + v2 * p[2]);
+          p[0] -= w;
+          p[1] -= w * v1;
+          p[2] -= w * v2;
         }
         const int r1 = std::min(k + 3, hi);
-        for (int i = lo; i <= r1; ++i) {  // columns k..k+2
-          const double w = tau * (H(i, k) + v1 * H(i, k + 1) + v2 * H(i, k + 2));
-          H(i, k) -= w;
-          H(i, k + 1) -= w * v1;
-          H(i, k + 2) -= w * v2;
+        double* c0p = h + k * ld;
+        double* c1p = c0p + ld;
+        double* c2p = c1p + ld;
+        for (int i = r1; i >= lo; --i) {  // columns k..k+2
+          const double w = tau * (c0p[i] + v1 * c1p[i] + v2 * c2p[i]);
+          c0p[i] -= w;
+          c1p[i] -= w * v1;
+          c2p[i] -= w * v2;
         }
-        if (k > lo) H(k + 1, k - 1) = H(k + 2, k - 1) = 0;  // exact zeros of the reflection
       }
       x = H(k + 1, k);
       y = H(k + 2, k);

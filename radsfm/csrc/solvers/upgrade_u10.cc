@@ -1,13 +1,148 @@
 #include "solvers/upgrade_u10.h"
 
+#include <algorithm>
+#include <cmath>
+
 #include "solvers/radial_upgrade_impl.h"
 
 namespace radsfm::radial {
+namespace {
+
+using S = fixed::Upgrade<RadialModel::kUndistortion, 1, 0>;
+
+// Minimal U(1,0) sample in closed form. Point i (normalised, radial_upgrade_impl.h) gives the row
+// (c0_i, c1_i d_i, c2_i d_i) = (-beta_i, s_i^3 d_i, s_i d_i), d_i = z_i + t, of A(t) in eq. (12),
+// A(t) (f, mu', 1)^T = 0. Expanding det A(t) along the constant f column, the cofactor of
+// (i, 0) for the cyclic triple (i, j, k) is
+//     (c1_j c2_k - c1_k c2_j) d_j d_k = s_j s_k (s_j - s_k)(s_j + s_k) d_j d_k
+// (written in factored form: no cancellation when s_j ~ s_k), so (13) is the quadratic
+//     det A(t) = sum_cyc g_i (z_j + t)(z_k + t),   g_i = -beta_i s_j s_k (s_j^2 - s_k^2).
+// This is |c0| times the 2 x 2 determinant the generic code forms after projecting out the f
+// column (det_roots), so the roots and the identically-zero test are the same; its real roots
+// in the cheirality interval are found directly instead of by Sturm bracketing.
+bool det_quadratic(const S::Prepared& P, double a[3]) {
+  const S::Point* p = &P.pts[0];
+  double c0n2 = 0;  // |c0|^2
+  for (int i = 0; i < 3; ++i) c0n2 += p[i].c[0] * p[i].c[0];
+  if (!(c0n2 > 0)) return false;  // constant block of rank 0 (all beta_i = 0)
+  a[0] = a[1] = a[2] = 0;
+  for (int i = 0; i < 3; ++i) {
+    const int j = (i + 1) % 3, k = (i + 2) % 3;
+    const double sj = p[j].c[2], sk = p[k].c[2];
+    const double g = p[i].c[0] * sj * sk * (sj - sk) * (sj + sk);
+    a[2] += g;
+    a[1] += g * (p[j].z + p[k].z);
+    a[0] += g * p[j].z * p[k].z;
+  }
+  // Identically zero polynomial (degenerate sample), relative to the Hadamard bound of the
+  // projected 2 x 2 polynomial matrix as in det_roots: the projected coefficient columns have
+  // |P v|^2 = |v|^2 - (c0 . v)^2 / |c0|^2 (v = coefficient vectors of the mu' and 1 columns).
+  double had = 1.0;
+  for (int col = 1; col <= 2; ++col) {
+    double n2 = 0;
+    for (int pw = 0; pw <= 1; ++pw) {  // coefficient of t^pw: c_col * z (pw = 0) or c_col
+      double vv = 0, cv = 0;
+      for (int i = 0; i < 3; ++i) {
+        const double v = pw == 0 ? p[i].c[col] * p[i].z : p[i].c[col];
+        vv += v * v;
+        cv += p[i].c[0] * v;
+      }
+      n2 += std::max(vv - cv * cv / c0n2, 0.0);
+    }
+    had *= std::sqrt(n2);
+  }
+  const double pmax = std::max({std::abs(a[0]), std::abs(a[1]), std::abs(a[2])});
+  return pmax / std::sqrt(c0n2) > fixed::kZeroPolyTol * had;
+}
+
+// Real roots of a[2] t^2 + a[1] t + a[0] in (lo, inf), ascending, a double root once; leading
+// coefficients below 1e-14 of the largest are dropped as in sturm_real_roots. Stable form: with
+// q = -(a1 + sign(a1) sqrt(a1^2 - 4 a2 a0)) / 2 the roots are q / a2 and a0 / q (no cancellation).
+int quadratic_real_roots_above(const double a[3], double lo, double* roots) {
+  const double amax = std::max({std::abs(a[0]), std::abs(a[1]), std::abs(a[2])});
+  if (!(amax > 0) || !std::isfinite(amax)) return 0;
+  constexpr double kLeadTol = 1e-14;
+  double r[2];
+  int n = 0;
+  if (std::abs(a[2]) > kLeadTol * amax) {
+    const double disc = a[1] * a[1] - 4 * a[2] * a[0];
+    if (disc < 0) return 0;
+    const double q = -0.5 * (a[1] + std::copysign(std::sqrt(disc), a[1]));
+    if (q == 0) {  // a1 = a0 = 0: double root at 0
+      r[n++] = 0;
+    } else {
+      r[n++] = q / a[2];
+      r[n++] = a[0] / q;
+      if (r[0] > r[1]) std::swap(r[0], r[1]);
+      if (r[0] == r[1]) n = 1;
+    }
+  } else if (std::abs(a[1]) > kLeadTol * amax) {
+    r[n++] = -a[0] / a[1];
+  } else {
+    return 0;  // constant
+  }
+  int m = 0;
+  for (int i = 0; i < n; ++i)
+    if (r[i] > lo && std::isfinite(r[i])) roots[m++] = r[i];
+  return m;
+}
+
+// Least-squares recovery (18) of theta = (f, mu') at t = tau without damping, for 3 rows
+// e_i = M_i theta - b_i, M_i = (-beta_i / d_i, s_i^3), b_i = -s_i (image units). With
+// a_i = (M_i, -b_i), the cross product w = a_j x a_k of two rows solves that 2 x 2 subsystem,
+// theta_jk = (w_0, w_1) / w_2, w_2 = det M_jk; the least-squares solution is the average of the
+// three with weights det(M_jk)^2 (Cauchy-Binet applied to Cramer's rule on M^T M theta = M^T b),
+//     theta = sum w_2 (w_0, w_1) / sum w_2^2,    sum w_2^2 = det(M^T M).
+// Rank test as ColPivHouseholderQR's with threshold kRankTol: |R_22| <= kRankTol |R_11|, where
+// |R_11| is the largest column norm and |R_11 R_22| = sqrt(det(M^T M)).
+bool recover_u10(const S::Prepared& P, double tau, S::VecT* theta) {
+  double a[3][3];
+  double n0 = 0, n1 = 0;
+  for (int i = 0; i < 3; ++i) {
+    const S::Point& p = P.pts[i];
+    a[i][0] = p.c[0] / (p.z + tau);
+    a[i][1] = p.c[1];
+    a[i][2] = p.c[2];
+    n0 += a[i][0] * a[i][0];
+    n1 += a[i][1] * a[i][1];
+  }
+  double num0 = 0, num1 = 0, den = 0;
+  for (int i = 0; i < 3; ++i) {
+    const double* u = a[(i + 1) % 3];
+    const double* v = a[(i + 2) % 3];
+    const double w0 = u[1] * v[2] - u[2] * v[1];
+    const double w1 = u[2] * v[0] - u[0] * v[2];
+    const double w2 = u[0] * v[1] - u[1] * v[0];
+    num0 += w2 * w0;
+    num1 += w2 * w1;
+    den += w2 * w2;
+  }
+  if (!(std::sqrt(den) > fixed::kRankTol * std::max(n0, n1))) return false;
+  (*theta)(0) = num0 / den;
+  (*theta)(1) = num1 / den;
+  return theta->allFinite();
+}
+
+}  // namespace
 
 int upgrade_u10(const Points2D& x, const Points3D& X, const RadialPose1D& pose,
                 std::vector<RadialCamera>* out, const UpgradeOptions& opt) {
-  using S = fixed::Upgrade<RadialModel::kUndistortion, 1, 0>;
-  return opt.use_pep ? S::solve_pep(x, X, pose, out, opt) : S::solve(x, X, pose, out, opt);
+  if (opt.use_pep) return S::solve_pep(x, X, pose, out, opt);
+  if (std::min(x.size(), X.size()) != 3) return S::solve(x, X, pose, out, opt);
+  // Minimal sample: closed-form quadratic (13) + closed-form recovery, no Sturm / QR.
+  fixed::CameraSink sink(out);
+  S::Prepared P;
+  if (!S::prepare(x, X, pose, &P) || P.pts.size() < 3) return sink.finish();
+  double a[3], roots[2];
+  if (!det_quadratic(P, a)) return sink.finish();
+  const int nr = quadratic_real_roots_above(a, -P.zmin, roots);
+  for (int r = 0; r < nr; ++r) {
+    S::VecT theta;
+    const bool ok = opt.damping > 0 ? S::solve_recovery(P, roots[r], opt.damping, &theta)
+                                    : recover_u10(P, roots[r], &theta);
+    if (ok && S::finish(P, pose, roots[r], theta, sink.slot())) sink.commit();
+  }
+  return sink.finish();
 }
 
 }  // namespace radsfm::radial
