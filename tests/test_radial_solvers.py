@@ -493,12 +493,15 @@ def test_upgrade_d30_pep_matches_sturm():
 @pytest.mark.parametrize("degs", [(6, 5, 3, 1, 4, 2, 7), (2, 2, 1, 3, 3), (1, 4, 1, 4)])
 def test_pep_mixed_column_degrees_vs_pencil(degs):
     """Columns of different degrees (the column-degree companion form of pep.cc, balanced and
-    solved by misc/hessenberg_eigenvalues.h): the real solutions equal the finite real generalised
-    eigenvalues of the textbook block companion pencil (scipy QZ, independent of pep.cc)."""
-    import scipy.linalg
+    solved by misc/hessenberg_eigenvalues.h): the real solutions equal the finite real
+    eigenvalues of the textbook block companion matrix (numpy, independent of pep.cc) of the
+    reversed polynomial: with t = sigma + 1/s, Q(s) = s^n P(sigma + 1/s) has the invertible
+    leading coefficient P(sigma), and the infinite eigenvalues of P (singular A_n) become s = 0."""
+    from math import comb
 
     rng = np.random.default_rng(zlib.crc32(f"pep-mixed-{degs}".encode()))
     K, n = len(degs), max(degs)
+    sigma = 0.37
     for _ in range(20):
         A = [rng.normal(size=(K, K)) for _ in range(n + 1)]
         for k in range(n + 1):
@@ -507,17 +510,21 @@ def test_pep_mixed_column_degrees_vs_pencil(degs):
                     A[k][:, j] = 0
         t, vs, size, path = _core.solve_pep_real(A)
         assert size == sum(degs) and path == 0
-        # pencil C0 w = t C1 w, w = (v, t v, ..., t^(n-1) v): n K x n K, infinite eigenvalues
-        # from the singular A_n are dropped
-        C0 = np.zeros((n * K, n * K))
-        C1 = np.eye(n * K)
-        C0[: K * (n - 1), K:] = np.eye(K * (n - 1))
-        for k in range(n):
-            C0[K * (n - 1) :, K * k : K * (k + 1)] = -A[k]
-        C1[K * (n - 1) :, K * (n - 1) :] = A[n]
-        al, be = scipy.linalg.eigvals(C0, C1, homogeneous_eigvals=True)
-        fin = np.abs(be) > 1e-9 * np.abs(al)
-        ev = al[fin] / be[fin]
+        # Q(s) = sum_k A_k (sigma s + 1)^k s^(n-k) = sum_j B_j s^j
+        B = [np.zeros((K, K)) for _ in range(n + 1)]
+        for k in range(n + 1):
+            for i in range(k + 1):
+                B[i + n - k] += comb(k, i) * sigma**i * A[k]
+        Binv = np.linalg.inv(B[n])
+        C = np.zeros((n * K, n * K))  # companion of the monic Q: C w = s w
+        C[: K * (n - 1), K:] = np.eye(K * (n - 1))
+        for j in range(n):
+            C[K * (n - 1) :, K * j : K * (j + 1)] = -Binv @ B[j]
+        sv = np.linalg.eigvals(C)
+        sv = sv[np.argsort(np.abs(sv))]
+        n_inf = n * K - sum(degs)  # s = 0: the infinite eigenvalues of P
+        assert np.all(np.abs(sv[:n_inf]) < 1e-8 * np.abs(sv).max())
+        ev = sigma + 1.0 / sv[n_inf:]
         assert len(ev) == sum(degs)
         ref = np.sort(ev[np.abs(ev.imag) < 1e-8 * np.maximum(1, np.abs(ev))].real)
         assert len(t) == len(ref)
