@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 
+#include "misc/univariate.h"
 #include "solvers/radial_upgrade_impl.h"
 
 namespace radsfm::radial {
@@ -55,32 +56,13 @@ bool det_quadratic(const S::Prepared& P, double a[3]) {
   return pmax / std::sqrt(c0n2) > fixed::kZeroPolyTol * had;
 }
 
-// Real roots of a[2] t^2 + a[1] t + a[0] in (lo, inf), ascending, a double root once; leading
-// coefficients below 1e-14 of the largest are dropped as in sturm_real_roots. Stable form: with
-// q = -(a1 + sign(a1) sqrt(a1^2 - 4 a2 a0)) / 2 the roots are q / a2 and a0 / q (no cancellation).
+// Real roots of a[2] t^2 + a[1] t + a[0] in (lo, inf), ascending, a double root once
+// (misc/univariate.h's stable closed form, which drops a negligible leading coefficient).
 int quadratic_real_roots_above(const double a[3], double lo, double* roots) {
-  const double amax = std::max({std::abs(a[0]), std::abs(a[1]), std::abs(a[2])});
-  if (!(amax > 0) || !std::isfinite(amax)) return 0;
-  constexpr double kLeadTol = 1e-14;
   double r[2];
-  int n = 0;
-  if (std::abs(a[2]) > kLeadTol * amax) {
-    const double disc = a[1] * a[1] - 4 * a[2] * a[0];
-    if (disc < 0) return 0;
-    const double q = -0.5 * (a[1] + std::copysign(std::sqrt(disc), a[1]));
-    if (q == 0) {  // a1 = a0 = 0: double root at 0
-      r[n++] = 0;
-    } else {
-      r[n++] = q / a[2];
-      r[n++] = a[0] / q;
-      if (r[0] > r[1]) std::swap(r[0], r[1]);
-      if (r[0] == r[1]) n = 1;
-    }
-  } else if (std::abs(a[1]) > kLeadTol * amax) {
-    r[n++] = -a[0] / a[1];
-  } else {
-    return 0;  // constant
-  }
+  int n = solve_quadratic_real(a[2], a[1], a[0], r);
+  if (n == 2 && r[0] > r[1]) std::swap(r[0], r[1]);
+  if (n == 2 && r[0] == r[1]) n = 1;
   int m = 0;
   for (int i = 0; i < n; ++i)
     if (r[i] > lo && std::isfinite(r[i])) roots[m++] = r[i];
