@@ -101,6 +101,65 @@ void balance_matrix(Eigen::MatrixBase<Derived>& M, int max_sweeps = 20) {
   }
 }
 
+// In-place reduction of a square matrix to upper Hessenberg form H = Q^T A Q by Householder
+// reflectors (Golub & Van Loan, Alg. 7.4.2), Q not formed; entries below the subdiagonal are set
+// to zero. Raw column-major loops without temporaries: at the companion sizes of the PEP (<= 64)
+// this is ~2x fewer instructions than Eigen::HessenbergDecomposition + matrixH().
+template <class Derived>
+void hessenberg_reduce(Eigen::MatrixBase<Derived>& A) {
+  const int n = static_cast<int>(A.rows());
+  if (n < 3) return;
+  double* const a = &A(0, 0);
+  const Eigen::Index ld = A.outerStride();
+  constexpr int kStack = 64;
+  double vbuf[kStack], wbuf[kStack];
+  std::vector<double> heap;
+  double* v = vbuf;
+  double* w = wbuf;
+  if (n > kStack) {
+    heap.resize(2 * n);
+    v = heap.data();
+    w = v + n;
+  }
+  for (int k = 0; k + 2 < n; ++k) {
+    // Reflector P = I - tau u u^T (u = (1, v[k+2..n-1])) with P A(k+1:n, k) = beta e1.
+    double* colk = a + k * ld;
+    double sig = 0;
+    for (int i = k + 2; i < n; ++i) sig += colk[i] * colk[i];
+    if (sig == 0) continue;  // already reduced (P = I)
+    const double x0 = colk[k + 1];
+    const double beta = -std::copysign(std::sqrt(x0 * x0 + sig), x0);
+    const double tau = (beta - x0) / beta;
+    const double inv = 1.0 / (x0 - beta);
+    v[k + 1] = 1.0;
+    for (int i = k + 2; i < n; ++i) {
+      v[i] = colk[i] * inv;
+      colk[i] = 0;
+    }
+    colk[k + 1] = beta;
+    // Left: A(k+1:n, k+1:n) -= tau u (u^T A(k+1:n, k+1:n)), column by column.
+    for (int j = k + 1; j < n; ++j) {
+      double* cj = a + j * ld;
+      double d = 0;
+      for (int i = k + 1; i < n; ++i) d += v[i] * cj[i];
+      d *= tau;
+      for (int i = k + 1; i < n; ++i) cj[i] -= d * v[i];
+    }
+    // Right: A(0:n, k+1:n) -= tau (A(0:n, k+1:n) u) u^T.
+    for (int i = 0; i < n; ++i) w[i] = 0;
+    for (int j = k + 1; j < n; ++j) {
+      const double* cj = a + j * ld;
+      const double vj = v[j];
+      for (int i = 0; i < n; ++i) w[i] += cj[i] * vj;
+    }
+    for (int j = k + 1; j < n; ++j) {
+      double* cj = a + j * ld;
+      const double tv = tau * v[j];
+      for (int i = 0; i < n; ++i) cj[i] -= w[i] * tv;
+    }
+  }
+}
+
 // H: upper Hessenberg (entries below the first subdiagonal are ignored), overwritten.
 // Writes the n eigenvalues to re[], im[] (conjugate pairs adjacent). Returns false on
 // non-convergence (re / im then incomplete).

@@ -139,17 +139,34 @@ int solve_pep_real(const std::vector<Eigen::MatrixXd>& A, std::vector<double>* t
   if (lu1.rcond() > opt.rcond_tol) {
     if (stats) stats->path = 0;
     const Eigen::MatrixXd top = -lu1.solve(L0top);
-    Eigen::MatrixXd M = Eigen::MatrixXd::Zero(S, S);
-    for (int i = 0; i < q; ++i) {
-      for (int k = 0; k + 1 < mm[i]; ++k) M(off[i] + k, off[i] + k + 1) = 1.0;
-      M.row(off[i] + mm[i] - 1) = top.row(i);
+    // The transpose of the companion matrix, with the blocks in decreasing degree: its shift
+    // entries t w_{i,k} = w_{i,k+1} are on the subdiagonal, and only the q columns of the dense
+    // rows have entries below it. The first dense column comes after the largest block, so the
+    // Householder reduction to Hessenberg form starts there (D(3,3): at column 6 of 28).
+    std::vector<int> ord(q), pos(q + 1, 0);
+    for (int i = 0; i < q; ++i) ord[i] = i;
+    std::stable_sort(ord.begin(), ord.end(), [&](int a, int b) { return mm[a] > mm[b]; });
+    for (int r = 0; r < q; ++r) pos[r + 1] = pos[r] + mm[ord[r]];
+    Eigen::MatrixXd H = Eigen::MatrixXd::Zero(S, S);  // H = P M^T P^T
+    for (int r = 0; r < q; ++r) {
+      const int i = ord[r];
+      for (int k = 0; k + 1 < mm[i]; ++k) H(pos[r] + k + 1, pos[r] + k) = 1.0;
+      for (int r2 = 0; r2 < q; ++r2) {
+        const int i2 = ord[r2];
+        for (int k = 0; k < mm[i2]; ++k) H(pos[r2] + k, pos[r] + mm[i] - 1) = top(i, off[i2] + k);
+      }
     }
-    balance_matrix(M);
-    Eigen::MatrixXd H = Eigen::HessenbergDecomposition<Eigen::MatrixXd>(M).matrixH();
+    balance_matrix(H);
+    hessenberg_reduce(H);
     Eigen::VectorXd re(S), im(S);
     if (hessenberg_eigenvalues(H, re.data(), im.data())) {
       for (int i = 0; i < S; ++i) accept(re(i), im(i));
     } else {  // no convergence (not seen in practice): the full real Schur route
+      Eigen::MatrixXd M = Eigen::MatrixXd::Zero(S, S);
+      for (int i = 0; i < q; ++i) {
+        for (int k = 0; k + 1 < mm[i]; ++k) M(off[i] + k, off[i] + k + 1) = 1.0;
+        M.row(off[i] + mm[i] - 1) = top.row(i);
+      }
       Eigen::EigenSolver<Eigen::MatrixXd> es(M, false);
       if (es.info() != Eigen::Success) return 0;
       const Eigen::VectorXcd ev = es.eigenvalues();

@@ -14,7 +14,10 @@
 // (q projected equations + S - q shift equations t w_{j,k} = w_{j,k+1}).
 //   * If L1 (i.e. the matrix of column-wise leading coefficients) is well conditioned, the
 //     standard eigenproblem of the block companion matrix L1^{-1} L0 (formed with a q x q LU) is
-//     balanced, reduced to Hessenberg form and solved by Francis QR for the eigenvalues only
+//     balanced, reduced to Hessenberg form and solved by Francis QR for the eigenvalues only. The
+//     matrix reduced is the companion's transpose with its blocks in decreasing degree: its shift
+//     entries lie on the subdiagonal and the columns before the first dense one are already
+//     reduced (D(3,3): the Householder reduction starts at column 6 of 28)
 //     (misc/hessenberg_eigenvalues.h; about twice as fast as Eigen::EigenSolver's full real
 //     Schur form at size 28, which remains the fallback) (fast path).
 //   * Else, if L0 is well conditioned, the reversed problem L0^{-1} L1 w = (1/t) w is solved

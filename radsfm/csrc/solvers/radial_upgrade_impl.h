@@ -220,11 +220,64 @@ struct Upgrade {
     }
   }
 
+  // Least squares K x (K-1) (the minimal recovery, consistent at a root): Householder QR of the
+  // column-normalised matrix, unpivoted and fully unrolled (a ColPivHouseholderQR costs ~7x more
+  // here). Rank deficiency (|R_jj| <= kRankTol max_i |R_ii|; with unit columns every |R_jj| <= 1
+  // and their product is the volume of the columns) returns false, as qr.rank() < K - 1 does.
+  static bool householder_solve(Eigen::Matrix<double, K, K - 1> A, Eigen::Matrix<double, K, 1> b,
+                                VecT* x) {
+    constexpr int C = K - 1;
+    double cs[C];
+    for (int j = 0; j < C; ++j) {
+      const double nj = A.col(j).norm();
+      if (!(nj > 0) || !std::isfinite(nj)) return false;
+      cs[j] = 1.0 / nj;
+      A.col(j) *= cs[j];
+    }
+    double rmax = 0, rmin = std::numeric_limits<double>::infinity();
+    for (int j = 0; j < C; ++j) {
+      double sig = 0;
+      for (int i = j + 1; i < K; ++i) sig += A(i, j) * A(i, j);
+      const double x0 = A(j, j);
+      const double alpha = std::sqrt(x0 * x0 + sig);
+      if (!(alpha > 0)) return false;
+      const double beta = -std::copysign(alpha, x0);  // H a_j = beta e_j
+      const double u0 = x0 - beta;
+      const double g = 1.0 / (beta * u0);  // H = I - g u u^T, u = (u0, a_{j+1..}): 2 / u^T u = -g
+      for (int c = j + 1; c < C; ++c) {
+        double w = u0 * A(j, c);
+        for (int i = j + 1; i < K; ++i) w += A(i, j) * A(i, c);
+        w *= g;
+        A(j, c) += w * u0;
+        for (int i = j + 1; i < K; ++i) A(i, c) += w * A(i, j);
+      }
+      double w = u0 * b(j);
+      for (int i = j + 1; i < K; ++i) w += A(i, j) * b(i);
+      w *= g;
+      b(j) += w * u0;
+      for (int i = j + 1; i < K; ++i) b(i) += w * A(i, j);
+      A(j, j) = beta;
+      rmax = std::max(rmax, alpha);
+      rmin = std::min(rmin, alpha);
+    }
+    if (!(rmin > kRankTol * rmax)) return false;
+    for (int j = C - 1; j >= 0; --j) {  // R y = (Q^T b)_{0..C-1}, theta = diag(cs) y
+      double r = b(j);
+      for (int c = j + 1; c < C; ++c) r -= A(j, c) * (*x)(c);
+      (*x)(j) = r / A(j, j);
+    }
+    for (int j = 0; j < C; ++j) (*x)(j) *= cs[j];
+    return x->allFinite();
+  }
+
   template <int R>
   static bool solve_recovery_rows(const Prepared& P, double tau, double damping, VecT* theta) {
     Eigen::Matrix<double, R, K - 1> Mr;
     Eigen::Matrix<double, R, 1> b;
     recovery_rows<R>(P, tau, &Mr, &b);
+    if constexpr (R == K) {
+      if (damping <= 0) return householder_solve(Mr, b, theta);
+    }
     Eigen::ColPivHouseholderQR<Eigen::Matrix<double, R, K - 1>> qr(Mr);
     qr.setThreshold(kRankTol);
     if (qr.rank() < K - 1) return false;
@@ -273,6 +326,65 @@ struct Upgrade {
       c += e * e;
     }
     return c;
+  }
+
+  // Minimal sample (N = K, undamped): the K residual equations e_i(tau, theta) = 0 in the K
+  // unknowns are square, so Newton's method solves them directly with a K x K LU of the Jacobian
+  // (no normal equations, whose squared condition number costs digits on D(3,3)), starting from
+  // the recovery (18) at the root. It recovers the digits the root lost in the monomial-basis
+  // polynomial or the eigenvalue solver, and it is a certificate: a root of the minimal problem
+  // solves the K equations to rounding level, so a root whose residual stays above kRootTol
+  // (relative to the RMS image radius) is spurious (a near-real complex pair accepted by the
+  // imaginary-part tolerance, or an inaccurate eigenvalue) and is rejected (returns false).
+  // The tolerance is loose on purpose: on an ill-conditioned sample (D(3,3) near a trade-off of
+  // numerator and denominator) the true root converges slowly, and a reprojection of 1e-6 of
+  // the RMS image radius (~1e-3 px) still certifies a solution of the sample.
+  static constexpr double kRootTol = 1e-6;
+  static constexpr int kNewtonIterations = 4;
+  static bool newton_minimal(const Prepared& P, double* tau, VecT* theta) {
+    if (!solve_recovery(P, *tau, 0.0, theta)) return false;
+    double scale2 = 0;
+    for (int i = 0; i < K; ++i) scale2 += P.pts[i].c[K - 1] * P.pts[i].c[K - 1];
+    const double exact = kExactRms * kExactRms * scale2, accept = kRootTol * kRootTol * scale2;
+    double cost = cost_at(P, *tau, *theta);
+    for (int it = 0; it < kNewtonIterations && cost > exact; ++it) {
+      MatK J;
+      VecK e;
+      for (int i = 0; i < K; ++i) {
+        double dt;
+        VecT dth;
+        e(i) = residual(P.pts[i], *tau, *theta, &dt, &dth);
+        J(i, 0) = dt;
+        J.row(i).template tail<K - 1>() = dth.transpose();
+      }
+      const VecK delta = -Eigen::PartialPivLU<MatK>(J).solve(e);
+      if (!delta.allFinite()) break;
+      const double tn = *tau + delta(0);
+      const VecT thn = *theta + delta.template tail<K - 1>();
+      const double cn = cost_at(P, tn, thn);
+      if (!(cn <= cost)) break;
+      *tau = tn;
+      *theta = thn;
+      cost = cn;
+      if (std::abs(delta(0)) < 1e-12 * std::max(1.0, std::abs(tn))) break;
+    }
+    if (cost > accept) return false;
+    // The residual is the radial reprojection error times the denominator of the distortion
+    // at the point, 1 + sum_k lambda_k r^2k (eq. (16)); near a pole of the model a small residual
+    // still reprojects badly, so the test is on the reprojection error itself.
+    double ipw[n + 1];
+    for (int i = 0; i < K; ++i) {
+      const Point& p = P.pts[i];
+      ipw[0] = 1.0;
+      const double id = 1.0 / (p.z + *tau);
+      for (int e = 1; e <= n; ++e) ipw[e] = ipw[e - 1] * id;
+      double den = p.c[K - 1];
+      for (int j = 1; j <= ND; ++j) den += p.c[j] * ipw[MC - deg(j)] * (*theta)(j);
+      const double e = residual(p, *tau, *theta, nullptr, nullptr);
+      if (!(std::abs(e) * p.c[K - 1] <= kRootTol * std::sqrt(scale2 / K) * std::abs(den)))
+        return false;
+    }
+    return true;
   }
 
   // Gauss-Newton on (tau, theta) over all points (radial_upgrade.cc's polish). A minimal sample
@@ -503,8 +615,12 @@ struct Upgrade {
       bool have_theta = false;
       // Non-minimal: Gauss-Newton over all points. Minimal: Newton on the square system, which
       // recovers digits lost in the monomial-basis polynomial (high degree for D models).
-      if (opt.polish_iterations > 0 && (N > K || !kUndist))
+      if (opt.polish_iterations > 0 && N == K && !kUndist && opt.damping <= 0) {
+        if (!newton_minimal(P, &tau, &theta)) continue;  // not a root of the minimal problem
+        have_theta = true;
+      } else if (opt.polish_iterations > 0 && (N > K || !kUndist)) {
         have_theta = polish(P, opt.damping, N > K ? opt.polish_iterations : 2, &tau, &theta);
+      }
       bool dup = false;  // polishing can merge roots
       for (int q2 = 0; q2 < kept && !dup; ++q2)
         dup = std::abs(roots[q2] - tau) <= 1e-10 * std::max(1.0, std::abs(tau));
