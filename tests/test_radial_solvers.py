@@ -490,10 +490,11 @@ def test_upgrade_d30_pep_matches_sturm():
     assert good["d30_pep"] >= good["d30"] - 1 and good["d30_pep"] >= 198
 
 
+@pytest.mark.parametrize("balance", [True, False])
 @pytest.mark.parametrize("degs", [(6, 5, 3, 1, 4, 2, 7), (2, 2, 1, 3, 3), (1, 4, 1, 4)])
-def test_pep_mixed_column_degrees_vs_pencil(degs):
-    """Columns of different degrees (the column-degree companion form of pep.cc, balanced and
-    solved by misc/hessenberg_eigenvalues.h): the real solutions equal the finite real
+def test_pep_mixed_column_degrees_vs_pencil(degs, balance):
+    """Columns of different degrees (the column-degree companion form of pep.cc, balanced or not,
+    transposed, and solved by misc/hessenberg_eigenvalues.h): the real solutions equal the finite real
     eigenvalues of the textbook block companion matrix (numpy, independent of pep.cc) of the
     reversed polynomial: with t = sigma + 1/s, Q(s) = s^n P(sigma + 1/s) has the invertible
     leading coefficient P(sigma), and the infinite eigenvalues of P (singular A_n) become s = 0."""
@@ -508,7 +509,7 @@ def test_pep_mixed_column_degrees_vs_pencil(degs):
             for j, m in enumerate(degs):
                 if k > m:
                     A[k][:, j] = 0
-        t, vs, size, path = _core.solve_pep_real(A)
+        t, vs, size, path = _core.solve_pep_real(A, balance=balance)
         assert size == sum(degs) and path == 0
         # Q(s) = sum_k A_k (sigma s + 1)^k s^(n-k) = sum_j B_j s^j
         B = [np.zeros((K, K)) for _ in range(n + 1)]

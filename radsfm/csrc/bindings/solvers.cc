@@ -196,7 +196,7 @@ void register_solvers(nb::module_& m) {
 
   m.def(
       "solve_pep_real",
-      [](const std::vector<CArray<double>>& coeffs, double imag_tol) {
+      [](const std::vector<CArray<double>>& coeffs, double imag_tol, bool balance) {
         std::vector<Eigen::MatrixXd> A;
         for (const auto& c : coeffs) {
           if (c.ndim() != 2 || c.shape(0) != c.shape(1))
@@ -209,6 +209,7 @@ void register_solvers(nb::module_& m) {
         }
         PepOptions opt;
         opt.imag_tol = imag_tol;
+        opt.balance = balance;
         std::vector<double> t;
         std::vector<Eigen::VectorXd> v;
         PepStats st;
@@ -222,8 +223,9 @@ void register_solvers(nb::module_& m) {
         const size_t nt = t.size();
         return nb::make_tuple(to_numpy(std::move(t), {nt}), vs, st.size, st.path);
       },
-      nb::arg("coeffs"), nb::arg("imag_tol") = 1e-8,
-      "Real solutions of sum_k t^k A_k v = 0 (coeffs = [A_0, A_1, ...], square): returns (t sorted, "
+      nb::arg("coeffs"), nb::arg("imag_tol") = 1e-8, nb::arg("balance") = true,
+      "Real solutions of sum_k t^k A_k v = 0 (coeffs = [A_0, A_1, ...], square; balance: of the "
+      "companion matrix): returns (t sorted, "
       "list of unit v, size of the linearisation, path: 0 eig, 1 reversed eig, 2 QZ).");
 
   m.def(

@@ -156,7 +156,7 @@ int solve_pep_real(const std::vector<Eigen::MatrixXd>& A, std::vector<double>* t
         for (int k = 0; k < mm[i2]; ++k) H(pos[r2] + k, pos[r] + mm[i] - 1) = top(i, off[i2] + k);
       }
     }
-    balance_matrix(H);
+    if (opt.balance) balance_matrix(H);
     hessenberg_reduce(H);
     Eigen::VectorXd re(S), im(S);
     if (hessenberg_eigenvalues(H, re.data(), im.data())) {

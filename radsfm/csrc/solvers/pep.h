@@ -44,6 +44,11 @@ struct PepOptions {
   double t_max = std::numeric_limits<double>::infinity();
   bool compute_vectors = true;
   double rcond_tol = 1e-10;  // below this the fast / reversed paths are not used
+  // Balance the companion matrix (misc/hessenberg_eigenvalues.h) before the Hessenberg reduction
+  // (fast path). The coefficients are already column/row normalised and t scaled, and on the
+  // upgrade solvers' PEPs balancing on top costs digits: D(3,3), 1000 minimal instances, 981
+  // solved to 1e-6 with it and 994 without (radial_upgrade_impl.h turns it off).
+  bool balance = true;
 };
 
 struct PepStats {

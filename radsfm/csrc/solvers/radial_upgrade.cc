@@ -381,6 +381,7 @@ int upgrade_rational_pep(RadialModel model, int np, int nd, const Points2D& x, c
   build_hidden_matrices(L, P, &A);
   PepOptions popt;
   popt.imag_tol = opt.pep_imag_tol;
+  popt.balance = false;  // see PepOptions::balance
   popt.t_min = -P.zmin - 0.05 * std::max(1.0, std::abs(P.zmin));  // polishing may move roots in
   popt.compute_vectors = false;
   std::vector<double> roots;

@@ -686,6 +686,7 @@ struct Upgrade {
     popt.imag_tol = opt.pep_imag_tol;
     popt.t_min = -P.zmin - 0.05 * std::max(1.0, std::abs(P.zmin));  // polishing may move roots
     popt.compute_vectors = false;
+    popt.balance = false;  // see PepOptions::balance
     std::vector<Eigen::MatrixXd> Ad(A.begin(), A.end());
     std::vector<double> roots;
     solve_pep_real(Ad, &roots, nullptr, popt);
