@@ -105,6 +105,8 @@ localize:
   seed: 0
   # write plots/*.png (per image distortion curve and residuals)
   plots: true
+  # per-image plots for at most this many images (0 = every image): first the images not localised, then the largest median error after; each takes ~0.25 s, so a large model would spend most of its run drawing. plots/all_images_residuals.png covers every image
+  plots_max_images: 20
 
 # radsfm known-rotation (L-infinity positions and points of 1D radial cameras, then full cameras)
 known_rotation:

@@ -213,6 +213,12 @@ class LocalizeConfig:
     )
     seed: int = _opt(0, "RANSAC seed (per image: seed and image id, thread-independent)")
     plots: bool = _opt(True, "write plots/*.png (per image distortion curve and residuals)")
+    plots_max_images: int = _opt(
+        20,
+        "per-image plots for at most this many images (0 = every image): first the images not "
+        "localised, then the largest median error after; each takes ~0.25 s, so a large model "
+        "would spend most of its run drawing. plots/all_images_residuals.png covers every image",
+    )
 
     def check(self) -> None:
         from radsfm.localize import check_camera_model, parse_distortion
@@ -240,6 +246,8 @@ class LocalizeConfig:
             raise ConfigError("localize.min_matches and min_inliers must be >= 5")
         if self.fit_grid < 4:
             raise ConfigError("localize.fit_grid must be >= 4")
+        if self.plots_max_images < 0:
+            raise ConfigError("localize.plots_max_images must be >= 0 (0 = every image)")
         if not 0 < self.planar_ratio < 1:
             raise ConfigError("localize.planar_ratio must be in (0, 1)")
         if not 0 <= self.fronto_parallel_deg <= 90:

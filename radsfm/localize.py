@@ -1036,6 +1036,23 @@ def _plot_name(image_id: int, name: str) -> str:
     return f"image{image_id}_" + re.sub(r"[^A-Za-z0-9._-]+", "_", stem)[:80]
 
 
+def plotted_images(result: LocalizationResult, max_images: int) -> list[int]:
+    """Image ids that get per-image plots: all of them if ``max_images`` <= 0 or there are no
+    more; else the images not localised, then those with the largest median error after
+    (where a user looks first), in image id order."""
+    ids = sorted(result.images)
+    if max_images <= 0 or len(ids) <= max_images:
+        return ids
+
+    def badness(image_id: int) -> tuple[int, float]:
+        r = result.images[image_id]
+        e = np.asarray(r.errors_after, dtype=float)
+        e = e[np.isfinite(e)]
+        return (1 if r.record["localized"] else 0, -float(np.median(e)) if e.size else 0.0)
+
+    return sorted(sorted(ids, key=badness)[:max_images])
+
+
 def write_outputs(
     out_dir, result: LocalizationResult, model_format: str, config: LocalizeConfig, report
 ) -> None:
@@ -1054,7 +1071,23 @@ def write_outputs(
 
         t = time.perf_counter()
         (out_dir / "plots").mkdir(exist_ok=True)
-        for image_id, r in result.images.items():
+        plotted = plotted_images(result, config.plots_max_images)
+        report["plots"] = {
+            "per_image": len(plotted),
+            "images": len(result.images),
+            "plots_max_images": config.plots_max_images,
+        }
+        if result.images:
+            imgs = list(result.images.values())
+            plots.plot_residual_histogram(
+                out_dir / "plots" / "all_images_residuals.png",
+                np.concatenate([r.errors_before for r in imgs]),
+                np.concatenate([r.errors_after for r in imgs]),
+                config.max_error,
+                f"all {len(imgs)} images",
+            )
+        for image_id in plotted:
+            r = result.images[image_id]
             base = out_dir / "plots" / _plot_name(image_id, r.record["name"])
             title = r.record["name"]
             if r.curves:

@@ -24,6 +24,7 @@ from radsfm.localize import (
     fit_camera,
     localize,
     parse_distortion,
+    plotted_images,
     project,
 )
 from radsfm.synthetic import SyntheticOptions, make_synthetic_model
@@ -320,6 +321,11 @@ def test_failed_images_keep_pose_and_camera():
             out.cameras[out.images[i].camera_id].params, rec.cameras[rec.images[i].camera_id].params
         )
     check_localized(s, res, image_ids=good)
+    # per-image plots under a cap: the failed images first, then the largest median error after
+    assert plotted_images(res, 0) == plotted_images(res, 4) == sorted(rec.images)
+    assert plotted_images(res, 2) == sorted([few, rand])
+    worst = max(good, key=lambda i: float(np.median(res.images[i].errors_after)))
+    assert plotted_images(res, 3) == sorted([few, rand, worst])
 
 
 def test_image_selection_and_multi_sensor_frames(tmp_path):
@@ -588,9 +594,27 @@ def test_cli_success(tmp_path, radial_dir, tree_hashes):
             assert key in im, key
         assert rec.images[im["image_id"]].camera_id == im["camera_id_out"]
     pngs = sorted((out / "plots").glob("*.png"))
-    assert len(pngs) == 6
+    assert len(pngs) == 7  # distortion curve and residuals per image, residuals of all images
+    assert (out / "plots" / "all_images_residuals.png") in pngs
+    assert report["plots"] == {"per_image": 3, "images": 3, "plots_max_images": 20}
     assert all(p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for p in pngs)
     assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []
+
+
+def test_cli_plots_capped(tmp_path, radial_dir):
+    out = tmp_path / "out"
+    r = invoke("localize", radial_dir, out, "--distortion", "D(2,0)", "--set", "plots_max_images=1")
+    assert r.exit_code == 0, r.output
+    assert "per-image plots for 1 of 3 images" in r.output
+    report = json.loads((out / "report.json").read_text())
+    assert report["plots"] == {"per_image": 1, "images": 3, "plots_max_images": 1}
+    names = sorted(p.name for p in (out / "plots").glob("*.png"))
+    assert "all_images_residuals.png" in names and len(names) == 3, names
+    assert len({n.split("_")[0] for n in names if n.startswith("image")}) == 1
+    assert_user_error(
+        invoke("localize", radial_dir, tmp_path / "o2", "--set", "plots_max_images=-1"),
+        "plots_max_images",
+    )
 
 
 def test_cli_images_filter(tmp_path, radial_dir):

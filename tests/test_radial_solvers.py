@@ -493,11 +493,12 @@ def test_upgrade_d30_pep_matches_sturm():
 @pytest.mark.parametrize("balance", [True, False])
 @pytest.mark.parametrize("degs", [(6, 5, 3, 1, 4, 2, 7), (2, 2, 1, 3, 3), (1, 4, 1, 4)])
 def test_pep_mixed_column_degrees_vs_pencil(degs, balance):
-    """Columns of different degrees (the column-degree companion form of pep.cc, balanced or not,
-    transposed, and solved by misc/hessenberg_eigenvalues.h): the real solutions equal the finite real
-    eigenvalues of the textbook block companion matrix (numpy, independent of pep.cc) of the
-    reversed polynomial: with t = sigma + 1/s, Q(s) = s^n P(sigma + 1/s) has the invertible
-    leading coefficient P(sigma), and the infinite eigenvalues of P (singular A_n) become s = 0."""
+    """Columns of different degrees (the column-degree companion form of pep.cc, balanced or
+    not, transposed, and solved by misc/hessenberg_eigenvalues.h): the real solutions equal the
+    finite real eigenvalues of the textbook block companion matrix (numpy, independent of
+    pep.cc) of the reversed polynomial: with t = sigma + 1/s, Q(s) = s^n P(sigma + 1/s) has the
+    invertible leading coefficient P(sigma), and the infinite eigenvalues of P (singular A_n)
+    become s = 0."""
     from math import comb
 
     rng = np.random.default_rng(zlib.crc32(f"pep-mixed-{degs}".encode()))

@@ -217,3 +217,9 @@ def command(
         for w in result.stats["warnings"]:
             console.print(f"[yellow]warning:[/] {w}")
         console.print(f"wrote {output_path} (model, report.json, plots/)")
+        shown = report.get("plots")
+        if shown and shown["per_image"] < shown["images"]:
+            console.print(
+                f"per-image plots for {shown['per_image']} of {shown['images']} images (not "
+                "localised first, then the largest errors; --set plots_max_images=0 for all)"
+            )
