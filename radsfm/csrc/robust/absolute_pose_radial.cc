@@ -142,6 +142,54 @@ namespace {
 // Relative cost decrease (achieved, or predicted by the Gauss-Newton model) that ends LM.
 constexpr double kLmRelTol = 1e-10;
 
+// The Levenberg-Marquardt iteration shared by the runtime-sized refinement (D(3,3) and other
+// sizes) and FixedLm: damping lm * max(H_kk, 1e-12) on the diagonal of the normal equations,
+// lm / 10 on an accepted step, x 10 on a rejected one (give up above 1e8). Stops on a relative
+// decrease below kLmRelTol (achieved, or predicted for a nearly undamped step: |r + J d|^2 =
+// c + 2 g.d + d.H.d with g = J^T r and the undamped H = J^T J; without the prediction a converged
+// start costs a cost evaluation to confirm and the rejected steps at the optimum raise lm by 10x
+// each up to 1e8; a heavily damped step predicts little whether or not the point is optimal,
+// hence lm <= 1e-3), or on a step negligible against the parameters. `normal_equations(cam, &H,
+// &g)` and `cost(cam, &c)` return false where a point is not projectable; `apply(cam, d)` is the
+// update. Returns the final cost; *cam holds the best camera.
+template <class Mat, class Vec, class Cam, class NormalEquations, class Cost, class Apply>
+double levenberg_marquardt(Cam* cam, double c, int max_iterations,
+                           const NormalEquations& normal_equations, const Cost& cost,
+                           const Apply& apply) {
+  Mat H;
+  Vec g;
+  double lm = 1e-4;
+  bool need_jac = true;
+  for (int it = 0; it < max_iterations; ++it) {
+    if (need_jac && !normal_equations(*cam, &H, &g)) break;
+    need_jac = false;
+    Mat A = H;
+    for (int k = 0; k < H.rows(); ++k) A(k, k) += lm * std::max(H(k, k), 1e-12);
+    const Vec d = A.ldlt().solve(-g);
+    if (lm <= 1e-3 && d.allFinite() && -(2 * g.dot(d) + d.dot(H * d)) <= kLmRelTol * c) break;
+    bool accepted = false;
+    if (d.allFinite()) {
+      const Cam cand = apply(*cam, d);
+      double c2;
+      if (cand.f > 0 && cost(cand, &c2) && c2 < c) {
+        const double rel = (c - c2) / std::max(c, 1e-300);
+        *cam = cand;
+        c = c2;
+        accepted = true;
+        need_jac = true;
+        lm = std::max(lm * 0.1, 1e-10);
+        if (rel < kLmRelTol) break;
+      }
+    }
+    if (!accepted) {
+      lm *= 10;
+      if (lm > 1e8) break;
+    }
+    if (d.allFinite() && d.norm() < 1e-12 * (1.0 + cam->t.norm() + cam->f)) break;
+  }
+  return c;
+}
+
 // Sum of squared residuals f S(|p|) p - x over idx; false if a point is not projectable.
 bool lm_cost(const Points2D& x, const Points3D& X, const std::vector<int>& idx,
              const RadialCamera& cam, double* cost) {
@@ -298,42 +346,13 @@ struct FixedLm {
     if (idx.empty() || !cost(x, X, idx, cam, &c, warm.data()))
       return std::numeric_limits<double>::infinity();
     if (static_cast<int>(idx.size()) * 2 < P) return c;
-    MatP H;
-    VecP g;
-    double lm = 1e-4;
-    bool need_jac = true;
-    for (int it = 0; it < max_iterations; ++it) {
-      if (need_jac && !normal_equations(x, X, idx, cam, &H, &g, warm.data())) break;
-      need_jac = false;
-      MatP A = H;
-      for (int k = 0; k < P; ++k) A(k, k) += lm * std::max(H(k, k), 1e-12);
-      const VecP d = A.ldlt().solve(-g);
-      // Converged when the Gauss-Newton model predicts a relative decrease below the stopping
-      // tolerance for a nearly undamped step: |r + J d|^2 = c + 2 g.d + d.H.d (g = J^T r,
-      // undamped H = J^T J). Without it a converged start costs a cost evaluation to confirm,
-      // and the rejected steps at the optimum (rounding) raise lm by 10x each time up to 1e8.
-      // (A heavily damped step predicts little whether or not the point is optimal: lm <= 1e-3.)
-      if (lm <= 1e-3 && d.allFinite() && -(2 * g.dot(d) + d.dot(H * d)) <= kLmRelTol * c) break;
-      bool accepted = false;
-      if (d.allFinite()) {
-        const Cam cand = apply(cam, d);
-        double c2;
-        if (cand.f > 0 && cost(x, X, idx, cand, &c2, warm.data()) && c2 < c) {
-          const double rel = (c - c2) / std::max(c, 1e-300);
-          cam = cand;
-          c = c2;
-          accepted = true;
-          need_jac = true;
-          lm = std::max(lm * 0.1, 1e-10);
-          if (rel < kLmRelTol) break;
-        }
-      }
-      if (!accepted) {
-        lm *= 10;
-        if (lm > 1e8) break;
-      }
-      if (d.allFinite() && d.norm() < 1e-12 * (1.0 + cam.t.norm() + cam.f)) break;
-    }
+    c = levenberg_marquardt<MatP, VecP>(
+        &cam, c, max_iterations,
+        [&](const Cam& cm, MatP* H, VecP* g) {
+          return normal_equations(x, X, idx, cm, H, g, warm.data());
+        },
+        [&](const Cam& cm, double* cc) { return cost(x, X, idx, cm, cc, warm.data()); },
+        [&](const Cam& cm, const VecP& d) { return apply(cm, d); });
     camera->R = cam.R;
     camera->t = cam.t;
     camera->f = cam.f;
@@ -371,38 +390,13 @@ double refine_radial_camera_lm(const Points2D& x, const Points3D& X, const std::
   const int P = 7 + static_cast<int>(cam->mu.size() + cam->lambda.size());
   if (static_cast<int>(idx.size()) * 2 < P) return cost;
 
-  Eigen::MatrixXd H;
-  Eigen::VectorXd g;
-  double lm = 1e-4;
-  bool need_jac = true;
-  for (int it = 0; it < max_iterations; ++it) {
-    if (need_jac && !lm_normal_equations(x, X, idx, *cam, &H, &g)) break;
-    need_jac = false;
-    Eigen::MatrixXd A = H;
-    for (int k = 0; k < P; ++k) A(k, k) += lm * std::max(H(k, k), 1e-12);
-    const Eigen::VectorXd d = A.ldlt().solve(-g);
-    bool accepted = false;
-    if (d.allFinite()) {
-      const RadialCamera cand = lm_apply(*cam, d);
-      double c2;
-      if (cand.f > 0 && lm_cost(x, X, idx, cand, &c2) && c2 < cost) {
-        const double rel = (cost - c2) / std::max(cost, 1e-300);
-        *cam = cand;
-        cost = c2;
-        accepted = true;
-        need_jac = true;
-        lm = std::max(lm * 0.1, 1e-10);
-        if (rel < kLmRelTol) break;
-      }
-    }
-    if (!accepted) {
-      lm *= 10;
-      if (lm > 1e8) break;
-    }
-    // Converged if the step is negligible relative to the parameters.
-    if (d.allFinite() && d.norm() < 1e-12 * (1.0 + cam->t.norm() + cam->f)) break;
-  }
-  return cost;
+  return levenberg_marquardt<Eigen::MatrixXd, Eigen::VectorXd>(
+      cam, cost, max_iterations,
+      [&](const RadialCamera& cm, Eigen::MatrixXd* H, Eigen::VectorXd* g) {
+        return lm_normal_equations(x, X, idx, cm, H, g);
+      },
+      [&](const RadialCamera& cm, double* c) { return lm_cost(x, X, idx, cm, c); },
+      [&](const RadialCamera& cm, const Eigen::VectorXd& d) { return lm_apply(cm, d); });
 }
 
 // ---------------------------------------------------------------------------------------------
