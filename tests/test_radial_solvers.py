@@ -217,6 +217,28 @@ def test_upgrade_reprojects_exactly(name):
             np.testing.assert_allclose(pu * x / best["f"], p, atol=1e-8)
 
 
+@pytest.mark.parametrize("name", [k for k, v in UPGRADES.items() if v[0] == "D"])
+def test_upgrade_minimal_d_solutions_all_explain_the_sample(name):
+    """Minimal D samples: every returned solution (not only the true one) reprojects its own
+    sample, as the Newton certificate of radial_upgrade_impl.h requires (roots whose polished
+    reprojection error exceeds 1e-6 of the RMS radius are rejected), while the true one is kept."""
+    model, mu0, lam0, m = UPGRADES[name]
+    rng = np.random.default_rng(zlib.crc32(f"{name}-explain".encode()))
+    found = 0
+    for _ in range(300):
+        mu, lam = _random_params(rng, mu0, lam0)
+        x, X, R, t, f = instance(rng, m, model, mu, lam)
+        sols = _core.radial_upgrade(name, x, X, R, t[:2])
+        rms = np.sqrt(np.mean(np.sum(x**2, axis=1)))
+        for s in sols:
+            Xc = X @ s["R"].T + s["t"]
+            p = Xc[:, :2] / Xc[:, 2:]
+            xp = s["f"] * h(np.linalg.norm(p, axis=1), s["mu"], s["lambda"])[:, None] * p
+            assert np.linalg.norm(xp - x, axis=1).max() <= 2e-6 * rms
+        found += bool(sols) and min(cam_err(s, R, t, f, mu, lam) for s in sols) < 1e-6
+    assert found >= 0.99 * 300
+
+
 @pytest.mark.parametrize("name", list(UPGRADES))
 def test_upgrade_damping_and_noise(name):
     model, mu0, lam0, m = UPGRADES[name]
