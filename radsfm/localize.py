@@ -442,25 +442,11 @@ def scene_planarity(X: np.ndarray) -> tuple[float, np.ndarray]:
     return ratio, Vt[2]
 
 
-def focal_relative_std(
-    x: np.ndarray,
-    X: np.ndarray,
-    R: np.ndarray,
-    t: np.ndarray,
-    f: float,
-    mu,
-    lam,
-    code: str,
-    pp: np.ndarray,
-    min_sigma_px: float = _MIN_SIGMA_PX,
-) -> float:
-    """Relative standard deviation of f from the Gauss-Newton normal equations of the model at its
-    inliers (x (N,2) pixels, X (N,3) points): cov = sigma^2 (J^T J)^-1 over (rotation, t, f, mu,
-    lambda), J a central-difference Jacobian of the reprojection residuals through
-    ``_core.project_radial``, sigma the per-axis residual RMS (floored at ``min_sigma_px`` so
-    that noise-free data still measures the conditioning). inf when J is rank deficient."""
-    mu = [float(v) for v in mu]
-    lam = [float(v) for v in lam]
+def _numeric_normal_matrix(x, X, R, t, f, mu, lam, code, pp) -> tuple[np.ndarray, np.ndarray]:
+    """(J^T J, r) of the reprojection residuals r (pixels) over (rotation-vector update dw with
+    R <- exp(dw) R, t, f, mu, lambda) with J by central differences through ``project``; rows of
+    unprojectable points dropped. The fallback of ``focal_relative_std`` (and the independent
+    reference of its analytic ``_core.radial_normal_equations`` in the tests)."""
     n_mu = len(mu)
     theta0 = np.concatenate([np.zeros(3), t, [f], mu, lam])
     t_scale = max(float(np.linalg.norm(t)), 1e-9)
@@ -487,18 +473,50 @@ def focal_relative_std(
         d[j] = steps[j]
         J[:, j] = (proj(theta0 + d) - proj(theta0 - d)) / (2 * steps[j])
     ok = np.isfinite(r0) & np.all(np.isfinite(J), axis=1)
-    J, r0 = J[ok], r0[ok]
-    dof = r0.size - theta0.size
+    return J[ok].T @ J[ok], r0[ok]
+
+
+def focal_relative_std(
+    x: np.ndarray,
+    X: np.ndarray,
+    R: np.ndarray,
+    t: np.ndarray,
+    f: float,
+    mu,
+    lam,
+    code: str,
+    pp: np.ndarray,
+    min_sigma_px: float = _MIN_SIGMA_PX,
+) -> float:
+    """Relative standard deviation of f from the Gauss-Newton normal equations of the model at its
+    inliers (x (N,2) pixels, X (N,3) points): cov = sigma^2 (J^T J)^-1 over (rotation, t, f, mu,
+    lambda), J^T J from the analytic Jacobian of the C++ refinement
+    (``_core.radial_normal_equations``; central differences through ``project`` if a point is
+    not projectable), sigma the per-axis residual RMS (floored at ``min_sigma_px`` so that
+    noise-free data still measures the conditioning). inf when J is rank deficient."""
+    mu = [float(v) for v in mu]
+    lam = [float(v) for v in lam]
+    x = np.ascontiguousarray(x, dtype=np.float64).reshape(-1, 2)
+    X = np.ascontiguousarray(X, dtype=np.float64).reshape(-1, 3)
+    R = np.ascontiguousarray(R, dtype=np.float64)
+    t = np.ascontiguousarray(t, dtype=np.float64)
+    pp = np.asarray(pp, dtype=np.float64)
+    H, _, ok = _core.radial_normal_equations(x - pp, X, R, t, f, mu, lam, code)
+    if ok:
+        uv, _ = project(X, R, t, f, mu, lam, code, pp)
+        r0 = (uv - x).ravel()
+    else:
+        H, r0 = _numeric_normal_matrix(x, X, R, t, f, mu, lam, code, pp)
+    dof = r0.size - H.shape[0]
     if dof <= 0:
         return math.inf
     sigma = max(math.sqrt(float(r0 @ r0) / dof), min_sigma_px)
-    norms = np.linalg.norm(J, axis=0)
-    if np.any(norms == 0):
+    norms = np.sqrt(np.diag(H))
+    if not np.all(norms > 0):
         return math.inf
-    Jn = J / norms
-    # Column-scaled normal equations (p x p eigendecomposition, no LAPACK on the tall J; see
-    # _lstsq): (Jn^T Jn)^-1 = V W^-1 V^T, entry (f, f) rescaled.
-    w, V = np.linalg.eigh(Jn.T @ Jn)
+    # Column-scaled normal equations (p x p eigendecomposition): with Jn = J / norms,
+    # (Jn^T Jn)^-1 = V W^-1 V^T, entry (f, f) rescaled.
+    w, V = np.linalg.eigh(H / np.outer(norms, norms))
     if not w[0] > 1e-14 * w[-1]:
         return math.inf
     var_f = float(np.sum(V[6] ** 2 / w)) / norms[6] ** 2 * sigma**2

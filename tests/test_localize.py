@@ -17,6 +17,7 @@ from radsfm.cli import cli
 from radsfm.config import ConfigError, LocalizeConfig
 from radsfm.io.colmap import Model
 from radsfm.localize import (
+    _numeric_normal_matrix,
     apply_localizations,
     camera_for,
     colmap_project,
@@ -470,6 +471,50 @@ def test_focal_rel_std_small_for_a_well_conditioned_3d_scene():
         assert r["localized"] and not r["degenerate"] and r["warnings"] == []
         assert not r["planar_scene"] and r["plane_normal_to_axis_deg"] is None
         assert 0 < r["focal_rel_std"] < 0.01, r["focal_rel_std"]
+
+
+@pytest.mark.parametrize(
+    "code, mu, lam",
+    [
+        ("D20", [-0.2, 0.05], []),
+        ("U02", [], [-0.15, 0.02]),
+        ("D33", [-0.3, 0.08, -0.01], [0.2, 0.05, 0.01]),
+    ],
+)
+def test_analytic_normal_equations_match_central_differences(code, mu, lam):
+    """_core.radial_normal_equations (analytic J^T J of the C++ refinement, used by
+    focal_relative_std) against the central-difference J^T J through project()."""
+    rng = np.random.default_rng(3)
+    R = _core_rotation(rng)
+    t = np.array([0.2, -0.1, 4.0])
+    f, pp = 700.0, np.array([640.0, 360.0])
+    X = rng.uniform(-1.5, 1.5, size=(60, 3)) @ R  # camera frame: t + U(-1.5, 1.5)^3
+    uv, ok = project(X, R, t, f, mu, lam, code, pp)
+    assert ok.all()
+    x = uv + rng.normal(scale=0.5, size=uv.shape)
+    H, g, good = _core.radial_normal_equations(x - pp, X, R, t, f, mu, lam, code)
+    assert good
+    Hn, r = _numeric_normal_matrix(x, X, R, t, f, mu, lam, code, pp)
+    assert r.size == 2 * len(X)
+    d = np.sqrt(np.diag(Hn))
+    np.testing.assert_allclose(H / np.outer(d, d), Hn / np.outer(d, d), atol=1e-5)
+    # a point behind the camera: not projectable, reported rather than silently skipped
+    Xb = X.copy()
+    Xb[0] = R.T @ (np.array([0.0, 0.0, -1.0]) - t)
+    assert not _core.radial_normal_equations(x - pp, Xb, R, t, f, mu, lam, code)[2]
+
+
+def _core_rotation(rng) -> np.ndarray:
+    q = rng.normal(size=4)
+    q /= np.linalg.norm(q)
+    w, a, b, c = q
+    return np.array(
+        [
+            [1 - 2 * (b * b + c * c), 2 * (a * b - c * w), 2 * (a * c + b * w)],
+            [2 * (a * b + c * w), 1 - 2 * (a * a + c * c), 2 * (b * c - a * w)],
+            [2 * (a * c - b * w), 2 * (b * c + a * w), 1 - 2 * (a * a + b * b)],
+        ]
+    )
 
 
 def test_focal_relative_std_matches_monte_carlo():

@@ -193,6 +193,48 @@ void register_localize(nb::module_& m) {
       "invertible region of the model) points get NaN.");
 
   m.def(
+      "radial_normal_equations",
+      [](const CArray<double>& points2D, const CArray<double>& points3D, const CArray<double>& R,
+         const CArray<double>& t, double f, const std::vector<double>& mu,
+         const std::vector<double>& lambda, const std::string& model) {
+        const auto x = read_points2(points2D, "points2D");
+        const auto X = read_points3(points3D, "points3D");
+        if (x.size() != X.size())
+          throw std::invalid_argument("points2D and points3D must have the same length");
+        check_shape(R, {3, 3}, "R");
+        if (t.size() != 3) throw std::invalid_argument("t must have 3 values");
+        RadialCamera cam;
+        cam.model = model_kind(model, mu.size(), lambda.size());
+        for (int r = 0; r < 3; ++r)
+          for (int c = 0; c < 3; ++c) cam.R(r, c) = R.data()[3 * r + c];
+        cam.t << t.data()[0], t.data()[1], t.data()[2];
+        cam.f = f;
+        cam.mu = mu;
+        cam.lambda = lambda;
+        Eigen::MatrixXd H;
+        Eigen::VectorXd g;
+        bool ok;
+        {
+          nb::gil_scoped_release release;
+          ok = robust::radial_normal_equations(x, X, cam, &H, &g);
+        }
+        const size_t P = static_cast<size_t>(7 + mu.size() + lambda.size());
+        std::vector<double> h(P * P, std::numeric_limits<double>::quiet_NaN()), gv(P, h[0]);
+        if (ok)
+          for (size_t r = 0; r < P; ++r) {
+            gv[r] = g(r);
+            for (size_t c = 0; c < P; ++c) h[r * P + c] = H(r, c);
+          }
+        return nb::make_tuple(to_numpy(std::move(h), {P, P}), to_numpy(std::move(gv), {P}), ok);
+      },
+      nb::arg("points2D"), nb::arg("points3D"), nb::arg("R"), nb::arg("t"), nb::arg("f"),
+      nb::arg("mu"), nb::arg("lambda"), nb::arg("model"),
+      "Gauss-Newton normal equations of the localisation's refinement at a camera: (H = J^T J\n"
+      "(P,P), g = J^T r (P,), ok) over parameters (rotation-vector update dw with R <- exp(dw) R,\n"
+      "t, f, mu, lambda), residuals r_i = f h p_i - x_i with x (N,2) centred on the principal\n"
+      "point (pixels), analytic J. ok is False (H, g NaN) if a point is not projectable.");
+
+  m.def(
       "distort_radius",
       [](const CArray<double>& r, const std::vector<double>& mu, const std::vector<double>& lambda,
          const std::string& model) {

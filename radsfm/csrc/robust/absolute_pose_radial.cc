@@ -399,6 +399,13 @@ double refine_radial_camera_lm(const Points2D& x, const Points3D& X, const std::
       [&](const RadialCamera& cm, const Eigen::VectorXd& d) { return lm_apply(cm, d); });
 }
 
+bool radial_normal_equations(const Points2D& x, const Points3D& X, const RadialCamera& cam,
+                             Eigen::MatrixXd* H, Eigen::VectorXd* g) {
+  std::vector<int> idx(std::min(x.size(), X.size()));
+  for (size_t i = 0; i < idx.size(); ++i) idx[i] = static_cast<int>(i);
+  return lm_normal_equations(x, X, idx, cam, H, g);
+}
+
 // ---------------------------------------------------------------------------------------------
 // Estimator
 

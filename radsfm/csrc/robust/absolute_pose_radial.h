@@ -55,6 +55,14 @@ double refine_radial_camera_lm(const radial::Points2D& x, const radial::Points3D
                                const std::vector<int>& idx, radial::RadialCamera* cam,
                                int max_iterations = 30);
 
+// The Gauss-Newton normal equations of that refinement at *cam over all points: H = J^T J and
+// g = J^T r (P = 7 + np + nd; parameters: rotation-vector update dw with R <- exp(dw) R, t, f,
+// mu, lambda), analytic J of the residuals r_i = f S(|p_i|) p_i - x_i (units of x). False if a
+// point is behind the camera or outside the model's invertible range.
+bool radial_normal_equations(const radial::Points2D& x, const radial::Points3D& X,
+                             const radial::RadialCamera& cam, Eigen::MatrixXd* H,
+                             Eigen::VectorXd* g);
+
 class AbsolutePoseRadialEstimator {
  public:
   using Model = radial::RadialCamera;
