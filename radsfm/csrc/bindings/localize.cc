@@ -67,6 +67,24 @@ RadialModel model_kind(const std::string& name, size_t nmu, size_t nlam) {
   return k == 'D' ? RadialModel::kDistortion : RadialModel::kUndistortion;
 }
 
+// A rational radial camera from the Python arguments (R (3,3) cam_from_world, t (3), f, mu,
+// lambda, model name as in model_kind).
+RadialCamera read_camera(const CArray<double>& R, const CArray<double>& t, double f,
+                         const std::vector<double>& mu, const std::vector<double>& lambda,
+                         const std::string& model) {
+  check_shape(R, {3, 3}, "R");
+  if (t.size() != 3) throw std::invalid_argument("t must have 3 values");
+  RadialCamera cam;
+  cam.model = model_kind(model, mu.size(), lambda.size());
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 3; ++c) cam.R(r, c) = R.data()[3 * r + c];
+  cam.t << t.data()[0], t.data()[1], t.data()[2];
+  cam.f = f;
+  cam.mu = mu;
+  cam.lambda = lambda;
+  return cam;
+}
+
 template <class F>
 nb::tuple radius_map(const CArray<double>& r, F&& f) {
   const size_t n = r.size();
@@ -155,18 +173,9 @@ void register_localize(nb::module_& m) {
          double f, const std::vector<double>& mu, const std::vector<double>& lambda,
          const std::string& model, const CArray<double>& principal_point) {
         const auto X = read_points3(points3D, "points3D");
-        check_shape(R, {3, 3}, "R");
-        if (t.size() != 3) throw std::invalid_argument("t must have 3 values");
         if (principal_point.size() != 2)
           throw std::invalid_argument("principal_point must have 2 values");
-        RadialCamera cam;
-        cam.model = model_kind(model, mu.size(), lambda.size());
-        for (int r = 0; r < 3; ++r)
-          for (int c = 0; c < 3; ++c) cam.R(r, c) = R.data()[3 * r + c];
-        cam.t << t.data()[0], t.data()[1], t.data()[2];
-        cam.f = f;
-        cam.mu = mu;
-        cam.lambda = lambda;
+        const RadialCamera cam = read_camera(R, t, f, mu, lambda, model);
         const Eigen::Vector2d pp(principal_point.data()[0], principal_point.data()[1]);
         const size_t n = X.size();
         std::vector<double> out(2 * n);
@@ -201,16 +210,7 @@ void register_localize(nb::module_& m) {
         const auto X = read_points3(points3D, "points3D");
         if (x.size() != X.size())
           throw std::invalid_argument("points2D and points3D must have the same length");
-        check_shape(R, {3, 3}, "R");
-        if (t.size() != 3) throw std::invalid_argument("t must have 3 values");
-        RadialCamera cam;
-        cam.model = model_kind(model, mu.size(), lambda.size());
-        for (int r = 0; r < 3; ++r)
-          for (int c = 0; c < 3; ++c) cam.R(r, c) = R.data()[3 * r + c];
-        cam.t << t.data()[0], t.data()[1], t.data()[2];
-        cam.f = f;
-        cam.mu = mu;
-        cam.lambda = lambda;
+        const RadialCamera cam = read_camera(R, t, f, mu, lambda, model);
         Eigen::MatrixXd H;
         Eigen::VectorXd g;
         bool ok;
