@@ -501,16 +501,15 @@ def focal_relative_std(
     R = np.ascontiguousarray(R, dtype=np.float64)
     t = np.ascontiguousarray(t, dtype=np.float64)
     pp = np.asarray(pp, dtype=np.float64)
-    H, _, ok = _core.radial_normal_equations(x - pp, X, R, t, f, mu, lam, code)
-    if ok:
-        uv, _ = project(X, R, t, f, mu, lam, code, pp)
-        r0 = (uv - x).ravel()
-    else:
+    H, _, cost, ok = _core.radial_normal_equations(x - pp, X, R, t, f, mu, lam, code)
+    n_res = 2 * len(x)
+    if not ok:
         H, r0 = _numeric_normal_matrix(x, X, R, t, f, mu, lam, code, pp)
-    dof = r0.size - H.shape[0]
+        cost, n_res = float(r0 @ r0), r0.size
+    dof = n_res - H.shape[0]
     if dof <= 0:
         return math.inf
-    sigma = max(math.sqrt(float(r0 @ r0) / dof), min_sigma_px)
+    sigma = max(math.sqrt(cost / dof), min_sigma_px)
     norms = np.sqrt(np.diag(H))
     if not np.all(norms > 0):
         return math.inf

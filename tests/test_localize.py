@@ -492,16 +492,17 @@ def test_analytic_normal_equations_match_central_differences(code, mu, lam):
     uv, ok = project(X, R, t, f, mu, lam, code, pp)
     assert ok.all()
     x = uv + rng.normal(scale=0.5, size=uv.shape)
-    H, g, good = _core.radial_normal_equations(x - pp, X, R, t, f, mu, lam, code)
+    H, g, cost, good = _core.radial_normal_equations(x - pp, X, R, t, f, mu, lam, code)
     assert good
     Hn, r = _numeric_normal_matrix(x, X, R, t, f, mu, lam, code, pp)
     assert r.size == 2 * len(X)
+    assert cost == pytest.approx(float(np.sum((uv - x) ** 2)), rel=1e-9)
     d = np.sqrt(np.diag(Hn))
     np.testing.assert_allclose(H / np.outer(d, d), Hn / np.outer(d, d), atol=1e-5)
     # a point behind the camera: not projectable, reported rather than silently skipped
     Xb = X.copy()
     Xb[0] = R.T @ (np.array([0.0, 0.0, -1.0]) - t)
-    assert not _core.radial_normal_equations(x - pp, Xb, R, t, f, mu, lam, code)[2]
+    assert not _core.radial_normal_equations(x - pp, Xb, R, t, f, mu, lam, code)[3]
 
 
 def _core_rotation(rng) -> np.ndarray:

@@ -283,6 +283,11 @@ def test_upgrade_degenerate(name):
         x1 = x[:m].copy()
         x1[0] = 0
         assert _core.radial_upgrade(name, x1, X[:m], R, t[:2]) == []
+        # image directions orthogonal to the points (the f column of (18) is zero up to
+        # rounding): a minimal sample has no camera, not one with f ~ 1e16
+        Xc = X @ R.T + np.r_[t[:2], 0]
+        xo = np.column_stack([-Xc[:m, 1], Xc[:m, 0]]) * rng.uniform(0.1, 0.3, size=(m, 1))
+        assert _core.radial_upgrade(name, xo, X[:m], R, t[:2]) == []
 
 
 def test_upgrade_cheirality_filter():

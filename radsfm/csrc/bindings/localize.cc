@@ -213,10 +213,11 @@ void register_localize(nb::module_& m) {
         const RadialCamera cam = read_camera(R, t, f, mu, lambda, model);
         Eigen::MatrixXd H;
         Eigen::VectorXd g;
+        double cost = std::numeric_limits<double>::quiet_NaN();
         bool ok;
         {
           nb::gil_scoped_release release;
-          ok = robust::radial_normal_equations(x, X, cam, &H, &g);
+          ok = robust::radial_normal_equations(x, X, cam, &H, &g, &cost);
         }
         const size_t P = static_cast<size_t>(7 + mu.size() + lambda.size());
         std::vector<double> h(P * P, std::numeric_limits<double>::quiet_NaN()), gv(P, h[0]);
@@ -225,14 +226,16 @@ void register_localize(nb::module_& m) {
             gv[r] = g(r);
             for (size_t c = 0; c < P; ++c) h[r * P + c] = H(r, c);
           }
-        return nb::make_tuple(to_numpy(std::move(h), {P, P}), to_numpy(std::move(gv), {P}), ok);
+        if (!ok) cost = std::numeric_limits<double>::quiet_NaN();
+        return nb::make_tuple(to_numpy(std::move(h), {P, P}), to_numpy(std::move(gv), {P}), cost,
+                              ok);
       },
       nb::arg("points2D"), nb::arg("points3D"), nb::arg("R"), nb::arg("t"), nb::arg("f"),
       nb::arg("mu"), nb::arg("lambda"), nb::arg("model"),
       "Gauss-Newton normal equations of the localisation's refinement at a camera: (H = J^T J\n"
-      "(P,P), g = J^T r (P,), ok) over parameters (rotation-vector update dw with R <- exp(dw) R,\n"
+      "(P,P), g = J^T r (P,), cost = |r|^2, ok) over parameters (rotation-vector update dw with R <- exp(dw) R,\n"
       "t, f, mu, lambda), residuals r_i = f h p_i - x_i with x (N,2) centred on the principal\n"
-      "point (pixels), analytic J. ok is False (H, g NaN) if a point is not projectable.");
+      "point (pixels), analytic J. ok is False (H, g, cost NaN) if a point is not projectable.");
 
   m.def(
       "distort_radius",

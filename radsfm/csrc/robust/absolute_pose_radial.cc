@@ -400,10 +400,10 @@ double refine_radial_camera_lm(const Points2D& x, const Points3D& X, const std::
 }
 
 bool radial_normal_equations(const Points2D& x, const Points3D& X, const RadialCamera& cam,
-                             Eigen::MatrixXd* H, Eigen::VectorXd* g) {
+                             Eigen::MatrixXd* H, Eigen::VectorXd* g, double* cost) {
   std::vector<int> idx(std::min(x.size(), X.size()));
   for (size_t i = 0; i < idx.size(); ++i) idx[i] = static_cast<int>(i);
-  return lm_normal_equations(x, X, idx, cam, H, g);
+  return lm_normal_equations(x, X, idx, cam, H, g) && lm_cost(x, X, idx, cam, cost);
 }
 
 // ---------------------------------------------------------------------------------------------

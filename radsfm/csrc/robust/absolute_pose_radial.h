@@ -57,11 +57,12 @@ double refine_radial_camera_lm(const radial::Points2D& x, const radial::Points3D
 
 // The Gauss-Newton normal equations of that refinement at *cam over all points: H = J^T J and
 // g = J^T r (P = 7 + np + nd; parameters: rotation-vector update dw with R <- exp(dw) R, t, f,
-// mu, lambda), analytic J of the residuals r_i = f S(|p_i|) p_i - x_i (units of x). False if a
-// point is behind the camera or outside the model's invertible range.
+// mu, lambda), analytic J of the residuals r_i = f S(|p_i|) p_i - x_i (units of x), and the
+// cost sum |r_i|^2. False if a point is behind the camera or outside the model's invertible
+// range.
 bool radial_normal_equations(const radial::Points2D& x, const radial::Points3D& X,
                              const radial::RadialCamera& cam, Eigen::MatrixXd* H,
-                             Eigen::VectorXd* g);
+                             Eigen::VectorXd* g, double* cost);
 
 class AbsolutePoseRadialEstimator {
  public:

@@ -11,10 +11,7 @@
 namespace radsfm::radial {
 namespace {
 
-constexpr double kMinRadius = 1e-12;     // image points closer to the centre carry no direction
-constexpr double kFrontoTol = 1e-8;      // std(z) / sigma below this: fronto-parallel plane
-constexpr double kZeroPolyTol = 1e-11;   // det polynomial relative to its Hadamard scale
-constexpr double kRankTol = 1e-10;
+using namespace upgrade_tol;
 
 using Poly = std::vector<double>;  // ascending coefficients
 
@@ -66,7 +63,9 @@ bool prepare(const Points2D& x, const Points3D& X, const RadialPose1D& pose, Pre
     if (s <= kMinRadius) continue;
     const Eigen::Vector2d u = x[i] / s;
     const Eigen::Vector2d q = Xc[i].head<2>() / P->sigma;
-    P->pts.push_back({s, u.dot(q), q.norm(), z});
+    const double beta = u.dot(q), rho = q.norm();
+    if (!(std::abs(beta) > kMinAlign * rho)) continue;  // direction orthogonal: no information
+    P->pts.push_back({s, beta, rho, z});
   }
   if (std::sqrt(zvar / n) < kFrontoTol) return false;  // Sec. 4.3 degeneracy
   return true;

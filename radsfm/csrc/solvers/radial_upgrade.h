@@ -33,7 +33,9 @@
 // (t3, theta) over all N (weighted) equations, and theta recovered as above.
 //
 // Filters: f > 0 and d_i > 0 (points in front) for all points; rank-deficient recovery systems are
-// rejected. Degenerate (0 solutions): fewer than `minimal` points with |x| > 0; fronto-parallel
+// rejected. Degenerate (0 solutions): fewer than `minimal` informative points (|x| > 0, and the
+// image direction not orthogonal to the point's radial line: |x . q| > 1e-8 |x| |q|, q the
+// camera-frame (X, Y) of the point, else every theta column of (18) is ~0); fronto-parallel
 // planar scenes (std of z below 1e-8 sigma, Sec. 4.3: t3 and f, mu, lambda trade off exactly);
 // identically vanishing det polynomial.
 #pragma once
@@ -41,6 +43,16 @@
 #include "solvers/radial_types.h"
 
 namespace radsfm::radial {
+
+// Tolerances shared by the runtime-sized (radial_upgrade.cc) and fixed-size
+// (radial_upgrade_impl.h) implementations.
+namespace upgrade_tol {
+inline constexpr double kMinRadius = 1e-12;    // image points closer to the centre: no direction
+inline constexpr double kMinAlign = 1e-8;      // |cos| of image direction vs radial line, below
+inline constexpr double kFrontoTol = 1e-8;     // std(z) / sigma below this: fronto-parallel plane
+inline constexpr double kZeroPolyTol = 1e-11;  // det polynomial relative to its Hadamard scale
+inline constexpr double kRankTol = 1e-10;      // recovery (18): rank threshold
+}  // namespace upgrade_tol
 
 struct UpgradeOptions {
   double damping = 0.0;       // eps of eq. (19), relative (see above); 0 = plain least squares

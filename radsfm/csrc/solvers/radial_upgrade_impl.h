@@ -28,10 +28,7 @@
 
 namespace radsfm::radial::fixed {
 
-inline constexpr double kMinRadius = 1e-12;  // constants as in radial_upgrade.cc
-inline constexpr double kFrontoTol = 1e-8;
-inline constexpr double kZeroPolyTol = 1e-11;
-inline constexpr double kRankTol = 1e-10;
+using namespace upgrade_tol;
 inline constexpr int kInline = 16;  // points kept on the stack (minimal samples have <= 8)
 
 // A vector of T with inline storage for up to S elements (heap beyond). Not copyable.
@@ -164,6 +161,7 @@ struct Upgrade {
       if (s <= kMinRadius) continue;
       const Eigen::Vector2d q = Xc[i].template head<2>() * inv_sigma;
       const double beta = x[i].dot(q) / s;
+      if (!(std::abs(beta) > kMinAlign * q.norm())) continue;  // orthogonal: no information
       Point& p = P->pts[used++];
       p.z = z;
       p.c[K - 1] = s;
@@ -222,16 +220,23 @@ struct Upgrade {
 
   // Least squares K x (K-1) (the minimal recovery, consistent at a root): Householder QR of the
   // column-normalised matrix, unpivoted and fully unrolled (a ColPivHouseholderQR costs ~7x more
-  // here). Rank deficiency (|R_jj| <= kRankTol max_i |R_ii|; with unit columns every |R_jj| <= 1
-  // and their product is the volume of the columns) returns false, as qr.rank() < K - 1 does.
+  // here). Rank deficiency returns false, as qr.rank() < K - 1 (threshold kRankTol) does: a
+  // column of norm <= kRankTol times the largest (numerically zero; the normalisation would
+  // otherwise blow it up to unit size, e.g. the f column of image directions orthogonal to the
+  // points), or, after normalisation, |R_jj| <= kRankTol max_i |R_ii| (with unit columns every
+  // |R_jj| <= 1 and their product is the volume of the columns).
   static bool householder_solve(Eigen::Matrix<double, K, K - 1> A, Eigen::Matrix<double, K, 1> b,
                                 VecT* x) {
     constexpr int C = K - 1;
-    double cs[C];
+    double cs[C], nmax = 0;
     for (int j = 0; j < C; ++j) {
-      const double nj = A.col(j).norm();
-      if (!(nj > 0) || !std::isfinite(nj)) return false;
-      cs[j] = 1.0 / nj;
+      cs[j] = A.col(j).norm();
+      if (!std::isfinite(cs[j])) return false;
+      nmax = std::max(nmax, cs[j]);
+    }
+    for (int j = 0; j < C; ++j) {
+      if (!(cs[j] > kRankTol * nmax)) return false;
+      cs[j] = 1.0 / cs[j];
       A.col(j) *= cs[j];
     }
     double rmax = 0, rmin = std::numeric_limits<double>::infinity();

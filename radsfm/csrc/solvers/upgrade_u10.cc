@@ -69,49 +69,13 @@ int quadratic_real_roots_above(const double a[3], double lo, double* roots) {
   return m;
 }
 
-// Least-squares recovery (18) of theta = (f, mu') at t = tau without damping, for 3 rows
-// e_i = M_i theta - b_i, M_i = (-beta_i / d_i, s_i^3), b_i = -s_i (image units). With
-// a_i = (M_i, -b_i), the cross product w = a_j x a_k of two rows solves that 2 x 2 subsystem,
-// theta_jk = (w_0, w_1) / w_2, w_2 = det M_jk; the least-squares solution is the average of the
-// three with weights det(M_jk)^2 (Cauchy-Binet applied to Cramer's rule on M^T M theta = M^T b),
-//     theta = sum w_2 (w_0, w_1) / sum w_2^2,    sum w_2^2 = det(M^T M).
-// Rank test as ColPivHouseholderQR's with threshold kRankTol: |R_22| <= kRankTol |R_11|, where
-// |R_11| is the largest column norm and |R_11 R_22| = sqrt(det(M^T M)).
-bool recover_u10(const S::Prepared& P, double tau, S::VecT* theta) {
-  double a[3][3];
-  double n0 = 0, n1 = 0;
-  for (int i = 0; i < 3; ++i) {
-    const S::Point& p = P.pts[i];
-    a[i][0] = p.c[0] / (p.z + tau);
-    a[i][1] = p.c[1];
-    a[i][2] = p.c[2];
-    n0 += a[i][0] * a[i][0];
-    n1 += a[i][1] * a[i][1];
-  }
-  double num0 = 0, num1 = 0, den = 0;
-  for (int i = 0; i < 3; ++i) {
-    const double* u = a[(i + 1) % 3];
-    const double* v = a[(i + 2) % 3];
-    const double w0 = u[1] * v[2] - u[2] * v[1];
-    const double w1 = u[2] * v[0] - u[0] * v[2];
-    const double w2 = u[0] * v[1] - u[1] * v[0];
-    num0 += w2 * w0;
-    num1 += w2 * w1;
-    den += w2 * w2;
-  }
-  if (!(std::sqrt(den) > fixed::kRankTol * std::max(n0, n1))) return false;
-  (*theta)(0) = num0 / den;
-  (*theta)(1) = num1 / den;
-  return theta->allFinite();
-}
-
 }  // namespace
 
 int upgrade_u10(const Points2D& x, const Points3D& X, const RadialPose1D& pose,
                 std::vector<RadialCamera>* out, const UpgradeOptions& opt) {
   if (opt.use_pep) return S::solve_pep(x, X, pose, out, opt);
   if (std::min(x.size(), X.size()) != 3) return S::solve(x, X, pose, out, opt);
-  // Minimal sample: closed-form quadratic (13) + closed-form recovery, no Sturm / QR.
+  // Minimal sample: closed-form quadratic (13) instead of Sturm bracketing.
   fixed::CameraSink sink(out);
   S::Prepared P;
   if (!S::prepare(x, X, pose, &P) || P.pts.size() < 3) return sink.finish();
@@ -119,10 +83,10 @@ int upgrade_u10(const Points2D& x, const Points3D& X, const RadialPose1D& pose,
   if (!det_quadratic(P, a)) return sink.finish();
   const int nr = quadratic_real_roots_above(a, -P.zmin, roots);
   for (int r = 0; r < nr; ++r) {
-    S::VecT theta;
-    const bool ok = opt.damping > 0 ? S::solve_recovery(P, roots[r], opt.damping, &theta)
-                                    : recover_u10(P, roots[r], &theta);
-    if (ok && S::finish(P, pose, roots[r], theta, sink.slot())) sink.commit();
+    S::VecT theta;  // recovery (18) / (19): the unrolled 3 x 2 QR of radial_upgrade_impl.h
+    if (S::solve_recovery(P, roots[r], opt.damping, &theta) &&
+        S::finish(P, pose, roots[r], theta, sink.slot()))
+      sink.commit();
   }
   return sink.finish();
 }
