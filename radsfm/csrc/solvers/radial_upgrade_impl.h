@@ -161,7 +161,7 @@ struct Upgrade {
       if (s <= kMinRadius) continue;
       const Eigen::Vector2d q = Xc[i].template head<2>() * inv_sigma;
       const double beta = x[i].dot(q) / s;
-      if (!(std::abs(beta) > kMinAlign * q.norm())) continue;  // orthogonal: no information
+      if (!(beta * beta > kMinAlign * kMinAlign * q.squaredNorm())) continue;  // orthogonal
       Point& p = P->pts[used++];
       p.z = z;
       p.c[K - 1] = s;
