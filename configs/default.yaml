@@ -4,6 +4,12 @@
 
 # radsfm retriangulate
 retriangulate:
+  # where the tasks run: local (this process, or local worker processes when workers > 1) or dask (the workers of a Dask scheduler at address, or of a LocalCluster started for the run); results are identical
+  engine: local
+  # engine dask: scheduler address tcp://host:port; empty: LocalCluster
+  address: ''
+  # worker processes: engine local, 0 or 1 = this process (its threads), N > 1 = N local processes; engine dask without address, LocalCluster workers (0 = one per core)
+  workers: 0
   # two-view hypotheses: itd (optimal in the distorted image), lindstrom (optimal in the undistorted image), dlt (linear)
   method: itd
   # MSAC threshold and inlier test, distorted reprojection error (px)
@@ -30,12 +36,6 @@ retriangulate:
   drop_short_tracks: false
   # worker threads (0 = all cores)
   threads: 0
-  # where the tracks are triangulated: local (this process, or local worker processes when workers > 1) or dask (the workers of a Dask scheduler at address, or of a LocalCluster started for the run); results are identical
-  engine: local
-  # engine dask: scheduler address tcp://host:port; empty: LocalCluster
-  address: ''
-  # worker processes: engine local, 0 or 1 = this process (its threads), N > 1 = N local processes; engine dask without address, LocalCluster workers (0 = one per core)
-  workers: 0
   # tracks are split into this many tasks (balanced by observations; 0 = 2 per worker)
   chunks: 0
   # seed of the pair sampling of long tracks (per track, thread-independent)
@@ -57,7 +57,13 @@ retriangulate:
 
 # radsfm localize (pose, focal length and distortion per image)
 localize:
-  # rational model of paper 001: auto (run the candidates, pick by a BIC-like score), or one of D(1,0) D(2,0) D(3,0) U(0,1) U(1,0) U(0,2) U(0,3) (also written D10, U01, ...)
+  # where the tasks run: local (this process, or local worker processes when workers > 1) or dask (the workers of a Dask scheduler at address, or of a LocalCluster started for the run); results are identical
+  engine: local
+  # engine dask: scheduler address tcp://host:port; empty: LocalCluster
+  address: ''
+  # worker processes: engine local, 0 or 1 = this process (its threads), N > 1 = N local processes; engine dask without address, LocalCluster workers (0 = one per core)
+  workers: 0
+  # rational model of paper 001: auto (run the candidates, pick by a BIC-like score), or one of D(1,0) D(2,0) D(3,0) D(3,3) U(0,1) U(1,0) U(0,2) U(0,3) (also written D10, U01, ...)
   distortion: auto
   # distortion: auto: the models tried per image
   candidates: ['D(1,0)', 'D(2,0)', 'D(3,0)', 'U(0,1)', 'U(1,0)', 'U(0,2)', 'U(0,3)']
@@ -95,12 +101,6 @@ localize:
   on_degenerate: keep
   # worker threads over images (0 = all cores)
   threads: 0
-  # where the images are localised: local (this process, or local worker processes when workers > 1; one task per image) or dask (the workers of a Dask scheduler at address, or of a LocalCluster started for the run); results are identical
-  engine: local
-  # engine dask: scheduler address tcp://host:port; empty: LocalCluster
-  address: ''
-  # worker processes: engine local, 0 or 1 = this process (its threads), N > 1 = N local processes; engine dask without address, LocalCluster workers (0 = one per core)
-  workers: 0
   # RANSAC seed (per image: seed and image id, thread-independent)
   seed: 0
   # write plots/*.png (per image distortion curve and residuals)
@@ -136,8 +136,12 @@ known_rotation:
   lp_form: dual
   # once the bisection bracket is within 10% of the upper bound, solve the remaining LPs by dual simplex warm-started from the previous basis (components of <= 8000 observations: measured 2x faster there, slower on larger ones)
   hybrid: true
-  # upgrade model of paper 001 per camera (R, t1, t2 known): auto (lowest BIC-like score over the localize candidates) or one of D(1,0) D(2,0) D(3,0) D(3,3) U(0,1) U(1,0) U(0,2) U(0,3)
+  # upgrade model of paper 001 per camera (R, t1, t2 known): auto (lowest auto score over the candidates, as in localize) or one of D(1,0) D(2,0) D(3,0) D(3,3) U(0,1) U(1,0) U(0,2) U(0,3)
   distortion: auto
+  # distortion: auto: the models tried per camera
+  candidates: ['D(1,0)', 'D(2,0)', 'D(3,0)', 'U(0,1)', 'U(1,0)', 'U(0,2)', 'U(0,3)']
+  # distortion: auto: penalty per distortion parameter of the auto score (as in localize)
+  auto_penalty: 2.0
   # COLMAP model written per image; empty: the natural one of the distortion model (D(2,0) RADIAL, ...), else refitted as in localize
   camera_model: ''
   # stop after the LP: write poses (R, t1, t2, t3 = 0), the input cameras and the LP points

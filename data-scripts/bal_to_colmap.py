@@ -55,7 +55,8 @@ def summary(rec, info) -> str:
     return (
         f"{info['images']} images ({info['width']}x{info['height']}, RADIAL), "
         f"{info['points3D']} points, {info['observations']} observations; reprojection error "
-        f"mean {err.get('mean_px', float('nan')):.3f} px, {err['behind_camera']} behind a camera"
+        f"mean {float(err['mean'] if err.get('mean') is not None else 'nan'):.3f} px, "
+        f"{err['non_finite']} behind a camera"
     )
 
 

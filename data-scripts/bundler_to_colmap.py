@@ -65,7 +65,7 @@ def summary(rec, info) -> str:
         f"{info['images']} images (names: {info['image_names']}; "
         f"{info['image_sizes_from_files']} sizes from files), {info['points3D']} points, "
         f"{info['observations']} observations; reprojection error mean "
-        f"{err.get('mean_px', float('nan')):.3f} px"
+        f"{float(err['mean'] if err.get('mean') is not None else 'nan'):.3f} px"
         + (f"; {len(unreg)} unregistered cameras left out" if unreg else "")
     )
 

@@ -51,7 +51,7 @@ def summary(rec, info) -> str:
         f"{info['images']} images, camera {info['camera_models'][0]} "
         f"{info['width']}x{info['height']}, {info['points3D']} points, {info['observations']} "
         f"observations ({info['markers_dropped']} markers dropped); reprojection error mean "
-        f"{err.get('mean_px', float('nan')):.3f} px"
+        f"{float(err['mean'] if err.get('mean') is not None else 'nan'):.3f} px"
     )
 
 

@@ -60,7 +60,7 @@ def summary(rec, info) -> str:
         f"{info['images']} images, cameras {', '.join(info['camera_models'])}, "
         f"{info['points3D']} points, {info['observations']} observations "
         f"({info['track_rows_without_3D_point']} 2D-only track rows); reprojection error mean "
-        f"{err.get('mean_px', float('nan')):.3f} px"
+        f"{float(err['mean'] if err.get('mean') is not None else 'nan'):.3f} px"
     )
 
 

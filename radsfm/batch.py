@@ -27,9 +27,18 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from radsfm import known_rotation, localize, retriangulate
 from radsfm.config import Config, ConfigError, to_dict
 from radsfm.engine import Executor, make_executor
 from radsfm.io.colmap import ModelError, same_path
+from radsfm.report.json_report import build_report, write_report
+
+# Batch command -> (its folder-in, folder-out main, its config section).
+COMMANDS: dict[str, tuple[Callable[..., Any], str]] = {
+    "retriangulate": (retriangulate.main, "retriangulate"),
+    "localize": (localize.main, "localize"),
+    "known-rotation": (known_rotation.main, "known_rotation"),
+}
 
 SUMMARY_COLUMNS = (
     "dataset",
@@ -104,12 +113,15 @@ def plan_runs(root: Path, out: Path, commands: list[str]) -> list[dict[str, str]
 
 def _run_config(config: Config, threads: int) -> Config:
     """The per-run config: commands run in their worker, on ``threads`` C++ threads."""
-    local = {"engine": "local", "address": "", "workers": 0}
     r, loc = config.retriangulate, config.localize
     return dataclasses.replace(
         config,
-        retriangulate=dataclasses.replace(r, **local, chunks=0, threads=r.threads or threads),
-        localize=dataclasses.replace(loc, **local, threads=loc.threads or threads),
+        retriangulate=dataclasses.replace(
+            r, engine="local", address="", workers=0, chunks=0, threads=r.threads or threads
+        ),
+        localize=dataclasses.replace(
+            loc, engine="local", address="", workers=0, threads=loc.threads or threads
+        ),
     )
 
 
@@ -130,20 +142,10 @@ def run_one(
     argv, sys.argv = sys.argv, list(command_line or sys.argv)
     t0 = time.perf_counter()
     try:
-        if command == "retriangulate":
-            from radsfm.retriangulate import main as retriangulate_main
-
-            retriangulate_main(inp, out, cfg.retriangulate, overwrite, full_config=full)
-        elif command == "localize":
-            from radsfm.localize import main as localize_main
-
-            localize_main(inp, out, cfg.localize, overwrite, full_config=full)
-        elif command == "known-rotation":
-            from radsfm.known_rotation_pipeline import main as known_rotation_main
-
-            known_rotation_main(inp, out, cfg.known_rotation, overwrite, full_config=full)
-        else:
+        if command not in COMMANDS:
             raise ConfigError(f"unknown batch command {command!r}")
+        main, section = COMMANDS[command]
+        main(inp, out, getattr(cfg, section), overwrite, full_config=full)
     except (ModelError, ConfigError) as e:
         rec.update(status="failed", error=str(e))
     except OSError as e:
@@ -285,45 +287,6 @@ def summary_markdown(rows: list[dict[str, Any]], title: str = "radsfm batch") ->
     return "\n".join(lines) + "\n"
 
 
-def plot_summary(path: Path, rows: list[dict[str, Any]]) -> None:
-    """Mean reprojection error before / after and time per run (matplotlib, imported here)."""
-    import numpy as np
-
-    from radsfm.report.plots import _plt
-
-    plt = _plt()
-    labels = [f"{r['dataset']}\n{r['command']}" for r in rows]
-    x = np.arange(len(rows))
-    nan = float("nan")
-    before = [nan if r["error_before_px"] is None else r["error_before_px"] for r in rows]
-    after = [nan if r["error_after_px"] is None else r["error_after_px"] for r in rows]
-    times = [0.0 if r["time_s"] is None else r["time_s"] for r in rows]
-    width = max(6.0, 0.9 * len(rows) + 2)
-    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(width, 7), dpi=100, sharex=True)
-    ax1.bar(x - 0.2, before, 0.4, label="before")
-    ax1.bar(x + 0.2, after, 0.4, label="after")
-    for i, r in enumerate(rows):
-        if r["status"] != "ok":
-            ax1.text(i, 0.03, "failed", transform=ax1.get_xaxis_transform(), ha="center",
-                     va="bottom", color="red", rotation=90)  # fmt: skip
-    if any(np.isfinite(before + after)):
-        from matplotlib.ticker import FormatStrFormatter, NullFormatter
-
-        ax1.set_yscale("log")
-        ax1.yaxis.set_major_formatter(FormatStrFormatter("%g"))
-        ax1.yaxis.set_minor_formatter(NullFormatter())
-    ax1.set_ylabel("mean reprojection error (px)")
-    ax1.set_title("radsfm batch: mean reprojection error before / after, time per run")
-    ax1.legend()
-    colors = ["tab:green" if r["status"] == "ok" else "tab:red" for r in rows]
-    ax2.bar(x, times, 0.6, color=colors)
-    ax2.set_ylabel("time (s; red: failed)")
-    ax2.set_xticks(x, labels, rotation=60, ha="right", fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-
-
 def _write_atomic(path: Path, text: str | None = None, plot: Callable[[Path], None] | None = None):
     tmp = path.with_name(f".{path.name}.radsfm-tmp-{uuid.uuid4().hex[:8]}{path.suffix}")
     try:
@@ -360,8 +323,6 @@ def batch(
     """Runs ``config.batch.commands`` on every model under ``root`` into ``out`` and writes the
     summary; returns every run's record (failed runs included, never raised). Raises
     ModelError/ConfigError on unusable ROOT / OUT / config, before running anything."""
-    from radsfm.report.json_report import build_report, write_report
-
     config = config or Config()
     config.check()
     root, out = Path(root), Path(out)
@@ -412,8 +373,10 @@ def batch(
     _write_atomic(files["csv"], summary_csv(rows))
     _write_atomic(files["md"], summary_markdown(rows))
     if config.batch.plots:
+        from radsfm.report import plots  # matplotlib: only when drawing
+
         files["png"] = out / "summary.png"
-        _write_atomic(files["png"], plot=lambda p: plot_summary(p, rows))
+        _write_atomic(files["png"], plot=lambda p: plots.plot_batch_summary(p, rows))
     timings["summary_s"] = time.perf_counter() - t1
     timings["total_s"] = time.perf_counter() - t0
     seeds = {

@@ -14,15 +14,20 @@ Invalid rows (behind the camera, outside the model's domain, failed undistortion
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from radsfm import _core
+from radsfm.errors import ConfigError, InvalidCameraError, UnsupportedCameraModelError
 
 __all__ = [
     "SUPPORTED_MODELS",
     "UnsupportedCameraModelError",
     "InvalidCameraError",
     "check_camera",
+    "check_camera_model",
+    "colmap_project",
     "model_id_of",
     "model_name_of",
     "img_from_cam",
@@ -40,12 +45,24 @@ SUPPORTED_MODELS: tuple[str, ...] = tuple(
 )
 
 
-class UnsupportedCameraModelError(ValueError):
-    """The camera's model is not implemented (e.g. EUCM, EQUIRECTANGULAR)."""
+def check_camera_model(name: Any, key: str = "localize.camera_model") -> str:
+    """A supported COLMAP model name (any case) -> its upper-case name; ConfigError naming
+    ``key`` otherwise."""
+    if not isinstance(name, str) or name.upper() not in SUPPORTED_MODELS:
+        raise ConfigError(
+            f"{key} must be a COLMAP camera model ({', '.join(SUPPORTED_MODELS)}), got {name!r}"
+        )
+    return name.upper()
 
 
-class InvalidCameraError(ValueError):
-    """The camera's parameters or image size are unusable."""
+def colmap_project(camera, X_cam: np.ndarray) -> np.ndarray:
+    """Pixels (N, 2) of camera-frame points through a ``pycolmap.Camera`` (NaN behind it)."""
+    X_cam = np.ascontiguousarray(X_cam, dtype=np.float64).reshape(-1, 3)
+    if len(X_cam) == 0:
+        return np.zeros((0, 2))
+    uv = np.array(camera.img_from_cam(X_cam), dtype=np.float64).reshape(-1, 2)
+    uv[X_cam[:, 2] <= 0] = np.nan
+    return uv
 
 
 def model_id_of(camera) -> int:

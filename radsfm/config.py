@@ -4,6 +4,10 @@ Resolution order (later wins): the defaults below < ``--config FILE`` (YAML, ``y
 ``--set key=value`` (repeatable; ``key`` is ``section.option`` or, inside a command, just ``option``
 of that command's section; values are parsed as YAML scalars). ``configs/default.yaml`` is generated
 from these dataclasses (``python -m radsfm.config``) and a test keeps the two equal.
+
+Long module: one frozen dataclass per command section with a documented default per option; the
+generated ``configs/default.yaml`` is their one listing, and a file per section would scatter the
+shared validation helpers.
 """
 
 from __future__ import annotations
@@ -16,9 +20,56 @@ from typing import Any
 
 import yaml
 
+from radsfm import _core
+from radsfm.cameras import SUPPORTED_MODELS, check_camera_model
+from radsfm.engine import check_engine
+from radsfm.errors import ConfigError
+from radsfm.rational import (
+    AUTO_CANDIDATES,
+    AUTO_PENALTY,
+    IMPLEMENTED,
+    paper_name,
+    parse_distortion,
+)
 
-class ConfigError(ValueError):
-    """An invalid configuration file, key or value (the message names it)."""
+__all__ = [
+    "BATCH_COMMANDS",
+    "BatchConfig",
+    "Config",
+    "ConfigError",
+    "DemoConfig",
+    "ITDConfig",
+    "KnownRotationConfig",
+    "LocalizeConfig",
+    "RetriangulateConfig",
+    "default_yaml",
+    "load_config",
+    "to_dict",
+]
+
+# The defaults that the C++ core's options structs hold, written once there (the sections below
+# quote them): track triangulation, ITD, and the LO-RANSAC of localize.
+_TRACK = _core.TrackTriangulationOptions()
+_ITD = _core.ITDOptions()
+if hasattr(_core, "RansacOptions"):
+    _RANSAC = _core.RansacOptions()
+else:  # TEMPORARY
+    import types
+
+    _RANSAC = types.SimpleNamespace(max_error=12.0, min_iterations=100, max_iterations=10000, confidence=0.9999, seed=0, lo=True, final_refinement=True)
+# retriangulate.method: the two-view hypotheses of a track.
+TRIANGULATION_METHODS = ("itd", "lindstrom", "dlt")
+# itd.lambda_solver: the root of (15) per ITD iteration.
+LAMBDA_SOLVERS = ("halley", "newton", "quartic")
+# known_rotation.lp_method: 'structured' is the interior point method of the C++ core on the LP's
+# bundle-adjustment structure (HiGHS when it does not fit or is undecided); 'ipm' / 'simplex':
+# HiGHS only; 'auto': structured where it fits, else HiGHS.
+LP_METHODS = ("auto", "structured", "ipm", "simplex")
+# known_rotation.scheme, the next level of the bisection: "bisection" (midpoint / geometric) or
+# "dinkelbach". Regula falsi (Illinois) on the LP's optimal slack s*(eps) was measured worse than
+# both (15 LPs against 11 on hloc-sacre-coeur): s* is far steeper above eps* than below it.
+SCHEMES = ("bisection", "dinkelbach")
+_MODEL_NAMES = " ".join(paper_name(c) for c in IMPLEMENTED)
 
 
 def _opt(default: Any, help: str, **kw: Any) -> Any:
@@ -30,17 +81,19 @@ def _opt(default: Any, help: str, **kw: Any) -> Any:
 @dataclass(frozen=True)
 class ITDConfig:
     lambda_solver: str = _opt(
-        "halley",
+        _ITD.lambda_solver,
         "root of (15) per iteration: 'halley' (cubic-convergent refinement, default), 'newton' "
         "(Sec. 2.3), both from lambda = 0 then warm-started, or 'quartic' (closed form, "
         "smallest |lambda|, eq. 18)",
     )
-    eps1: float = _opt(1e-10, "stop when the relative change of the cost is below this (Alg. 1)")
-    eps2: float = _opt(1e-18, "stop when the cost (squared px) is below this (Alg. 1)")
-    max_iterations: int = _opt(10, "Alg. 1 maxiter")
+    eps1: float = _opt(
+        _ITD.eps1, "stop when the relative change of the cost is below this (Alg. 1)"
+    )
+    eps2: float = _opt(_ITD.eps2, "stop when the cost (squared px) is below this (Alg. 1)")
+    max_iterations: int = _opt(_ITD.max_iterations, "Alg. 1 maxiter")
 
     def check(self) -> None:
-        if self.lambda_solver not in ("halley", "newton", "quartic"):
+        if self.lambda_solver not in LAMBDA_SOLVERS:
             raise ConfigError("itd.lambda_solver must be 'halley', 'newton' or 'quartic'")
         if not self.eps1 > 0 or not self.eps2 >= 0:
             raise ConfigError("itd.eps1 must be > 0 and itd.eps2 >= 0")
@@ -48,48 +101,28 @@ class ITDConfig:
             raise ConfigError("itd.max_iterations must be >= 1")
 
 
+def _check_candidates(candidates: Any, penalty: float, where: str) -> None:
+    """``candidates`` and ``auto_penalty`` of distortion: auto (localize, known_rotation)."""
+    if not isinstance(candidates, list) or not candidates:
+        raise ConfigError(f"{where}.candidates must be a non-empty list of models")
+    for c in candidates:
+        if str(c).strip().lower() == "auto":
+            raise ConfigError(f"{where}.candidates cannot contain 'auto'")
+        parse_distortion(c, f"{where}.candidates")
+    if not 0 <= penalty < float("inf"):
+        raise ConfigError(f"{where}.auto_penalty must be a finite number >= 0")
+
+
 @dataclass(frozen=True)
-class RetriangulateConfig:
-    method: str = _opt(
-        "itd",
-        "two-view hypotheses: itd (optimal in the distorted image), "
-        "lindstrom (optimal in the undistorted image), dlt (linear)",
-    )
-    max_error: float = _opt(
-        4.0, "MSAC threshold and inlier test, distorted reprojection error (px)"
-    )
-    min_tri_angle: float = _opt(1.5, "minimum triangulation angle (degrees)")
-    refine: bool = _opt(True, "multi-view Levenberg-Marquardt on the inliers' distorted error")
-    max_pairs: int = _opt(30, "two-view hypotheses per track (all pairs when fewer)")
-    min_pairs: int = _opt(6, "long (sampled) tracks: minimum pair hypotheses before adaptive stop")
-    confidence: float = _opt(
-        0.9999,
-        "long tracks: stop once RANSAC's bound log(1-c)/log(1-w^2) "
-        "is met for the best inlier ratio w",
-    )
-    lo_iterations: int = _opt(
-        3,
-        "Levenberg-Marquardt iterations per local-optimisation candidate "
-        "(the winner is then refined to convergence)",
-    )
-    lo_candidates: int = _opt(
-        10, "best MSAC hypotheses refined and re-scored per track (local optimisation, LO-RANSAC)"
-    )
-    select: str = _opt(
-        "inliers",
-        "pick among refined candidates by 'inliers' (count, then MSAC; "
-        "COLMAP's support measure) or by 'msac' score alone",
-    )
-    refine_max_iterations: int = _opt(20, "Levenberg-Marquardt iterations per point")
-    drop_short_tracks: bool = _opt(
-        False, "delete points with fewer than 2 observations instead of refusing the model"
-    )
-    threads: int = _opt(0, "worker threads (0 = all cores)")
+class EngineOptions:
+    """Where a command's independent tasks run (``radsfm.engine``); the first fields of the
+    sections of the commands that distribute (retriangulate: chunks of tracks, localize: images)."""
+
     engine: str = _opt(
         "local",
-        "where the tracks are triangulated: local (this process, or local worker processes "
-        "when workers > 1) or dask (the workers of a Dask scheduler at address, or of a "
-        "LocalCluster started for the run); results are identical",
+        "where the tasks run: local (this process, or local worker processes when workers > 1) "
+        "or dask (the workers of a Dask scheduler at address, or of a LocalCluster started for "
+        "the run); results are identical",
     )
     address: str = _opt("", "engine dask: scheduler address tcp://host:port; empty: LocalCluster")
     workers: int = _opt(
@@ -97,16 +130,67 @@ class RetriangulateConfig:
         "worker processes: engine local, 0 or 1 = this process (its threads), N > 1 = N local "
         "processes; engine dask without address, LocalCluster workers (0 = one per core)",
     )
+
+    def check_engine(self, where: str) -> None:
+        check_engine(self.engine, self.address, self.workers, where)
+
+
+@dataclass(frozen=True)
+class RetriangulateConfig(EngineOptions):
+    method: str = _opt(
+        _TRACK.method,
+        "two-view hypotheses: itd (optimal in the distorted image), "
+        "lindstrom (optimal in the undistorted image), dlt (linear)",
+    )
+    max_error: float = _opt(
+        _TRACK.max_error_px, "MSAC threshold and inlier test, distorted reprojection error (px)"
+    )
+    min_tri_angle: float = _opt(_TRACK.min_tri_angle_deg, "minimum triangulation angle (degrees)")
+    refine: bool = _opt(
+        _TRACK.refine, "multi-view Levenberg-Marquardt on the inliers' distorted error"
+    )
+    max_pairs: int = _opt(_TRACK.max_pairs, "two-view hypotheses per track (all pairs when fewer)")
+    min_pairs: int = _opt(
+        _TRACK.min_pairs, "long (sampled) tracks: minimum pair hypotheses before adaptive stop"
+    )
+    confidence: float = _opt(
+        _TRACK.confidence,
+        "long tracks: stop once RANSAC's bound log(1-c)/log(1-w^2) "
+        "is met for the best inlier ratio w",
+    )
+    lo_iterations: int = _opt(
+        _TRACK.lo_iterations,
+        "Levenberg-Marquardt iterations per local-optimisation candidate "
+        "(the winner is then refined to convergence)",
+    )
+    lo_candidates: int = _opt(
+        _TRACK.lo_candidates,
+        "best MSAC hypotheses refined and re-scored per track (local optimisation, LO-RANSAC)",
+    )
+    select: str = _opt(
+        "inliers" if _TRACK.prefer_inliers else "msac",
+        "pick among refined candidates by 'inliers' (count, then MSAC; "
+        "COLMAP's support measure) or by 'msac' score alone",
+    )
+    refine_max_iterations: int = _opt(
+        _TRACK.refine_max_iterations, "Levenberg-Marquardt iterations per point"
+    )
+    drop_short_tracks: bool = _opt(
+        False, "delete points with fewer than 2 observations instead of refusing the model"
+    )
+    threads: int = _opt(_TRACK.num_threads, "worker threads (0 = all cores)")
     chunks: int = _opt(
         0, "tracks are split into this many tasks (balanced by observations; 0 = 2 per worker)"
     )
-    seed: int = _opt(0, "seed of the pair sampling of long tracks (per track, thread-independent)")
+    seed: int = _opt(
+        _TRACK.seed, "seed of the pair sampling of long tracks (per track, thread-independent)"
+    )
     plots: bool = _opt(True, "write plots/*.png")
     ply: bool = _opt(True, "write points.ply coloured by reprojection error")
     itd: ITDConfig = _opt(ITDConfig(), "ITD solver (paper 000, Algorithm 1)")
 
     def check(self) -> None:
-        if self.method not in ("itd", "lindstrom", "dlt"):
+        if self.method not in TRIANGULATION_METHODS:
             raise ConfigError("retriangulate.method must be one of itd, lindstrom, dlt")
         if not self.max_error > 0:
             raise ConfigError("retriangulate.max_error must be > 0 px")
@@ -126,9 +210,7 @@ class RetriangulateConfig:
             raise ConfigError("retriangulate.refine_max_iterations must be >= 1")
         if self.threads < 0:
             raise ConfigError("retriangulate.threads must be >= 0")
-        from radsfm.engine import check_engine
-
-        check_engine(self.engine, self.address, self.workers, "retriangulate")
+        self.check_engine("retriangulate")
         if self.chunks < 0:
             raise ConfigError("retriangulate.chunks must be >= 0 (0 = 2 per worker)")
         if self.seed < 0:
@@ -137,18 +219,17 @@ class RetriangulateConfig:
 
 
 @dataclass(frozen=True)
-class LocalizeConfig:
+class LocalizeConfig(EngineOptions):
     distortion: str = _opt(
         "auto",
         "rational model of paper 001: auto (run the candidates, pick by a BIC-like score), or one "
-        "of D(1,0) D(2,0) D(3,0) U(0,1) U(1,0) U(0,2) U(0,3) (also written D10, U01, ...)",
+        f"of {_MODEL_NAMES} (also written D10, U01, ...)",
     )
     candidates: list = _opt(
-        ["D(1,0)", "D(2,0)", "D(3,0)", "U(0,1)", "U(1,0)", "U(0,2)", "U(0,3)"],
-        "distortion: auto: the models tried per image",
+        [paper_name(c) for c in AUTO_CANDIDATES], "distortion: auto: the models tried per image"
     )
     auto_penalty: float = _opt(
-        2.0,
+        AUTO_PENALTY,
         "distortion: auto: score = sum of min(e^2, max_error^2) / sigma^2 + auto_penalty * "
         "(distortion params) * ln(matches), sigma from the best candidate's median inlier error; "
         "the lowest score wins (1 = BIC; 2 prefers the simpler model a bit more)",
@@ -160,13 +241,17 @@ class LocalizeConfig:
         "refitted (least squares on a grid of rays through the inliers)",
     )
     max_error: float = _opt(
-        12.0, "MSAC threshold and inlier test, distorted reprojection error (px)"
+        _RANSAC.max_error, "MSAC threshold and inlier test, distorted reprojection error (px)"
     )
-    min_iterations: int = _opt(100, "LO-RANSAC minimum iterations")
-    max_iterations: int = _opt(10000, "LO-RANSAC maximum iterations")
-    confidence: float = _opt(0.9999, "LO-RANSAC confidence of the adaptive stopping rule")
-    lo: bool = _opt(True, "local optimisation on every new best model (LO-RANSAC)")
-    refine: bool = _opt(True, "final Levenberg-Marquardt on R, t, f and the distortion")
+    min_iterations: int = _opt(_RANSAC.min_iterations, "LO-RANSAC minimum iterations")
+    max_iterations: int = _opt(_RANSAC.max_iterations, "LO-RANSAC maximum iterations")
+    confidence: float = _opt(
+        _RANSAC.confidence, "LO-RANSAC confidence of the adaptive stopping rule"
+    )
+    lo: bool = _opt(_RANSAC.lo, "local optimisation on every new best model (LO-RANSAC)")
+    refine: bool = _opt(
+        _RANSAC.final_refinement, "final Levenberg-Marquardt on R, t, f and the distortion"
+    )
     min_matches: int = _opt(16, "images with fewer 2D-3D matches are not localised")
     min_inliers: int = _opt(12, "a localisation with fewer inliers is rejected (input kept)")
     fit_grid: int = _opt(40, "refit to a COLMAP model: grid of rays per axis")
@@ -199,19 +284,7 @@ class LocalizeConfig:
         "and camera, reason 'degenerate: ...')",
     )
     threads: int = _opt(0, "worker threads over images (0 = all cores)")
-    engine: str = _opt(
-        "local",
-        "where the images are localised: local (this process, or local worker processes when "
-        "workers > 1; one task per image) or dask (the workers of a Dask scheduler at "
-        "address, or of a LocalCluster started for the run); results are identical",
-    )
-    address: str = _opt("", "engine dask: scheduler address tcp://host:port; empty: LocalCluster")
-    workers: int = _opt(
-        0,
-        "worker processes: engine local, 0 or 1 = this process (its threads), N > 1 = N local "
-        "processes; engine dask without address, LocalCluster workers (0 = one per core)",
-    )
-    seed: int = _opt(0, "RANSAC seed (per image: seed and image id, thread-independent)")
+    seed: int = _opt(_RANSAC.seed, "RANSAC seed (per image: seed and image id, thread-independent)")
     plots: bool = _opt(True, "write plots/*.png (per image distortion curve and residuals)")
     plots_max_images: int = _opt(
         20,
@@ -221,17 +294,8 @@ class LocalizeConfig:
     )
 
     def check(self) -> None:
-        from radsfm.localize import check_camera_model, parse_distortion
-
         parse_distortion(self.distortion, "localize.distortion")
-        if not isinstance(self.candidates, list) or not self.candidates:
-            raise ConfigError("localize.candidates must be a non-empty list of models")
-        for c in self.candidates:
-            if str(c).strip().lower() == "auto":
-                raise ConfigError("localize.candidates cannot contain 'auto'")
-            parse_distortion(c, "localize.candidates")
-        if not 0 <= self.auto_penalty < float("inf"):
-            raise ConfigError("localize.auto_penalty must be a finite number >= 0")
+        _check_candidates(self.candidates, self.auto_penalty, "localize")
         if self.camera_model:
             check_camera_model(self.camera_model, "localize.camera_model")
         if not 0 < self.max_error < float("inf"):
@@ -270,9 +334,7 @@ class LocalizeConfig:
             )
         if self.threads < 0:
             raise ConfigError("localize.threads must be >= 0")
-        from radsfm.engine import check_engine
-
-        check_engine(self.engine, self.address, self.workers, "localize")
+        self.check_engine("localize")
         if self.seed < 0:
             raise ConfigError("localize.seed must be >= 0")
 
@@ -305,9 +367,15 @@ class KnownRotationConfig:
     )
     distortion: str = _opt(
         "auto",
-        "upgrade model of paper 001 per camera (R, t1, t2 known): auto (lowest BIC-like score "
-        "over the localize candidates) or one of D(1,0) D(2,0) D(3,0) D(3,3) U(0,1) U(1,0) U(0,2) "
-        "U(0,3)",
+        "upgrade model of paper 001 per camera (R, t1, t2 known): auto (lowest auto score over "
+        f"the candidates, as in localize) or one of {_MODEL_NAMES}",
+    )
+    candidates: list = _opt(
+        [paper_name(c) for c in AUTO_CANDIDATES], "distortion: auto: the models tried per camera"
+    )
+    auto_penalty: float = _opt(
+        AUTO_PENALTY,
+        "distortion: auto: penalty per distortion parameter of the auto score (as in localize)",
     )
     camera_model: str = _opt(
         "",
@@ -333,44 +401,21 @@ class KnownRotationConfig:
     seed: int = _opt(0, "HiGHS random seed")
     plots: bool = _opt(True, "write plots/*.png (bisection convergence, residual histograms)")
 
-    def options(self):
-        """The ``radsfm.known_rotation.KnownRotationOptions`` of this section."""
-        from radsfm.known_rotation import KnownRotationOptions
-
-        try:
-            return KnownRotationOptions(
-                tolerance=self.tolerance,
-                max_error=self.max_error,
-                lp_method=self.lp_method,
-                eps_upper=self.eps_upper if self.eps_upper > 0 else None,
-                time_limit=self.time_limit,
-                seed=self.seed,
-                max_outlier_rounds=self.max_outlier_rounds,
-                scheme=self.scheme,
-                box=self.box,
-                min_views=self.min_views,
-                witness_rel=self.witness_rel,
-                max_lps=self.max_lps,
-                lp_form=self.lp_form,
-                hybrid=self.hybrid,
-            )
-        except ValueError as e:
-            raise ConfigError(f"known_rotation: {e}") from None
+    @property
+    def eps_upper_or_none(self) -> float | None:
+        """The bisection's initial upper bound, None: from the data (eps_upper 0)."""
+        return self.eps_upper if self.eps_upper > 0 else None
 
     def check(self) -> None:
-        from radsfm.localize import check_camera_model, parse_distortion
-
         for name in ("tolerance", "max_error", "time_limit", "box"):
             if not 0 < getattr(self, name) < float("inf"):
                 raise ConfigError(f"known_rotation.{name} must be a finite number > 0")
         if not 0 <= self.eps_upper < float("inf"):
             raise ConfigError("known_rotation.eps_upper must be a finite number >= 0")
-        if self.lp_method not in ("auto", "structured", "ipm", "simplex"):
-            raise ConfigError(
-                "known_rotation.lp_method must be auto, structured, ipm or simplex"
-            )
-        if self.scheme not in ("bisection", "dinkelbach"):
-            raise ConfigError("known_rotation.scheme must be bisection or dinkelbach")
+        if self.lp_method not in LP_METHODS:
+            raise ConfigError(f"known_rotation.lp_method must be one of {', '.join(LP_METHODS)}")
+        if self.scheme not in SCHEMES:
+            raise ConfigError(f"known_rotation.scheme must be one of {', '.join(SCHEMES)}")
         if self.lp_form not in ("dual", "primal"):
             raise ConfigError("known_rotation.lp_form must be dual or primal")
         if self.min_views < 2 or self.max_lps < 1 or self.max_outlier_rounds < 0:
@@ -380,6 +425,7 @@ class KnownRotationConfig:
         if not 0 < self.witness_rel <= 1:
             raise ConfigError("known_rotation.witness_rel must be in (0, 1]")
         parse_distortion(self.distortion, "known_rotation.distortion")
+        _check_candidates(self.candidates, self.auto_penalty, "known_rotation")
         if self.camera_model:
             check_camera_model(self.camera_model, "known_rotation.camera_model")
         if self.min_observations < 5 or self.ba_max_iterations < 1 or self.fit_grid < 4:
@@ -423,8 +469,6 @@ class BatchConfig:
             )
         if len(set(self.commands)) != len(self.commands):
             raise ConfigError(f"batch.commands lists a command twice: {self.commands!r}")
-        from radsfm.engine import check_engine
-
         check_engine(self.engine, self.address, self.workers, "batch")
 
 
@@ -445,16 +489,14 @@ class DemoConfig:
     known_rotation_points: int = _opt(300, "points of the known-rotation scene")
 
     def check(self) -> None:
-        from radsfm.synthetic import DEFAULT_DISTORTION
-
         if self.num_images < 2 or self.num_points < 1:
             raise ConfigError("demo needs num_images >= 2 and num_points >= 1")
         if self.known_rotation_points < 20:
             raise ConfigError("demo.known_rotation_points must be >= 20")
-        if self.camera_model not in DEFAULT_DISTORTION:
+        if self.camera_model not in SUPPORTED_MODELS:
             raise ConfigError(
                 f"demo.camera_model must be a COLMAP camera model name, got "
-                f"{self.camera_model!r} (one of {', '.join(DEFAULT_DISTORTION)})"
+                f"{self.camera_model!r} (one of {', '.join(SUPPORTED_MODELS)})"
             )
         for name in ("noise_px", "distortion_error", "point_init_noise"):
             if not 0 <= getattr(self, name) < float("inf"):

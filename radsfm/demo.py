@@ -14,8 +14,12 @@ from typing import Any
 
 import numpy as np
 
+from radsfm import known_rotation, localize, retriangulate
+from radsfm.baselines.colmap_triangulation import colmap_retriangulate
 from radsfm.config import DemoConfig, KnownRotationConfig, LocalizeConfig, RetriangulateConfig
-from radsfm.geometry import rotation_angle_deg
+from radsfm.geometry import rotation_angle_deg, umeyama
+from radsfm.io.colmap import ModelError, atomic_output_dir
+from radsfm.synthetic import SyntheticOptions, make_synthetic_model
 
 
 @dataclass
@@ -59,10 +63,6 @@ def run_demo(
 ) -> DemoResult:
     import pycolmap
 
-    from radsfm import retriangulate
-    from radsfm.io.colmap import ModelError, atomic_output_dir
-    from radsfm.synthetic import SyntheticOptions, make_synthetic_model
-
     demo.check()
     config.check()
     out_dir = Path(out_dir)
@@ -92,8 +92,6 @@ def run_demo(
         )
         rows["radsfm (ITD)"] = _metrics(result.reconstruction, gt, time.perf_counter() - t)
         if compare_colmap:
-            from radsfm.baselines.colmap_triangulation import colmap_retriangulate
-
             t = time.perf_counter()
             rec = pycolmap.Reconstruction(str(tmp / "input"))
             crec, _ = colmap_retriangulate(
@@ -108,8 +106,6 @@ def run_demo(
 
 def _demo_localize(tmp: Path, synth, demo: DemoConfig) -> dict[str, Any]:
     """Localise every image of the re-triangulated model; errors against the true poses."""
-    from radsfm import localize
-
     t = time.perf_counter()
     cfg = LocalizeConfig(seed=demo.seed)
     result, _ = localize.main(tmp / "retriangulated", tmp / "localized", cfg)
@@ -141,10 +137,6 @@ def _demo_known_rotation(tmp: Path, demo: DemoConfig) -> dict[str, Any]:
     points in the input; 3D error of the output points after a similarity to the truth."""
     import pycolmap
 
-    from radsfm import known_rotation_pipeline
-    from radsfm.geometry import umeyama
-    from radsfm.synthetic import SyntheticOptions, make_synthetic_model
-
     synth = make_synthetic_model(
         SyntheticOptions(
             num_images=demo.num_images,
@@ -164,7 +156,7 @@ def _demo_known_rotation(tmp: Path, demo: DemoConfig) -> dict[str, Any]:
     (tmp / "known_rotation_input").mkdir()
     rec.write_binary(str(tmp / "known_rotation_input"))
     t = time.perf_counter()
-    result, _ = known_rotation_pipeline.main(
+    result, _ = known_rotation.main(
         tmp / "known_rotation_input", tmp / "known_rotation", KnownRotationConfig(seed=demo.seed)
     )
     seconds = time.perf_counter() - t

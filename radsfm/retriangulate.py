@@ -14,14 +14,15 @@ import dataclasses
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pycolmap
 
 from radsfm import _core
-from radsfm.config import RetriangulateConfig
-from radsfm.engine import Executor, distributes, make_executor
+from radsfm.config import RetriangulateConfig, to_dict
+from radsfm.engine import Executor, command_executor, distributes
 from radsfm.io.colmap import (
     Model,
     ModelError,
@@ -30,17 +31,22 @@ from radsfm.io.colmap import (
     apply_points,
     check_model,
     extract_arrays,
+    write_model,
 )
+from radsfm.io.run import run_command
+from radsfm.report.ply import error_colors, write_ply
 from radsfm.report.stats import error_stats, error_vs_radius
 
-TRACK_STATUS = {
-    0: "ok",
-    1: "too_short",
-    2: "no_valid_pair",
-    3: "too_few_inliers",
-    4: "small_angle",
-    5: "refine_failed",
-}
+# Track status codes of the core's track triangulator -> names (one C++ table).
+TRACK_STATUS = (
+    dict(enumerate(_core.track_status_names()))
+    if hasattr(_core, "track_status_names")
+    else dict(
+        enumerate(
+            ["ok", "too_short", "no_valid_pair", "too_few_inliers", "small_angle", "refine_failed"]
+        )
+    )  # TEMPORARY until the core binds the table
+)
 CHUNK_TRACKS = 20_000
 
 
@@ -169,9 +175,7 @@ def retriangulate(
     """
     config.check()
     if executor is None and distributes(config.engine, config.workers):
-        t = time.perf_counter()
-        with make_executor(config.engine, config.address, config.workers) as ex:
-            t_start = time.perf_counter() - t
+        with command_executor(config.engine, config.address, config.workers) as (ex, t_start):
             result = retriangulate(model, config, progress, ex)
         result.timings = {"engine_start_s": t_start, **result.timings}
         return result
@@ -303,12 +307,7 @@ def write_outputs(
     model_format: str,
     config: RetriangulateConfig,
 ) -> None:
-    """Model files + plots/*.png + points.ply into ``out_dir`` (report.json is main's)."""
-    from pathlib import Path
-
-    from radsfm.io.colmap import write_model
-    from radsfm.report.ply import error_colors, write_ply
-
+    """Model files + plots/*.png + points.ply into ``out_dir`` (report.json: ``run_command``)."""
     out_dir = Path(out_dir)
     t = time.perf_counter()
     write_model(result.reconstruction, out_dir, model_format)
@@ -329,7 +328,7 @@ def write_outputs(
         )
         result.timings["write_ply_s"] = time.perf_counter() - t
     if config.plots:
-        from radsfm.report import plots
+        from radsfm.report import plots  # matplotlib: only when drawing
 
         t = time.perf_counter()
         (out_dir / "plots").mkdir(exist_ok=True)
@@ -352,8 +351,8 @@ def write_outputs(
 
 
 def main(
-    input_path,
-    output_path,
+    input_path: str | Path,
+    output_path: str | Path,
     config: RetriangulateConfig = RetriangulateConfig(),  # noqa: B008
     overwrite: bool = False,
     progress: Callable[[int, int], None] | None = None,
@@ -361,37 +360,22 @@ def main(
 ) -> tuple[RetriangulationResult, dict[str, Any]]:
     """Folder in, folder out (hloc style): reads INPUT, writes OUTPUT atomically, returns the
     result and the report. Raises ModelError/ConfigError on bad input; never touches INPUT."""
-    from pathlib import Path
-
-    from radsfm.config import to_dict
-    from radsfm.io.colmap import atomic_output_dir, check_output, read_model
-    from radsfm.report.json_report import build_report, write_report
-
-    input_path, output_path = Path(input_path), Path(output_path)
     config.check()
-    check_output(input_path, output_path, overwrite)
-    if config.plots:
-        from radsfm.report.plots import preload_in_background
 
-        preloading = preload_in_background()
-    t0 = time.perf_counter()
-    model = read_model(input_path)
-    t_read = time.perf_counter() - t0
-    result = retriangulate(model, config, progress=progress)
-    result.timings = {"read_model_s": t_read, **result.timings}
-    report = build_report(
+    def solve(model: Model) -> RetriangulationResult:
+        return retriangulate(model, config, progress=progress)
+
+    def write(out_dir: Path, result: RetriangulationResult, fmt: str, report: dict) -> None:
+        write_outputs(out_dir, result, fmt, config)
+
+    return run_command(
         "retriangulate",
-        full_config if full_config is not None else {"retriangulate": to_dict(config)},
-        config.seed,
-        result.stats,
-        result.timings,
-        extra={"input": str(input_path), "output": str(output_path), "input_format": model.format},
+        input_path,
+        output_path,
+        solve,
+        write,
+        config=full_config if full_config is not None else {"retriangulate": to_dict(config)},
+        seed=config.seed,
+        overwrite=overwrite,
+        plots=config.plots,
     )
-    with atomic_output_dir(output_path, overwrite) as tmp:
-        if config.plots:
-            preloading.join()
-        write_outputs(tmp, result, model.format, config)
-        result.timings["total_s"] = time.perf_counter() - t0
-        report["timings_s"] = dict(result.timings)
-        write_report(tmp / "report.json", report)
-    return result, report

@@ -59,8 +59,15 @@ def intersect_rays(R: np.ndarray, t: np.ndarray, ray1: np.ndarray, ray2: np.ndar
     return 0.5 * (s1[:, None] * d1 + (C2 + s2[:, None] * d2))
 
 
-def triangulate_linear(camera1, camera2, R: np.ndarray, t: np.ndarray, px1: np.ndarray,
-                       px2: np.ndarray, fallback: np.ndarray | None = None) -> np.ndarray:
+def triangulate_linear(
+    camera1,
+    camera2,
+    R: np.ndarray,
+    t: np.ndarray,
+    px1: np.ndarray,
+    px2: np.ndarray,
+    fallback: np.ndarray | None = None,
+) -> np.ndarray:
     """DLT from undistorted rays (pycolmap's cam_from_img), camera 1 = [I | 0]; rows that are
     degenerate get ``fallback`` (NaN if None)."""
     uv1, uv2 = camera1.cam_from_img(px1), camera2.cam_from_img(px2)

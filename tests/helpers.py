@@ -5,9 +5,24 @@ from __future__ import annotations
 from radsfm.two_view import correct, intersect_rays  # noqa: F401 (re-exported for the tests)
 
 
-def run_itd(data, solver: str = "halley", force_generic: bool = False, method: str = "itd",
-            max_iterations: int = 10, batch: bool = True):
-    """ITD (or niter2) on a radsfm.bench.two_view_data.TwoViewData instance."""
-    return correct(data.camera, data.camera, data.E12, data.px1, data.px2, method=method,
-                   lambda_solver=solver, force_generic=force_generic, batch=batch,
-                   max_iterations=max_iterations)
+def run_itd(
+    data,
+    solver: str = "halley",
+    force_generic: bool = False,
+    method: str = "itd",
+    max_iterations: int = 10,
+    batch: bool = True,
+):
+    """ITD (or niter2) on a radsfm.synthetic.two_view.TwoViewData instance."""
+    return correct(
+        data.camera,
+        data.camera,
+        data.E12,
+        data.px1,
+        data.px2,
+        method=method,
+        lambda_solver=solver,
+        force_generic=force_generic,
+        batch=batch,
+        max_iterations=max_iterations,
+    )

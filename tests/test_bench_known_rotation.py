@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 
 from radsfm.bench.known_rotation import evaluate, problem_from_geometry
-from radsfm.bench.known_rotation_data import make_scene
-from radsfm.known_rotation import KnownRotationOptions
+from radsfm.config import KnownRotationConfig
 from radsfm.pointclouds import similarity_registration
+from radsfm.synthetic.known_rotation import make_scene
 
 
 def test_similarity_registration_recovers_a_known_similarity_with_outliers():
@@ -29,7 +29,7 @@ def test_similarity_registration_recovers_a_known_similarity_with_outliers():
 
 def test_radial_beats_pinhole_under_injected_distortion():
     problem, truth = make_scene(10, 150, seed=5)
-    opts = KnownRotationOptions(max_error=4.0, tolerance=1e-2, max_outlier_rounds=0)
+    opts = KnownRotationConfig(max_error=4.0, tolerance=1e-2, max_outlier_rounds=0)
     rad = evaluate(problem, truth["X"], "radial", opts, 0)
     pin = evaluate(problem, truth["X"], "pinhole", opts, 0)
     assert rad["linf_px"] < 2.5  # 0.5 px noise

@@ -14,7 +14,7 @@ import pytest
 from radsfm.bench.papers import common, paper000, paper001
 from radsfm.bench.papers.common import BoardView
 from radsfm.bench.papers.report import SECTIONS, Section, run_papers
-from radsfm.bench.two_view_data import default_camera, make_two_view
+from radsfm.synthetic.two_view import default_camera, make_two_view
 
 SHARED_DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 

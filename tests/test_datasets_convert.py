@@ -33,7 +33,6 @@ from radsfm.datasets.common import (
     centred_image_size,
     image_size,
     reprojection_errors,
-    rodrigues,
     write_verified,
 )
 from radsfm.datasets.fetch import Asset, FetchError, fetch, sha256_file, verify_file
@@ -44,6 +43,7 @@ from radsfm.datasets.opensfm import (
     opensfm_model,
     tracks_path_for,
 )
+from radsfm.geometry import rotations_from_vectors
 from radsfm.io.colmap import read_model
 
 REPO = Path(__file__).resolve().parents[1]
@@ -70,13 +70,15 @@ def max_error(rec: pycolmap.Reconstruction) -> float:
 def test_rodrigues_matches_pycolmap():
     rng = np.random.default_rng(0)
     w = np.vstack([rng.normal(size=(50, 3)), rng.normal(size=(5, 3)) * 1e-9, np.zeros((1, 3))])
-    R = rodrigues(w)
+    R = rotations_from_vectors(w)
     for wi, Ri in zip(w, R, strict=True):
         ref = pycolmap.Rotation3d(wi.reshape(3, 1)).matrix()
         assert np.allclose(Ri, ref, atol=1e-12)
     assert np.allclose(R @ R.transpose(0, 2, 1), np.eye(3), atol=1e-12)
     # A quarter turn about z maps x to y (right-handed, counter-clockwise).
-    assert np.allclose(rodrigues(np.array([0, 0, np.pi / 2]))[0] @ [1, 0, 0], [0, 1, 0])
+    assert np.allclose(
+        rotations_from_vectors(np.array([0, 0, np.pi / 2]))[0] @ [1, 0, 0], [0, 1, 0]
+    )
 
 
 def test_centred_image_size_rule():
@@ -139,7 +141,7 @@ def _log_rotation(R: np.ndarray) -> np.ndarray:
 
 def _bal_project(w, t, f, k1, k2, X):
     """BAL's camera (SOURCE.md): P = R X + t, p = -P / P_z, p' = f (1 + k1 r^2 + k2 r^4) p."""
-    P = X @ rodrigues(w)[0].T + t
+    P = X @ rotations_from_vectors(w)[0].T + t
     p = -P[:, :2] / P[:, 2:3]
     r2 = np.sum(p**2, axis=1, keepdims=True)
     return f * (1 + k1 * r2 + k2 * r2**2) * p
@@ -171,7 +173,7 @@ def test_bal_synthetic_exact(tmp_path):
     path, cams, X, obs = _write_bal(tmp_path / "problem.txt")
     rec, info = bal_model(path)
     assert (info["cameras"], info["images"], info["points3D"]) == (3, 3, 12)
-    assert info["observations"] == len(obs) and info["reprojection_error"]["behind_camera"] == 0
+    assert info["observations"] == len(obs) and info["reprojection_error"]["non_finite"] == 0
     xy = np.array([o[2:] for o in obs])
     W, H = centred_image_size(xy)
     assert (info["width"], info["height"]) == (W, H) and info["observations_outside_image"] == 0
@@ -182,7 +184,7 @@ def test_bal_synthetic_exact(tmp_path):
         assert rec.images[c + 1].name == f"cam{c:04d}.jpg"
         # R_colmap = diag(1,-1,-1) R_bal
         pose = rec.images[c + 1].cam_from_world().matrix()
-        assert np.allclose(pose[:, :3], FLIP @ rodrigues(cams[c, :3])[0], atol=1e-12)
+        assert np.allclose(pose[:, :3], FLIP @ rotations_from_vectors(cams[c, :3])[0], atol=1e-12)
         assert np.allclose(pose[:, 3], FLIP @ cams[c, 3:6], atol=1e-12)
     # First observation of camera 0, hand-converted: x + W/2, H/2 - y; point id = index + 1.
     c0 = [o for o in obs if o[0] == 0]
@@ -191,7 +193,7 @@ def test_bal_synthetic_exact(tmp_path):
     assert p.point3D_id == c0[0][1] + 1
     assert np.allclose(rec.points3D[1].xyz, X[0])
     assert max_error(rec) < 1e-9
-    assert abs(info["reprojection_error"]["mean_px"]) < 1e-9
+    assert abs(info["reprojection_error"]["mean"]) < 1e-9
 
 
 def test_bal_principal_point_zero_and_size(tmp_path):

@@ -24,11 +24,12 @@ import pytest
 
 from radsfm.datasets.bal import bal_model
 from radsfm.datasets.bundler import bundler_model
-from radsfm.datasets.common import error_stats, reprojection_errors
+from radsfm.datasets.common import reprojection_errors
 from radsfm.datasets.fetch import DATASETS, sha256_file
 from radsfm.datasets.libmv import libmv_model
 from radsfm.datasets.opensfm import opensfm_model, tracks_path_for
 from radsfm.io.colmap import read_model
+from radsfm.report.stats import error_stats
 
 from .conftest import SHARED_DATA
 
@@ -101,8 +102,8 @@ def compare(ours: pycolmap.Reconstruction, ref: pycolmap.Reconstruction, xy_tol:
         return float(sum(p.error * p.track.length() for p in pts) / n)
 
     py_ours, py_ref = pycolmap_mean(ours), pycolmap_mean(ref)
-    if ours_stats["behind_camera"] == 0:  # pycolmap counts those with a huge error
-        assert abs(py_ours - ours_stats["mean_px"]) < 1e-9
+    if ours_stats["non_finite"] == 0:  # pycolmap counts those with a huge error
+        assert abs(py_ours - ours_stats["mean"]) < 1e-9
         assert abs(py_ours - py_ref) < max(10 * xy_tol, 1e-9)
     return {
         "max_rotation_diff_deg": rot,
@@ -152,9 +153,9 @@ def test_bal_matches_reference(bal_reference, problem, ref_dir, size, stats):
     assert fig["max_error_diff_px"] < 1e-6
     mean, median, p90, behind = stats
     e = fig["ours"]
-    assert abs(e["mean_px"] - mean) < 0.01 and abs(e["median_px"] - median) < 0.01
-    assert abs(e["p90_px"] - p90) < 0.1 and e["behind_camera"] == behind
-    assert abs(e["mean_px"] - fig["reference"]["mean_px"]) < 1e-6
+    assert abs(e["mean"] - mean) < 0.01 and abs(e["median"] - median) < 0.01
+    assert abs(e["p90"] - p90) < 0.1 and e["non_finite"] == behind
+    assert abs(e["mean"] - fig["reference"]["mean"]) < 1e-6
 
 
 def test_bundler_matches_reference():
@@ -166,9 +167,9 @@ def test_bundler_matches_reference():
     assert fig["max_camera_param_diff"] < 1e-9 and fig["max_point_diff"] < 1e-9
     # SOURCE.md: mean 0.211 px, median 0.129, p90 0.415, max 6.94, none behind.
     e = fig["ours"]
-    assert abs(e["mean_px"] - 0.211) < 1e-3 and abs(e["median_px"] - 0.129) < 1e-3
-    assert abs(e["max_px"] - 6.94) < 0.01 and e["behind_camera"] == 0
-    assert abs(e["mean_px"] - fig["reference"]["mean_px"]) < 1e-8
+    assert abs(e["mean"] - 0.211) < 1e-3 and abs(e["median"] - 0.129) < 1e-3
+    assert abs(e["max"] - 6.94) < 0.01 and e["non_finite"] == 0
+    assert abs(e["mean"] - fig["reference"]["mean"]) < 1e-8
 
 
 @pytest.mark.parametrize(
@@ -184,8 +185,8 @@ def test_libmv_matches_reference(n, mean, median):
     assert fig["max_camera_param_diff"] < 1e-6 and fig["max_point_diff"] < 1e-5
     assert fig["max_error_diff_px"] < 1e-3
     e = fig["ours"]
-    assert abs(e["mean_px"] - mean) < 1e-3 and abs(e["median_px"] - median) < 1e-3
-    assert abs(e["mean_px"] - fig["reference"]["mean_px"]) < 1e-5
+    assert abs(e["mean"] - mean) < 1e-3 and abs(e["median"] - median) < 1e-3
+    assert abs(e["mean"] - fig["reference"]["mean"]) < 1e-5
 
 
 def test_opensfm_matches_reference():
@@ -201,10 +202,10 @@ def test_opensfm_matches_reference():
     assert fig["max_camera_param_diff"] < 1e-9 and fig["max_point_diff"] < 1e-9
     # SOURCE.md: 3,082 observations with a 3D point, mean 1.32 px, median 0.80, p90 2.62.
     e = fig["ours"]
-    assert e["observations"] == 3082
-    assert abs(e["mean_px"] - 1.32) < 5e-3 and abs(e["median_px"] - 0.80) < 5e-3
-    assert abs(e["p90_px"] - 2.62) < 5e-3
-    assert abs(e["mean_px"] - fig["reference"]["mean_px"]) < 1e-4
+    assert e["count"] + e["non_finite"] == 3082
+    assert abs(e["mean"] - 1.32) < 5e-3 and abs(e["median"] - 0.80) < 5e-3
+    assert abs(e["p90"] - 2.62) < 5e-3
+    assert abs(e["mean"] - fig["reference"]["mean"]) < 1e-4
 
 
 def test_fetch_checksums_match_the_shared_copies():

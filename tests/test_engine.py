@@ -16,7 +16,6 @@ from radsfm import _core
 from radsfm.cli import cli
 from radsfm.config import ConfigError, LocalizeConfig, RetriangulateConfig, load_config
 from radsfm.engine import EngineError, InProcessExecutor, make_executor
-from radsfm.engine.localize import localize as localize_engine
 from radsfm.io.colmap import Model
 from radsfm.localize import localize
 from radsfm.retriangulate import chunk_bounds, retriangulate
@@ -183,7 +182,7 @@ def test_retriangulate_own_local_cluster_and_local_processes(retri_model, retri_
 def test_localize_dask_equals_single_process(cluster, loc_model, loc_single):
     single = loc_single
     assert single.stats["images_localized"] >= 4
-    dist = localize_engine(
+    dist = localize(
         Model.from_reconstruction(loc_model), LocalizeConfig(engine="dask", address=cluster)
     )
     assert dist.stats["engine"]["engine"] == "dask"
@@ -191,7 +190,7 @@ def test_localize_dask_equals_single_process(cluster, loc_model, loc_single):
     # A subset of images, in this process's engine path too.
     ids = sorted(loc_model.images.keys())[:2]
     sub_single = localize(Model.from_reconstruction(loc_model), LocalizeConfig(), ids)
-    sub_dist = localize_engine(
+    sub_dist = localize(
         Model.from_reconstruction(loc_model), LocalizeConfig(engine="dask", address=cluster), ids
     )
     _assert_same_localization(sub_single, sub_dist)

@@ -1,7 +1,7 @@
 """ITD (paper 000) reaches the two-view optimum of the distorted reprojection error.
 
 The reference optimum is independent of the code under test: a vectorised Levenberg-Marquardt over
-the 3D point with pycolmap's projection and finite differences (radsfm.bench.reference), started
+the 3D point with pycolmap's projection and finite differences (radsfm.synthetic.reference), started
 from the ground truth and from a linear triangulation, never from ITD's answer.
 """
 
@@ -12,8 +12,8 @@ import pycolmap
 import pytest
 
 from radsfm import _core
-from radsfm.bench.reference import refine_two_view, two_view_cost
-from radsfm.bench.two_view_data import default_camera, make_two_view
+from radsfm.synthetic.reference import refine_two_view, two_view_cost
+from radsfm.synthetic.two_view import default_camera, make_two_view
 from radsfm.two_view import triangulate_linear
 from tests.helpers import intersect_rays, run_itd
 
@@ -39,8 +39,9 @@ ALL_MODELS = [
 
 def _dlt_points(data):
     """Linear triangulation from the measured (noisy) points: an independent LM start."""
-    return triangulate_linear(data.camera, data.camera, data.R, data.t, data.px1, data.px2,
-                              fallback=data.X)
+    return triangulate_linear(
+        data.camera, data.camera, data.R, data.t, data.px1, data.px2, fallback=data.X
+    )
 
 
 def _check_optimal(data, res, min_fraction=0.999, rel=1e-6, min_front=0.98):

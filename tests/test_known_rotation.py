@@ -10,17 +10,17 @@ import highspy
 import numpy as np
 import pytest
 
-from radsfm.bench.known_rotation_data import K_DIRECTION, distort_project, make_scene
+from radsfm.config import KnownRotationConfig
 from radsfm.geometry import umeyama
 from radsfm.known_rotation import (
     KnownRotationError,
-    KnownRotationOptions,
     KnownRotationProblem,
     feasibility_lp,
     problem_from_model,
     radial_residuals,
     solve_known_rotation,
 )
+from radsfm.synthetic.known_rotation import K_DIRECTION, distort_project, make_scene
 
 
 def independent_feasible(problem: KnownRotationProblem, eps: float, obs=None) -> bool:
@@ -105,13 +105,13 @@ def independent_feasible(problem: KnownRotationProblem, eps: float, obs=None) ->
 @pytest.fixture(scope="module")
 def clean():
     problem, truth = make_scene(15, 200, seed=1)
-    result = solve_known_rotation(problem, KnownRotationOptions())
+    result = solve_known_rotation(problem, KnownRotationConfig())
     return problem, truth, result
 
 
 def test_lp_optimum_is_certified(clean):
     problem, _, result = clean
-    tol = KnownRotationOptions().tolerance
+    tol = KnownRotationConfig().tolerance
     assert len(result.components) == 1 and result.num_lps < 25
     comp = result.components[0]
     assert comp.eps - comp.eps_lower <= tol
@@ -150,7 +150,7 @@ def test_positions_and_points_match_truth_up_to_similarity(clean):
 
 def test_outliers_are_removed_and_rest_recovered():
     problem, truth = make_scene(15, 200, seed=2, outlier_frac=0.02)
-    opts = KnownRotationOptions(max_error=4.0)
+    opts = KnownRotationConfig(max_error=4.0)
     result = solve_known_rotation(problem, opts)
     out = truth["outlier"]
     assert result.eps <= opts.max_error
@@ -175,7 +175,7 @@ def test_outliers_are_removed_and_rest_recovered():
 
 def test_pinhole_baseline_is_much_worse(clean):
     problem, _, result = clean
-    pin = solve_known_rotation(problem, KnownRotationOptions(max_outlier_rounds=0), model="pinhole")
+    pin = solve_known_rotation(problem, KnownRotationConfig(max_outlier_rounds=0), model="pinhole")
     assert pin.t.shape[1] == 3
     assert pin.eps > 10 * result.eps
 
@@ -192,7 +192,7 @@ def test_underdetermined_points_dropped_and_components_split():
     pt = np.concatenate([p1.obs_point, p2.obs_point + 40, [70, 70]])
     xy = np.concatenate([p1.obs_xy, p2.obs_xy, extra_xy])
     problem = KnownRotationProblem(R, pp, cam, pt, xy, 71)
-    result = solve_known_rotation(problem, KnownRotationOptions(tolerance=1e-2))
+    result = solve_known_rotation(problem, KnownRotationConfig(tolerance=1e-2))
     assert len(result.components) == 2
     assert sorted(len(c.cameras) for c in result.components) == [5, 6]
     assert result.num_points_dropped >= 1 and not result.point_solved[70]
@@ -201,8 +201,9 @@ def test_underdetermined_points_dropped_and_components_split():
 
 
 def test_bad_input():
-    with pytest.raises(ValueError):
-        KnownRotationOptions(lp_method="barrier")
+    p0, _ = make_scene(6, 40, seed=3, keep=1.0)
+    with pytest.raises(ValueError, match="lp_method"):
+        solve_known_rotation(p0, KnownRotationConfig(lp_method="barrier"))
     with pytest.raises(ValueError):
         KnownRotationProblem(np.eye(3)[None], np.zeros((1, 2)), [0], [1], [[1.0, 2.0]], 1)
     p = KnownRotationProblem(
@@ -233,7 +234,7 @@ def test_real_geometry_with_injected_distortion(sacre_coeur):
         xy[o] = px
     xy += rng.normal(size=xy.shape) * 0.5
     problem.obs_xy = xy
-    result = solve_known_rotation(problem, KnownRotationOptions(tolerance=1e-2))
+    result = solve_known_rotation(problem, KnownRotationConfig(tolerance=1e-2))
     assert result.eps < 3.0
     assert result.point_solved.mean() > 0.5
     ok = result.point_solved

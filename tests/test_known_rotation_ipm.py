@@ -7,13 +7,13 @@ import numpy as np
 import pytest
 
 from radsfm import _core
-from radsfm.bench.known_rotation_data import make_scene
+from radsfm.config import KnownRotationConfig
 from radsfm.known_rotation import (
-    KnownRotationOptions,
-    _KnownRotationLP,
     radial_residuals,
     solve_known_rotation,
 )
+from radsfm.known_rotation.lp import _KnownRotationLP
+from radsfm.synthetic.known_rotation import make_scene
 
 
 def _lp(problem, method, model="radial"):
@@ -23,7 +23,7 @@ def _lp(problem, method, model="radial"):
         problem.obs_point,
         problem.centred(),
         problem.num_points,
-        KnownRotationOptions(lp_method=method),
+        KnownRotationConfig(lp_method=method),
         model,
         problem.focal,
     )
@@ -96,8 +96,8 @@ def test_bisection_same_optimum_as_highs():
     with HiGHS (brackets overlap within the tolerance) and solves every LP itself."""
     problem, truth = make_scene(15, 250, seed=5)
     tol = 1e-3
-    a = solve_known_rotation(problem, KnownRotationOptions(lp_method="structured", tolerance=tol))
-    b = solve_known_rotation(problem, KnownRotationOptions(lp_method="ipm", tolerance=tol))
+    a = solve_known_rotation(problem, KnownRotationConfig(lp_method="structured", tolerance=tol))
+    b = solve_known_rotation(problem, KnownRotationConfig(lp_method="ipm", tolerance=tol))
     ca, cb = a.components[0], b.components[0]
     assert ca.lp_method == "structured" and cb.lp_method == "ipm"
     assert all("structured IPM" in st.status for st in ca.steps)
@@ -106,7 +106,7 @@ def test_bisection_same_optimum_as_highs():
 
 
 def test_too_many_cameras_falls_back_to_highs(monkeypatch):
-    import radsfm.known_rotation as kr
+    import radsfm.known_rotation.lp as kr
 
     problem, _ = make_scene(8, 80, seed=6)
     monkeypatch.setattr(kr, "STRUCTURED_MAX_CAMERA_UNKNOWNS", 5)

@@ -13,21 +13,14 @@ import pytest
 from click.testing import CliRunner, Result
 
 from radsfm import _core
+from radsfm.cameras import colmap_project
 from radsfm.cli import cli
 from radsfm.config import ConfigError, LocalizeConfig
-from radsfm.io.colmap import Model
-from radsfm.localize import (
-    _numeric_normal_matrix,
-    apply_localizations,
-    camera_for,
-    colmap_project,
-    exact_camera_params,
-    fit_camera,
-    localize,
-    parse_distortion,
-    plotted_images,
-    project,
-)
+from radsfm.io.colmap import Model, apply_localizations
+from radsfm.localize import localize, plotted_images
+from radsfm.localize.camera_fit import camera_for, exact_camera_params, fit_camera
+from radsfm.localize.degeneracy import _numeric_normal_matrix
+from radsfm.rational import parse_distortion, project
 from radsfm.synthetic import SyntheticOptions, make_synthetic_model
 
 pytestmark = pytest.mark.skipif(
@@ -764,7 +757,7 @@ def test_cli_degenerate_marker_and_reject(tmp_path):
 
 
 def test_cli_failure_while_writing_leaves_nothing(tmp_path, radial_dir, monkeypatch):
-    import radsfm.localize as loc
+    import radsfm.localize.outputs as loc
 
     def boom(*a, **k):
         raise OSError(28, "No space left on device", "x")

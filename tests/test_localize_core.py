@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 from radsfm import _core
-from radsfm.bench.radial_data import random_rotation as rand_rot
-from radsfm.bench.radial_data import rational_h as h
+from radsfm.synthetic.radial import random_rotation as rand_rot
+from radsfm.synthetic.radial import rational_h as h
 
 W, H = 1600, 1200
 PP = np.array([W / 2 - 7.0, H / 2 + 5.0])

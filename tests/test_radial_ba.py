@@ -5,9 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from radsfm.bench.known_rotation_data import make_scene
-from radsfm.known_rotation import KnownRotationOptions, solve_known_rotation
-from radsfm.radial_ba import radial_bundle_adjust, radial_residuals_signed
+from radsfm.config import KnownRotationConfig
+from radsfm.known_rotation import solve_known_rotation
+from radsfm.known_rotation.radial_ba import radial_bundle_adjust, radial_residuals_signed
+from radsfm.synthetic.known_rotation import make_scene
 
 
 def _gauge_fit(X, X_true):
@@ -66,7 +67,7 @@ def test_duplicate_observations_of_a_point_in_one_image():
 def test_refines_the_lp_solution_towards_the_truth(seed):
     problem, truth = make_scene(12, 200, seed=seed, noise=0.5)
     x = problem.centred()
-    lp = solve_known_rotation(problem, KnownRotationOptions(tolerance=1e-2))
+    lp = solve_known_rotation(problem, KnownRotationConfig(tolerance=1e-2))
     u = lp.obs_used
     cam, pt, xu = problem.obs_cam[u], problem.obs_point[u], x[u]
     res = radial_bundle_adjust(problem.R, lp.t, lp.X, cam, pt, xu)

@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 from radsfm import _core
-from radsfm.bench.radial_data import radial_instance, radial_instance_wide
-from radsfm.bench.radial_data import rational_h as h
+from radsfm.synthetic.radial import radial_instance, radial_instance_wide
+from radsfm.synthetic.radial import rational_h as h
 
 # name -> (model, mu template, lambda template, minimal sample size)
 UPGRADES = {

@@ -21,8 +21,12 @@ from typing import Any
 
 import numpy as np
 
-from radsfm.bench.known_rotation_data import K_DIRECTION, make_scene
-from radsfm.known_rotation import KnownRotationOptions, KnownRotationProblem, solve_known_rotation
+from radsfm.config import KnownRotationConfig
+from radsfm.io.colmap import Model, extract_arrays
+from radsfm.known_rotation import KnownRotationProblem, problem_from_model, solve_known_rotation
+from radsfm.known_rotation.lp import _KnownRotationLP
+from radsfm.pointclouds import similarity_registration
+from radsfm.synthetic.known_rotation import K_DIRECTION, make_scene
 
 DATA_ROOT = Path("../shared/data")
 REAL_MODELS = (
@@ -41,12 +45,10 @@ def problem_from_geometry(rec, seed: int, noise: float = 0.5, max_r2: float = 0.
     """A Table 1 problem from a COLMAP reconstruction's geometry: (problem, X_true). The tracks
     come from ``problem_from_model`` (bulk arrays); every observation is re-projected with (18)
     at a random strength per image, observations past r^2 = max_r2 or behind the camera dropped."""
-    from radsfm.io.colmap import Model, extract_arrays
-    from radsfm.known_rotation import problem_from_model
-
     model = Model.from_reconstruction(rec)
     views, tracks = extract_arrays(model)
     base = problem_from_model(model)
+    assert base.focal is not None  # problem_from_model fills it from the model's cameras
     X = np.array([rec.points3D[int(p)].xyz for p in tracks.point3D_ids]).reshape(-1, 3)
     rng = np.random.default_rng(seed)
     k = rng.uniform(0, 1, base.num_cameras)[:, None] * K_DIRECTION  # per image, (18)
@@ -74,10 +76,8 @@ def problem_from_geometry(rec, seed: int, noise: float = 0.5, max_r2: float = 0.
     return problem, X
 
 
-def evaluate(problem, X_true, model: str, options: KnownRotationOptions, seed: int) -> dict:
+def evaluate(problem, X_true, model: str, options: KnownRotationConfig, seed: int) -> dict:
     """L-infinity, inliers and registered 3D-RMS of one solve."""
-    from radsfm.pointclouds import similarity_registration
-
     t0 = time.perf_counter()
     res = solve_known_rotation(problem, options, model=model)
     wall = time.perf_counter() - t0
@@ -103,7 +103,7 @@ def table1(
     """Rows (dataset, model, figures) of the Table 1 comparison."""
     import pycolmap
 
-    options = KnownRotationOptions(max_error=4.0, tolerance=1e-2)
+    options = KnownRotationConfig(max_error=4.0, tolerance=1e-2)
     rows = []
     scenes = [("synthetic 15 cams / 300 pts", make_scene(15, 300, seed=seed))] if synthetic else []
     if synthetic and not quick:
@@ -133,11 +133,9 @@ HIGHS_COMPARE_MAX_OBS = 30_000
 def _same_lp_times(problem, eps: float) -> tuple[float, float]:
     """Seconds for one LP at eps: the structured interior point method, then HiGHS's IPM on
     the dual form, same LP, same process (their optima agree: see the tests)."""
-    from radsfm.known_rotation import _KnownRotationLP
-
     times = []
     for method in ("structured", "ipm"):
-        options = KnownRotationOptions(lp_method=method)
+        options = KnownRotationConfig(lp_method=method)
         lp = _KnownRotationLP(problem.R, problem.obs_cam, problem.obs_point, problem.centred(),
                               problem.num_points, options)  # fmt: skip
         t0 = time.perf_counter()
@@ -154,7 +152,7 @@ def scaling(quick: bool, seed: int) -> list[dict[str, Any]]:
     for cams, pts in sizes:
         problem, _ = make_scene(cams, pts, seed=seed)
         t0 = time.perf_counter()
-        res = solve_known_rotation(problem, KnownRotationOptions(max_error=4.0, tolerance=1e-2))
+        res = solve_known_rotation(problem, KnownRotationConfig(max_error=4.0, tolerance=1e-2))
         row = {"cameras": cams, "points": pts, "observations": problem.num_observations,
                "lps": res.num_lps, "lp_time_s": res.lp_time,
                "lp_method": res.components[0].lp_method if res.components else "-",

@@ -23,6 +23,10 @@
    the reason, without the data, OpenCV or that module.
 
 Nothing here asserts on time: the figures are printed and returned (``--json`` writes them).
+
+Long module: its sections (solver timings, minimal-solver accuracy, localisation against pycolmap,
+the chessboard set, the report table) share one instance generator and one figure format, and are
+only ever run together by ``radsfm bench localize``.
 """
 
 from __future__ import annotations
@@ -36,13 +40,13 @@ from typing import Any
 import numpy as np
 
 from radsfm import _core
-from radsfm.bench.radial_data import (
+from radsfm.geometry import rotation_angle_deg
+from radsfm.synthetic.radial import (
     radial_instance,
     radial_instance_wide,
     random_rotation,
     rational_h,
 )
-from radsfm.geometry import rotation_angle_deg
 
 # --- paper 001, Table 2 (microseconds; rows lambda, columns mu) -----------------------------------
 # Univariate-polynomial solvers (Sec. 4.1.1) and polynomial-eigenvalue (PEP, Sec. 4.1.2) versions.
@@ -166,7 +170,7 @@ def _undistort_px(x, f, mu, lam, code, pp) -> tuple[np.ndarray, np.ndarray]:
 
 def _distort_rays(rays, f, mu, lam, code, pp) -> np.ndarray:
     """Rays (N,3) in the camera frame -> pixels through a rational model (NaN where invalid)."""
-    from radsfm.localize import project
+    from radsfm.rational import project
 
     rays = np.nan_to_num(np.asarray(rays, float), nan=0.0)  # NaN rows give (0,0,0): invalid
     uv, _ = project(rays, np.eye(3), np.zeros(3), f, mu, lam, code, pp)
@@ -492,7 +496,8 @@ def chessboard(seed: int) -> dict[str, Any]:
 
     from radsfm.config import LocalizeConfig
     from radsfm.io.colmap import Model
-    from radsfm.localize import IMPLEMENTED, localize, paper_name
+    from radsfm.localize import localize
+    from radsfm.rational import IMPLEMENTED, paper_name
 
     try:
         rec, info = chessboard_model(CHESSBOARD_DIR, pattern=CHESSBOARD_PATTERN)
@@ -665,7 +670,7 @@ def run(
     for c in ("data", "method", "time (ms)", "COLMAP / ours", "rot. err (deg)", "focal err",
               "grid err (px)", "inlier recall", "success", "correct"):  # fmt: skip
         t.add_column(c, justify="right", no_wrap=c == "method")
-    from radsfm.localize import paper_name
+    from radsfm.rational import paper_name
 
     for code, v in figures["localization"].items():
         rows = [("radsfm", v["radsfm"], "")]

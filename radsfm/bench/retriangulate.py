@@ -23,8 +23,10 @@ from typing import Any
 import numpy as np
 
 from radsfm import _core
-from radsfm.bench.reference import reference_optimum, two_view_cost
-from radsfm.bench.two_view_data import default_camera, make_two_view
+from radsfm.baselines.colmap_triangulation import colmap_retriangulate
+from radsfm.synthetic import SyntheticOptions, make_synthetic_model
+from radsfm.synthetic.reference import reference_optimum, two_view_cost
+from radsfm.synthetic.two_view import default_camera, make_two_view
 from radsfm.two_view import correct, intersect_rays, triangulate_linear
 
 PAPER_NS = {"itd_quartic": 1190, "itd_newton": 141, "itd_newton_batch": 141, "lindstrom": 52}
@@ -168,9 +170,6 @@ def border_ratio(seed: int, quick: bool) -> dict[str, Any]:
 
 def end_to_end(seed: int, quick: bool, distortion_error: float = 0.05) -> dict[str, Any]:
     import pycolmap
-
-    from radsfm.baselines.colmap_triangulation import colmap_retriangulate
-    from radsfm.synthetic import SyntheticOptions, make_synthetic_model
 
     npts = 6000 if quick else 60000
     synth = make_synthetic_model(

@@ -5,6 +5,10 @@ from __future__ import annotations
 import click
 
 from radsfm.cli.common import config_options, flag_overrides, user_errors
+from radsfm.config import LP_METHODS, KnownRotationConfig
+from radsfm.rational import IMPLEMENTED, paper_name
+
+_D = KnownRotationConfig()  # the defaults the help texts quote
 
 
 @click.command("known-rotation")
@@ -15,21 +19,22 @@ from radsfm.cli.common import config_options, flag_overrides, user_errors
     type=float,
     default=None,
     metavar="PX",
-    help="Outlier rounds until the L-infinity radial error is <= PX [default: 4].",
+    help=f"Outlier rounds until the L-infinity radial error is <= PX [default: {_D.max_error:g}].",
 )
 @click.option(
     "--tolerance",
     type=float,
     default=None,
     metavar="PX",
-    help="Bisection tolerance [default: 1e-3].",
+    help=f"Bisection tolerance [default: {_D.tolerance:g}].",
 )
 @click.option(
     "--distortion",
     default=None,
     metavar="MODEL|auto",
-    help="Upgrade model of paper 001: D(1,0) D(2,0) D(3,0) D(3,3) U(0,1) U(1,0) U(0,2) U(0,3) or "
-    "auto [default: auto].",
+    help="Upgrade model of paper 001: "
+    + " ".join(paper_name(c) for c in IMPLEMENTED)
+    + f" or auto [default: {_D.distortion}].",
 )
 @click.option(
     "--camera-model",
@@ -39,11 +44,12 @@ from radsfm.cli.common import config_options, flag_overrides, user_errors
 )
 @click.option(
     "--lp-method",
-    type=click.Choice(["auto", "structured", "ipm", "simplex"]),
+    type=click.Choice(LP_METHODS),
     default=None,
     help="LP method: 'structured' = radsfm's interior point method on the LP's bundle-"
     "adjustment structure (C++ core; HiGHS where it does not fit or is undecided), 'ipm' / "
-    "'simplex' = HiGHS only, 'auto' = structured where it fits [default: auto].",
+    "'simplex' = HiGHS only, 'auto' = structured where it fits "
+    f"[default: {_D.lp_method}].",
 )
 @click.option(
     "--no-upgrade",
@@ -52,7 +58,7 @@ from radsfm.cli.common import config_options, flag_overrides, user_errors
     help="Stop after the LP: write poses (input R, t = (t1, t2, 0)), the input cameras and the "
     "LP points (a COLMAP projection of such a pose is meaningless; only the radial line is).",
 )
-@click.option("--seed", type=int, default=None, help="HiGHS random seed [default: 0].")
+@click.option("--seed", type=int, default=None, help=f"HiGHS random seed [default: {_D.seed}].")
 @config_options
 @click.option("--overwrite", is_flag=True, help="Replace OUTPUT if it exists.")
 @click.option("--quiet", "-q", is_flag=True, help="No progress output.")
@@ -87,7 +93,7 @@ def command(
     """
     from radsfm.cli.render import console
     from radsfm.config import load_config, to_dict
-    from radsfm.known_rotation_pipeline import main
+    from radsfm.known_rotation import main
 
     overrides = list(set_) + flag_overrides(
         max_error=max_error,

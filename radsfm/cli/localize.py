@@ -13,18 +13,12 @@ from radsfm.cli.common import (
     flag_overrides,
     user_errors,
 )
+from radsfm.config import LocalizeConfig
+from radsfm.rational import IMPLEMENTED, paper_name
 
-DISTORTION_CHOICES = (
-    "auto",
-    "D(1,0)",
-    "D(2,0)",
-    "D(3,0)",
-    "D(3,3)",
-    "U(0,1)",
-    "U(1,0)",
-    "U(0,2)",
-    "U(0,3)",
-)
+# The rational models of the core's catalogue (radsfm.rational), in paper spelling.
+DISTORTION_CHOICES = ("auto", *(paper_name(c) for c in IMPLEMENTED))
+_D = LocalizeConfig()  # the defaults the help texts quote
 
 
 def localization_table(stats: dict[str, Any], timings: dict[str, float]):
@@ -112,13 +106,21 @@ def degeneracy_lines(stats: dict[str, Any]) -> list[str]:
     type=float,
     default=None,
     metavar="PX",
-    help="Inlier threshold on the distorted reprojection error [default: 12].",
+    help=f"Inlier threshold on the distorted reprojection error [default: {_D.max_error:g}].",
 )
 @click.option(
-    "--min-iterations", type=int, default=None, metavar="N", help="LO-RANSAC [default: 100]."
+    "--min-iterations",
+    type=int,
+    default=None,
+    metavar="N",
+    help=f"LO-RANSAC [default: {_D.min_iterations}].",
 )
 @click.option(
-    "--max-iterations", type=int, default=None, metavar="N", help="LO-RANSAC [default: 10000]."
+    "--max-iterations",
+    type=int,
+    default=None,
+    metavar="N",
+    help=f"LO-RANSAC [default: {_D.max_iterations}].",
 )
 @click.option(
     "--on-degenerate",
@@ -126,9 +128,10 @@ def degeneracy_lines(stats: dict[str, Any]) -> list[str]:
     default=None,
     help="Images whose focal length and distortion are not determined (near fronto-parallel "
     "planar scene, ill-conditioned or implausible f; paper 001 Sec. 4.3): keep = write them "
-    "with a warning, reject = keep their input pose and camera [default: keep].",
+    "with a warning, reject = keep their input pose and camera "
+    f"[default: {_D.on_degenerate}].",
 )
-@click.option("--seed", type=int, default=None, help="RANSAC seed [default: 0].")
+@click.option("--seed", type=int, default=None, help=f"RANSAC seed [default: {_D.seed}].")
 @click.option(
     "--threads", type=int, default=None, metavar="N", help="Worker threads [default: all cores]."
 )
@@ -176,7 +179,7 @@ def command(
     """
     from radsfm.cli.render import console, progress_bar
     from radsfm.config import load_config, to_dict
-    from radsfm.engine.localize import main
+    from radsfm.localize import main
 
     overrides = list(set_) + flag_overrides(
         max_error=max_error,

@@ -11,6 +11,9 @@ from radsfm.cli.common import (
     flag_overrides,
     user_errors,
 )
+from radsfm.config import TRIANGULATION_METHODS, RetriangulateConfig
+
+_D = RetriangulateConfig()  # the defaults the help texts quote
 
 
 @click.command("retriangulate")
@@ -18,7 +21,7 @@ from radsfm.cli.common import (
 @click.argument("output_path", metavar="OUTPUT", type=click.Path(path_type=str))
 @click.option(
     "--method",
-    type=click.Choice(["itd", "lindstrom", "dlt"]),
+    type=click.Choice(TRIANGULATION_METHODS),
     default=None,
     help="Two-view hypotheses: itd (optimal in the distorted image, default), "
     "lindstrom (optimal after undistortion, COLMAP-like), dlt (linear).",
@@ -28,14 +31,14 @@ from radsfm.cli.common import (
     type=float,
     default=None,
     metavar="PX",
-    help="Inlier threshold on the distorted reprojection error [default: 4].",
+    help=f"Inlier threshold on the distorted reprojection error [default: {_D.max_error:g}].",
 )
 @click.option(
     "--min-tri-angle",
     type=float,
     default=None,
     metavar="DEG",
-    help="Minimum triangulation angle [default: 1.5].",
+    help=f"Minimum triangulation angle [default: {_D.min_tri_angle:g}].",
 )
 @click.option(
     "--no-refine",
@@ -46,7 +49,9 @@ from radsfm.cli.common import (
 @click.option(
     "--threads", type=int, default=None, metavar="N", help="Worker threads [default: all cores]."
 )
-@click.option("--seed", type=int, default=None, help="Seed of the pair sampling [default: 0].")
+@click.option(
+    "--seed", type=int, default=None, help=f"Seed of the pair sampling [default: {_D.seed}]."
+)
 @engine_options(
     "local: this process (or --workers N local processes); dask: a Dask cluster "
     "(--address, or a LocalCluster of --workers processes started for the run). Results are "

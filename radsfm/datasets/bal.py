@@ -48,8 +48,8 @@ from radsfm.datasets.common import (
     centred_image_size,
     model_summary,
     read_text,
-    rodrigues,
 )
+from radsfm.geometry import rotations_from_vectors
 
 __all__ = ["BALError", "BALProblem", "bal_model", "read_bal"]
 
@@ -168,7 +168,7 @@ def bal_model(
         size_source = "given"
     cx, cy = (width / 2.0, height / 2.0) if principal_point == "center" else (0.0, 0.0)
 
-    R_bal = rodrigues(prob.cameras[:, 0:3])
+    R_bal = rotations_from_vectors(prob.cameras[:, 0:3])
     R = FLIP_YZ[None] @ R_bal
     t = prob.cameras[:, 3:6] @ FLIP_YZ  # diag(1,-1,-1) t (diagonal: same as row-vector form)
     # Centred, y-up pixels -> COLMAP pixels (y down, origin at the top-left corner).

@@ -281,7 +281,7 @@ def chessboard_model(
             f"the {pattern[0]}x{pattern[1]} board was found in {len(found)} of {len(paths)} "
             f"images of {image_dir}; {calibration} calibration needs >= {min_views}"
         )
-    corners = [detections[p.name] for p in found]
+    corners: list[np.ndarray] = [detections[p.name] for p in found]  # type: ignore[misc]
     params, poses, cal_info = _calibrate(calibration, camera_model, obj, corners, width, height)
 
     camera = pycolmap.Camera.create_from_model_name(1, camera_model, 1.0, width, height)

@@ -7,9 +7,9 @@
   distributed as ``.bz2``, the shared copy as ``.xz``).
 * ``Tokens``: whitespace-separated numbers of a text file, converted in bulk with numpy, with the
   line number of any token recovered for error messages.
-* ``rodrigues``: angle-axis vectors to rotation matrices (the convention of ceres'
-  ``AngleAxisToRotationMatrix``, OpenCV's ``Rodrigues`` and OpenSfM: a right-handed rotation by
-  ``|w|`` radians about ``w / |w|``).
+* angle-axis vectors become rotation matrices by ``radsfm.geometry.rotations_from_vectors`` (the
+  convention of ceres' ``AngleAxisToRotationMatrix``, OpenCV's ``Rodrigues`` and OpenSfM: a
+  right-handed rotation by ``|w|`` radians about ``w / |w|``).
 * ``build_reconstruction``: a pycolmap 4 model from flat arrays (one camera per entry, a trivial
   rig and frame per image, 3D points with given ids whose tracks link the points2D).
 * ``reprojection_errors``: per-observation reprojection errors of any pycolmap model, computed
@@ -40,6 +40,9 @@ from typing import Any
 import numpy as np
 import pycolmap
 
+from radsfm.io.colmap import atomic_output_dir, read_model, write_model
+from radsfm.report.stats import error_stats
+
 __all__ = [
     "CameraSpec",
     "DatasetError",
@@ -48,7 +51,6 @@ __all__ = [
     "Tokens",
     "build_reconstruction",
     "centred_image_size",
-    "error_stats",
     "image_size",
     "model_summary",
     "natural_key",
@@ -56,7 +58,6 @@ __all__ = [
     "read_bytes",
     "read_text",
     "reprojection_errors",
-    "rodrigues",
     "run_converter",
     "write_verified",
 ]
@@ -184,30 +185,6 @@ class Tokens:
 def natural_key(name: str) -> list[Any]:
     """Sort key that puts 'img-2' before 'img-10'."""
     return [int(s) if s.isdigit() else s.lower() for s in re.split(r"(\d+)", name)]
-
-
-def rodrigues(w: np.ndarray) -> np.ndarray:
-    """(N, 3) angle-axis vectors -> (N, 3, 3) rotation matrices (Rodrigues' formula,
-    R = I + sin(a) K + (1 - cos(a)) K^2 with a = |w| and K the cross-product matrix of w / a; the
-    second-order series near a = 0)."""
-    w = np.asarray(w, dtype=np.float64).reshape(-1, 3)
-    a = np.linalg.norm(w, axis=1)
-    small = a < 1e-12
-    safe = np.where(small, 1.0, a)
-    k = w / safe[:, None]
-    K = np.zeros((len(w), 3, 3))
-    K[:, 0, 1], K[:, 0, 2], K[:, 1, 2] = -k[:, 2], k[:, 1], -k[:, 0]
-    K[:, 1, 0], K[:, 2, 0], K[:, 2, 1] = k[:, 2], -k[:, 1], k[:, 0]
-    s = np.sin(a)[:, None, None]
-    c = (1.0 - np.cos(a))[:, None, None]
-    R = np.eye(3)[None] + s * K + c * (K @ K)
-    if np.any(small):
-        W = np.zeros((int(small.sum()), 3, 3))
-        ws = w[small]
-        W[:, 0, 1], W[:, 0, 2], W[:, 1, 2] = -ws[:, 2], ws[:, 1], -ws[:, 0]
-        W[:, 1, 0], W[:, 2, 0], W[:, 2, 1] = ws[:, 2], -ws[:, 1], ws[:, 0]
-        R[small] = np.eye(3)[None] + W + 0.5 * (W @ W)
-    return R
 
 
 def centred_image_size(xy: np.ndarray) -> tuple[int, int]:
@@ -392,23 +369,6 @@ def reprojection_errors(rec: pycolmap.Reconstruction) -> Observations:
     return Observations(pids_a, iids_a, p2d_a, xy, proj, depth)
 
 
-def error_stats(errors: np.ndarray) -> dict[str, Any]:
-    """mean / median / p90 / max (px) of the finite errors, and how many were not finite."""
-    e = np.asarray(errors, dtype=np.float64)
-    ok = e[np.isfinite(e)]
-    out: dict[str, Any] = {"observations": int(len(e)), "behind_camera": int(len(e) - len(ok))}
-    if len(ok):
-        out.update(
-            {
-                "mean_px": float(np.mean(ok)),
-                "median_px": float(np.median(ok)),
-                "p90_px": float(np.percentile(ok, 90)),
-                "max_px": float(np.max(ok)),
-            }
-        )
-    return out
-
-
 def model_summary(rec: pycolmap.Reconstruction) -> dict[str, Any]:
     """Counts and reprojection-error statistics of a model (JSON-able)."""
     obs = reprojection_errors(rec)
@@ -426,8 +386,6 @@ def write_verified(rec: pycolmap.Reconstruction, path: str | Path, fmt: str = "b
     """Writes ``rec`` into the folder ``path`` (``radsfm.io.colmap.write_model``, "bin" or "txt"),
     reads it back (``read_model``) and checks that cameras, registered images, points and
     observations survived; raises DatasetError otherwise."""
-    from radsfm.io.colmap import read_model, write_model
-
     if fmt not in ("bin", "txt"):
         raise DatasetError(f"format must be 'bin' or 'txt', got {fmt!r}")
     path = Path(path)
@@ -471,8 +429,6 @@ def run_converter(
     given. A ValueError (every DatasetError) or OSError is printed as ``error: <its first line>``
     on stderr (exit 1) and leaves no model behind; on success prints ``wrote <output>:
     <summary(rec, info)>`` on stdout (exit 0). ``summary`` may print warnings to stderr first."""
-    from radsfm.io.colmap import atomic_output_dir
-
     out = Path(output)
     if out.exists() or out.is_symlink():
         print(f"error: OUTPUT_MODEL {out} exists; not overwriting it", file=sys.stderr)

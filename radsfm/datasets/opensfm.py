@@ -63,8 +63,8 @@ from radsfm.datasets.common import (
     build_reconstruction,
     model_summary,
     read_text,
-    rodrigues,
 )
+from radsfm.geometry import rotations_from_vectors
 
 __all__ = [
     "OpenSfMError",
@@ -262,7 +262,7 @@ def opensfm_model(
         trans.append(_vec3(shot, "translation", where))
         shot_cam.append(cam_ids[shot["camera"]])
     # OpenSfM's shot pose is world -> camera with OpenCV axes: copied as cam_from_world.
-    R = rodrigues(np.array(rot))
+    R = rotations_from_vectors(np.array(rot))
     point_keys = list(pts)
     point_index = {key: k for k, key in enumerate(point_keys)}
     xyz = np.zeros((len(point_keys), 3))
@@ -291,10 +291,11 @@ def opensfm_model(
             s = max(cam.width, cam.height)
             # OpenSfM normalised -> COLMAP pixels: x s + W/2, y s + H/2 (see the docstring).
             per_image[image_id].append((x * s + cam.width / 2.0, y * s + cam.height / 2.0))
-            k = point_index.get(track_id)
-            if k is None:
+            k_or_none = point_index.get(track_id)
+            if k_or_none is None:
                 unreconstructed += 1
                 continue
+            k = k_or_none
             if (k, image_id) in seen:
                 duplicates += 1  # a track seen twice in one image: keep the first as its 3D link
                 continue

@@ -11,6 +11,7 @@ touched.
 from __future__ import annotations
 
 import contextlib
+import copy
 import os
 import shutil
 import struct
@@ -24,14 +25,11 @@ import numpy as np
 import pycolmap
 
 from radsfm import _core
-from radsfm.cameras import InvalidCameraError, UnsupportedCameraModelError, check_camera
+from radsfm.cameras import check_camera
+from radsfm.errors import InvalidCameraError, ModelError, UnsupportedCameraModelError
 
 MODEL_FILES = ("cameras", "images", "points3D")
 MAX_CAMERA_PARAMS = 16
-
-
-class ModelError(ValueError):
-    """The input is not a usable COLMAP model (the message names the problem)."""
 
 
 @dataclass
@@ -402,3 +400,78 @@ def atomic_output_dir(output: str | Path, overwrite: bool = False) -> Iterator[P
             shutil.rmtree(old, ignore_errors=True)
     else:
         os.replace(tmp, output)
+
+
+def apply_localizations(
+    rec: pycolmap.Reconstruction, updates: dict[int, tuple[pycolmap.Camera, pycolmap.Rigid3d]]
+) -> dict[int, int]:
+    """Gives every image of ``updates`` its own new camera (trivial rig, own frame) and pose.
+
+    pycolmap 4.2.1 finalises frames, so the rigs and frames are rebuilt together
+    (``set_rigs_and_frames``): an image alone in its frame keeps the frame id; an image of a
+    multi-sensor frame moves to a new frame (the others keep theirs). Returns image -> camera id."""
+    if not updates:
+        return {}
+    cam_type = pycolmap.SensorType.CAMERA
+    next_cam = max(rec.cameras.keys(), default=0) + 1
+    next_rig = max(rec.rigs.keys(), default=0) + 1
+    next_frame = max(rec.frames.keys(), default=0) + 1
+    rigs = [copy.copy(r) for r in rec.rigs.values()]
+    new_camera: dict[int, int] = {}
+    new_rig: dict[int, int] = {}
+    for image_id in sorted(updates):
+        cam = copy.copy(updates[image_id][0])
+        cam.camera_id = next_cam
+        rec.add_camera(cam)
+        rig = pycolmap.Rig()
+        rig.rig_id = next_rig
+        rig.add_ref_sensor(pycolmap.sensor_t(cam_type, next_cam))
+        rigs.append(rig)
+        new_camera[image_id], new_rig[image_id] = next_cam, next_rig
+        next_cam += 1
+        next_rig += 1
+
+    frames = []
+    new_frame: dict[int, int] = {}
+    for fid, frame in rec.frames.items():
+        data = list(frame.data_ids)
+        moved = [d.id for d in data if d.sensor_id.type == cam_type and d.id in updates]
+        if not moved:
+            c = copy.copy(frame)
+            c.reset_rig_ptr()
+            frames.append(c)
+            continue
+        rest = [d for d in data if not (d.sensor_id.type == cam_type and d.id in updates)]
+        if rest:
+            c = pycolmap.Frame()
+            c.frame_id, c.rig_id = fid, frame.rig_id
+            for d in rest:
+                c.add_data_id(d)
+            if frame.has_pose:
+                c.rig_from_world = frame.rig_from_world
+            frames.append(c)
+        for k, image_id in enumerate(sorted(moved)):
+            c = pycolmap.Frame()
+            if k == 0 and not rest:
+                c.frame_id = fid
+            else:
+                c.frame_id = next_frame
+                next_frame += 1
+            c.rig_id = new_rig[image_id]
+            c.add_data_id(
+                pycolmap.data_t(pycolmap.sensor_t(cam_type, new_camera[image_id]), image_id)
+            )
+            c.rig_from_world = updates[image_id][1]
+            new_frame[image_id] = c.frame_id
+            frames.append(c)
+    for image_id in updates:
+        im = rec.images[image_id]
+        im.reset_camera_ptr()
+        im.camera_id = new_camera[image_id]
+        if new_frame[image_id] != im.frame_id:
+            im.reset_frame_ptr()
+            im.frame_id = new_frame[image_id]
+    rec.set_rigs_and_frames(rigs, frames)
+    for image_id, cam_id in new_camera.items():
+        rec.images[image_id].camera = rec.cameras[cam_id]
+    return new_camera

@@ -165,3 +165,86 @@ def plot_residual_histogram(
     ax.legend(fontsize=8, loc="upper right")  # errors pile up at the left
     _save_per_image(fig, path)
     plt.close(fig)
+
+
+def plot_bisection(path: Path, components) -> None:
+    """Tested epsilon per LP of each component's bisection (known-rotation)."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(7, 4), dpi=100)
+    for c, comp in enumerate(components):
+        eps = np.array([s.eps for s in comp.steps])
+        feas = np.array([s.feasible for s in comp.steps], bool)
+        k = np.arange(1, len(eps) + 1)
+        (line,) = ax.plot(k, eps, "-", lw=1, label=f"component {c} (eps* {comp.eps:.4g} px)")
+        ax.plot(k[feas], eps[feas], "o", color=line.get_color(), ms=4)
+        ax.plot(k[~feas], eps[~feas], "x", color=line.get_color(), ms=5)
+    ax.set_yscale("log")
+    ax.set_xlabel("LP (o feasible, x infeasible)")
+    ax.set_ylabel("tested epsilon (px)")
+    ax.set_title("L-infinity bisection convergence (final round)")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def plot_residual_series(
+    path: Path, series: list[tuple[str, np.ndarray | None]], max_error: float
+) -> None:
+    """Overlaid histograms of several error series (known-rotation: LP radial residual,
+    reprojection before / after BA), the last bin holding the overflow."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(7, 4), dpi=100)
+    hi = 2.0 * max_error
+    bins = np.linspace(0.0, hi, 49)
+    for name, vals in series:
+        if vals is None:
+            continue
+        v = vals[np.isfinite(vals)]
+        if not v.size:
+            continue
+        counts, _ = np.histogram(np.clip(v, 0, hi), bins=bins)
+        ax.stairs(counts, bins, fill=True, alpha=0.4, label=f"{name}: median {np.median(v):.3g} px")
+    ax.axvline(max_error, color="k", ls="--", lw=1, label=f"max_error {max_error:g} px")
+    ax.set_xlabel("error (px); the last bin holds the overflow")
+    ax.set_ylabel("observations")
+    ax.set_title("Residuals")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def plot_batch_summary(path: Path, rows: list[dict[str, Any]]) -> None:
+    """radsfm batch: mean reprojection error before / after and time per run."""
+    plt = _plt()
+    labels = [f"{r['dataset']}\n{r['command']}" for r in rows]
+    x = np.arange(len(rows))
+    nan = float("nan")
+    before = [nan if r["error_before_px"] is None else r["error_before_px"] for r in rows]
+    after = [nan if r["error_after_px"] is None else r["error_after_px"] for r in rows]
+    times = [0.0 if r["time_s"] is None else r["time_s"] for r in rows]
+    width = max(6.0, 0.9 * len(rows) + 2)
+    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(width, 7), dpi=100, sharex=True)
+    ax1.bar(x - 0.2, before, 0.4, label="before")
+    ax1.bar(x + 0.2, after, 0.4, label="after")
+    for i, r in enumerate(rows):
+        if r["status"] != "ok":
+            ax1.text(i, 0.03, "failed", transform=ax1.get_xaxis_transform(), ha="center",
+                     va="bottom", color="red", rotation=90)  # fmt: skip
+    if any(np.isfinite(before + after)):
+        from matplotlib.ticker import FormatStrFormatter, NullFormatter
+
+        ax1.set_yscale("log")
+        ax1.yaxis.set_major_formatter(FormatStrFormatter("%g"))
+        ax1.yaxis.set_minor_formatter(NullFormatter())
+    ax1.set_ylabel("mean reprojection error (px)")
+    ax1.set_title("radsfm batch: mean reprojection error before / after, time per run")
+    ax1.legend()
+    colors = ["tab:green" if r["status"] == "ok" else "tab:red" for r in rows]
+    ax2.bar(x, times, 0.6, color=colors)
+    ax2.set_ylabel("time (s; red: failed)")
+    ax2.set_xticks(x, labels, rotation=60, ha="right", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)

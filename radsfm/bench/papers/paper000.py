@@ -20,7 +20,7 @@ reprojection error the RMS over the two views of |x - project(X)| in the distort
 the camera the method was given (so ITD <= IT for every point: it is the optimum of that cost).
 
 Error injection (Tables 2-5 rows): each distortion parameter of each camera is scaled by
-U[1 - e, 1 + e] (``radsfm.bench.two_view_data.perturb_distortion``; the paper's "k drawn from
+U[1 - e, 1 + e] (``radsfm.synthetic.two_view.perturb_distortion``; the paper's "k drawn from
 [0.95 k_GT, 1.05 k_GT]"), ``repeats`` draws per pair; one camera photographed twice gets one
 draw per pair. "Most distorted": the 5% of points farthest from the principal point (max over
 the two views), the paper's "closest to the borders".
@@ -30,6 +30,9 @@ for the OpenCV set), and, as the paper (which refits the one-parameter division 
 calibration), a DIVISION model (fx fy cx cy k, principal point kept) least-squares fitted to the
 calibration on a pixel grid over the part of the image the corners cover
 (``radsfm.localize.fit_camera``); ITD and IT then both use it. Its fit error is reported.
+
+Long module: one paper's reproduction (its tables and figures, one section each) on the shared real
+data; a benchmark, outside the library's hot paths.
 """
 
 from __future__ import annotations
@@ -59,6 +62,9 @@ from radsfm.bench.papers.common import (
     plt,
     run_sets,
 )
+from radsfm.localize.camera_fit import fit_camera
+from radsfm.synthetic.two_view import essential_from_pose, perturb_distortion
+from radsfm.two_view import correct, intersect_rays
 
 LEVELS = (0.0, 0.01, 0.05, 0.10)
 TOP_FRACTION = 0.05
@@ -209,9 +215,6 @@ def reprojection_rms(cam1, cam2, R, t, X, x1, x2) -> np.ndarray:
 
 def triangulate_pair(cam1, cam2, R, t, x1, x2) -> dict[str, np.ndarray]:
     """ITD and IT on one pair: 3D points in camera 1 (N,3) per method and a validity mask."""
-    from radsfm.bench.two_view_data import essential_from_pose
-    from radsfm.two_view import correct, intersect_rays
-
     E = essential_from_pose(R, t)
     out: dict[str, np.ndarray] = {}
     ok = np.ones(len(x1), bool)
@@ -270,8 +273,6 @@ def run_pairs(
     """Per error level: concatenated per-point arrays e3d_it, e3d_itd (mm), reproj_it,
     reproj_itd (px), dist (px from the principal point, max over the views) and the number of
     points dropped because a method failed."""
-    from radsfm.bench.two_view_data import perturb_distortion
-
     out: dict[float, dict[str, np.ndarray]] = {}
     pp1 = np.array([cam1.principal_point_x, cam1.principal_point_y])
     pp2 = np.array([cam2.principal_point_x, cam2.principal_point_y])
@@ -333,8 +334,6 @@ def fit_division(camera, views: list[BoardView], grid: int = 60, model: str = DI
     covered by the corners (radius from the principal point <= the largest corner radius); the
     principal point is kept. Returns (camera, info: grid fit RMS / max px, corner reprojection
     RMS with the calibrated poses, fitted params)."""
-    from radsfm.localize import fit_camera
-
     w, h = int(camera.width), int(camera.height)
     pp = np.array([camera.principal_point_x, camera.principal_point_y])
     r_max = max(float(np.max(np.linalg.norm(v.x - pp, axis=1))) for v in views)

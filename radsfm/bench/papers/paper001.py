@@ -29,6 +29,9 @@ in ``common.SQUARE_MM``), relative focal error against the reference mean focal 
 
 Both are given at the paper's 10 px and at 2 px (our images are ~800 px wide, the paper's GoPro
 photos several times larger, so 10 px is lenient here).
+
+Long module: one paper's reproduction (its tables and figures, one section each) on the shared real
+data; a benchmark, outside the library's hot paths.
 """
 
 from __future__ import annotations
@@ -57,6 +60,9 @@ from radsfm.bench.papers.common import (
     plt,
     run_sets,
 )
+from radsfm.config import LocalizeConfig
+from radsfm.localize import localize_image
+from radsfm.rational import project
 
 MODELS = ("U01", "U10", "D20", "D30", "D33")
 MODEL_NAMES = {"U01": "U(0,1)", "U10": "U(1,0)", "D20": "D(2,0)", "D30": "D(3,0)", "D33": "D(3,3)"}
@@ -145,8 +151,6 @@ def board_grid(pattern: tuple[int, int], n: int) -> np.ndarray:
 
 def rational_pixels(X_cam: np.ndarray, f: float, mu, lam, code: str, pp) -> np.ndarray:
     """Camera-frame points through the rational model (NaN where invalid)."""
-    from radsfm.localize import project
-
     uv, _ = project(
         np.ascontiguousarray(X_cam, dtype=np.float64),
         np.eye(3),
@@ -319,9 +323,6 @@ def estimated_pose_instance(
     image_id: int = 1,
 ) -> dict | None:
     """Table 5 protocol on one photo: radsfm.localize.localize_image with the model forced."""
-    from radsfm.config import LocalizeConfig
-    from radsfm.localize import localize_image
-
     cfg = LocalizeConfig(distortion=code, seed=seed, threads=1, plots=False, max_error=THRESHOLD_PX)
     r = localize_image(image_id, view.name, camera, view.pose, view.x, view.X, cfg)
     rec = r.record

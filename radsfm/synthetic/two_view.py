@@ -15,6 +15,9 @@ from dataclasses import dataclass
 import numpy as np
 import pycolmap
 
+from radsfm.geometry import look_at, skew
+from radsfm.synthetic.scenes import default_distortion
+
 
 @dataclass
 class TwoViewData:
@@ -30,24 +33,9 @@ class TwoViewData:
     px2_true: np.ndarray
 
 
-def _skew(v: np.ndarray) -> np.ndarray:
-    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
-
-
-def _look_at(center: np.ndarray, target: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    """Rotation cam_from_world of a camera at ``center`` looking at ``target`` (random roll)."""
-    z = target - center
-    z /= np.linalg.norm(z)
-    up = rng.normal(size=3)
-    x = np.cross(up, z)
-    x /= np.linalg.norm(x)
-    y = np.cross(z, x)
-    return np.stack([x, y, z])
-
-
 def essential_from_pose(R: np.ndarray, t: np.ndarray) -> np.ndarray:
     """E12 with uvh1^T E12 uvh2 = 0 for x2 = R x1 + t (the transpose of [t]_x R)."""
-    return (_skew(t) @ R).T
+    return (skew(t) @ R).T
 
 
 def default_camera(
@@ -57,8 +45,6 @@ def default_camera(
     strong-distortion counterpart in another COLMAP model (radsfm.synthetic's defaults, one-to-one
     out to the image corners)."""
     cam = pycolmap.Camera.create_from_model_name(1, model, focal, width, height)
-    from radsfm.synthetic import default_distortion
-
     extra = list(default_distortion(model))
     if extra:
         p = np.array(cam.params, dtype=float)
@@ -93,9 +79,12 @@ def make_two_view(
     rng = np.random.default_rng(seed)
     cam = camera if camera is not None else default_camera()
     w, h = cam.width, cam.height
-    Xs, p1s, p2s = [], [], []
-    R = t = None
-    while sum(len(x) for x in Xs) < n:
+    Xs: list[np.ndarray] = []
+    p1s: list[np.ndarray] = []
+    p2s: list[np.ndarray] = []
+    R: np.ndarray | None = None
+    t: np.ndarray | None = None
+    while sum(int(len(x)) for x in Xs) < n:
         m = 2 * n
         px = np.column_stack([rng.uniform(0, w, m), rng.uniform(0, h, m)])
         uv = cam.cam_from_img(px)
@@ -116,7 +105,8 @@ def make_two_view(
             direction /= np.linalg.norm(direction)
             center = target + direction * np.mean(depth_range) * rng.uniform(0.6, 1.0)
             center = 0.5 * center  # keep the baseline moderate (wide overlap, as in the paper)
-            R = _look_at(center, target, rng)
+            # random roll: a random up vector (never along the axis almost surely)
+            R = look_at(center, target, up=rng.normal(size=3), parallel_tol=np.inf)
             t = -R @ center
         Xc2 = X @ R.T + t
         q = cam.img_from_cam(Xc2)
@@ -142,6 +132,7 @@ def make_two_view(
     noisy1 = p1 + rng.normal(scale=noise_px, size=p1.shape)
     noisy2 = p2 + rng.normal(scale=noise_px, size=p2.shape)
     used = perturb_distortion(cam, distortion_error, rng)
+    assert R is not None and t is not None
     return TwoViewData(
         camera_true=cam,
         camera=used,

@@ -1,9 +1,9 @@
 """L2 bundle adjustment of 1D radial cameras with known rotations (paper 002, before the upgrade).
 
-The L-infinity LP of ``radsfm.known_rotation`` returns the minimax solution, which is not the
-maximum-likelihood one: its typical residual is close to its maximum. This module minimises the sum
-of squared radial residuals (4) over the same unknowns, the first two translation components t_i of
-every camera and every point X_j, with the rotations R_i held fixed:
+The L-infinity LP of ``radsfm.known_rotation.bisection`` returns the minimax solution, which is not
+the maximum-likelihood one: its typical residual is close to its maximum. This module minimises the
+sum of squared radial residuals (4) over the same unknowns, the first two translation components
+t_i of every camera and every point X_j, with the rotations R_i held fixed:
 
     r_ij = (v_1 x_2 - v_2 x_1) / |v|,   v = R_i[:2] X_j + t_i,   x = pixel - principal point,
 
@@ -26,10 +26,19 @@ that breaks it is rejected like a step that increases the cost.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
-__all__ = ["RadialBAResult", "radial_residuals_signed", "radial_bundle_adjust", "radial_points"]
+from radsfm.known_rotation.problem import KnownRotationProblem, radial_residuals
+
+__all__ = [
+    "RadialBAResult",
+    "adjust_lp_solution",
+    "radial_bundle_adjust",
+    "radial_points",
+    "radial_residuals_signed",
+]
 
 
 @dataclass
@@ -212,3 +221,57 @@ def radial_points(R, t, obs_cam, obs_point, x_centred, num_points) -> np.ndarray
     ok[ok] &= np.linalg.cond(N[ok]) < 1e12
     X[ok] = np.linalg.solve(N[ok], rhs[ok][:, :, None])[:, :, 0]
     return X
+
+
+def adjust_lp_solution(
+    problem: KnownRotationProblem,
+    point_solved: np.ndarray,
+    camera_solved: np.ndarray,
+    use: np.ndarray,
+    t12: np.ndarray,
+    X: np.ndarray,
+    max_iterations: int,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+    """The L2 radial adjustment of an LP solution (``t12`` (I, 2), ``X`` (J, 3)) on the used
+    observations ``use``, before the upgrade (which reads t3 and f off these points): minimax is
+    not maximum likelihood.
+
+    A radial view gives one equation per point: a point seen by 3 views is exactly determined,
+    fits any perturbation of the cameras and drifts along its ill-conditioned direction. The
+    adjustment therefore runs on the points seen by >= 4 views; the others are then re-solved on
+    their radial lines with the adjusted cameras (``radial_points``), keeping the LP position
+    where the linear one would put the point behind a view.
+
+    Returns (t12, X, radial residuals per observation (NaN where unused), stats); raises
+    ValueError when the adjustment cannot run (the caller keeps the LP solution)."""
+    R, cam, pt, xc = problem.R, problem.obs_cam, problem.obs_point, problem.centred()
+    n_views = np.bincount(pt[use], minlength=problem.num_points)
+    rb = use & (n_views[pt] >= 4)
+    rba = radial_bundle_adjust(R, t12, X, cam[rb], pt[rb], xc[rb], max_iterations=max_iterations)
+    t12 = np.where(camera_solved[:, None], rba.t, 0.0)
+    X = np.where(point_solved[:, None], rba.X, 0.0)
+    few = use & (n_views[pt] < 4)
+    if few.any():
+        Xf = radial_points(R, t12, cam[few], pt[few], xc[few], problem.num_points)
+        fix = np.flatnonzero(np.isfinite(Xf[:, 0]) & point_solved & (n_views < 4))
+        Xtry = X.copy()
+        Xtry[fix] = Xf[fix]
+        r_try = radial_residuals(R, t12, Xtry, cam, pt, xc)
+        bad_pt = np.zeros(problem.num_points, bool)
+        bad_pt[pt[few & ~np.isfinite(r_try)]] = True
+        fix = fix[~bad_pt[fix]]
+        X[fix] = Xf[fix]
+    radial_res = np.full(problem.num_observations, np.nan)
+    radial_res[use] = radial_residuals(R, t12, X, cam, pt, xc)[use]
+    n_rb = max(int(rb.sum()), 1)
+    stats = {
+        "run": True,
+        "observations": int(rb.sum()),
+        "points_seen_by_3_views": int(np.sum(n_views == 3)),
+        "iterations": rba.iterations,
+        "termination": rba.termination,
+        "rms_before_px": float(np.sqrt(2 * rba.initial_cost / n_rb)),
+        "rms_after_px": float(np.sqrt(2 * rba.final_cost / n_rb)),
+        "max_after_px": float(np.max(np.abs(rba.residuals), initial=0.0)),
+    }
+    return t12, X, radial_res, stats

@@ -9,22 +9,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from radsfm.known_rotation import KnownRotationProblem
+from radsfm.geometry import look_at
+from radsfm.known_rotation.problem import KnownRotationProblem
 
 __all__ = ["K_DIRECTION", "distort_project", "look_at", "make_scene"]
 
 K_DIRECTION = np.array([-1.5, 0.75, 0.5])
-
-
-def look_at(c, target, roll):
-    z = target - c
-    z /= np.linalg.norm(z)
-    up = np.array([0, 0, 1.0]) if abs(z[2]) < 0.9 else np.array([1.0, 0, 0])
-    x = np.cross(up, z)
-    x /= np.linalg.norm(x)
-    y = np.cross(z, x)
-    cr, sr = np.cos(roll), np.sin(roll)
-    return np.array([[cr, -sr, 0], [sr, cr, 0], [0, 0, 1]]) @ np.stack([x, y, z])
 
 
 def distort_project(R, t, X, f, pp, k):
@@ -55,7 +45,9 @@ def make_scene(
         d = rng.normal(size=3)
         d /= np.linalg.norm(d)
         c = d * rng.uniform(4, 6)
-        R[i] = look_at(c, rng.normal(size=3) * 0.3, rng.uniform(0, 2 * np.pi))
+        target = rng.normal(size=3) * 0.3
+        R[i] = look_at(c, target, up=(0.0, 0.0, 1.0), roll=rng.uniform(0, 2 * np.pi),
+                       parallel_tol=0.9)  # fmt: skip
         t[i] = -R[i] @ c
     k = rng.uniform(0, 1, num_cams)[:, None] * K_DIRECTION
     pp = np.array([w / 2, h / 2]) + rng.uniform(-10, 10, (num_cams, 2))

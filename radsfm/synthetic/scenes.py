@@ -25,6 +25,8 @@ from dataclasses import dataclass, field
 import numpy as np
 import pycolmap
 
+from radsfm.geometry import look_at
+
 __all__ = [
     "DEFAULT_DISTORTION",
     "SyntheticModel",
@@ -146,22 +148,6 @@ def _make_camera(
     return camera
 
 
-def _look_at(center: np.ndarray, target: np.ndarray, roll: float) -> np.ndarray:
-    """Rotation cam_from_world of a camera at ``center`` looking at ``target``."""
-    z = target - center
-    z = z / np.linalg.norm(z)
-    up = np.array([0.0, -1.0, 0.0])
-    if abs(z @ up) > 0.99:
-        up = np.array([1.0, 0.0, 0.0])
-    x = np.cross(up, z)
-    x /= np.linalg.norm(x)
-    y = np.cross(z, x)
-    rot = np.stack([x, y, z])  # rows: camera axes in world coordinates
-    c, s = np.cos(roll), np.sin(roll)
-    roll_mat = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-    return roll_mat @ rot
-
-
 def _camera_poses(options: SyntheticOptions, rng: np.random.Generator) -> list[np.ndarray]:
     """3x4 cam_from_world matrices; the first is the reference [I | 0]."""
     d_min, d_max = options.depth_range
@@ -180,7 +166,7 @@ def _camera_poses(options: SyntheticOptions, rng: np.random.Generator) -> list[n
         )
         target = np.array([0.0, 0.0, d_mid]) + rng.normal(0.0, 0.15 * d_mid, size=3)
         roll = rng.uniform(-np.pi, np.pi)
-        rot = _look_at(center, target, roll)
+        rot = look_at(center, target, roll=roll)
         poses.append(np.hstack([rot, (-rot @ center)[:, None]]))
     return poses
 

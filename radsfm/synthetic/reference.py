@@ -94,13 +94,14 @@ def reference_optimum(
     px2: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Best of LM runs from each start (list of (N, 3)); returns (X, cost)."""
-    best_X, best_c = None, None
+    best: tuple[np.ndarray, np.ndarray] | None = None
     for X0 in starts:
         X = refine_two_view(camera, R, t, X0, px1, px2)
         c = two_view_cost(camera, R, t, X, px1, px2)
-        if best_X is None:
-            best_X, best_c = X, c
+        if best is None:
+            best = (X, c)
         else:
-            b = c < best_c
-            best_X[b], best_c[b] = X[b], c[b]
-    return best_X, best_c
+            b = c < best[1]
+            best[0][b], best[1][b] = X[b], c[b]
+    assert best is not None, "no start"
+    return best

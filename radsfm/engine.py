@@ -15,7 +15,8 @@ seeded per track / per image, not per thread or worker.
 Engines:
 
 * ``local`` with ``workers == 1``: in this process, one task after the other (the C++ core still
-  uses its threads);
+  uses its threads), or on a thread pool of this process (``ThreadExecutor``, for per-image work
+  whose C++ calls release the GIL);
 * ``local`` with ``workers == N > 1`` (0: one per core): a ``ProcessPoolExecutor`` of spawned
   processes;
 * ``dask``: the workers of a running Dask scheduler (``address``, e.g. ``tcp://host:8786``), or,
@@ -26,20 +27,18 @@ Engines:
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import os
+import time
 from collections.abc import Callable, Iterable, Iterator
 from typing import Any
 
-from radsfm.config import ConfigError
+from radsfm.errors import ConfigError, EngineError
 
 ENGINES = ("local", "dask")
 INSTALL_HINT = "pip install radsfm[distributed]"
 CONNECT_TIMEOUT = "10s"  # to reach a Dask scheduler at --address
-
-
-class EngineError(ConfigError):
-    """The engine cannot be used (unknown name, Dask missing, scheduler unreachable)."""
 
 
 def cpu_count() -> int:
@@ -98,6 +97,26 @@ class InProcessExecutor(Executor):
     def map_unordered(self, fn, items, **shared):
         for i, item in enumerate(items):
             yield i, fn(item, **shared)
+
+
+class ThreadExecutor(Executor):
+    """Tasks on a pool of ``threads`` threads of this process (0: one per core); for tasks whose
+    work is in C++ calls that release the GIL."""
+
+    def __init__(self, threads: int = 0):
+        self.workers = threads or cpu_count()
+        self.threads_per_task = 1
+
+    def map_unordered(self, fn, items, **shared):
+        from concurrent.futures import ThreadPoolExecutor
+
+        items = list(items)
+        call = functools.partial(fn, **shared) if shared else fn
+        with ThreadPoolExecutor(max_workers=max(1, min(self.workers, len(items) or 1))) as pool:
+            yield from enumerate(pool.map(call, items))
+
+    def describe(self) -> dict[str, Any]:
+        return super().describe() | {"engine": "local", "threads": self.workers}
 
 
 class ProcessExecutor(Executor):
@@ -225,6 +244,22 @@ def make_executor(engine: str = "local", address: str = "", workers: int = 1) ->
         return DaskExecutor(address, workers)
     n = workers or cpu_count()
     return InProcessExecutor() if n == 1 else ProcessExecutor(n)
+
+
+@contextlib.contextmanager
+def command_executor(
+    engine: str, address: str, workers: int, threads: int = 0, in_process: str = "serial"
+) -> Iterator[tuple[Executor | None, float]]:
+    """The executor of one command's config (``engine``, ``address``, ``workers``) and the seconds
+    it took to start: ``make_executor`` when the config distributes, else this process:
+    ``in_process = "serial"`` gives None (the caller runs its own multi-threaded C++ loop),
+    ``"threads"`` a ``ThreadExecutor`` of ``threads``. Closed on exit."""
+    if not distributes(engine, workers):
+        yield (ThreadExecutor(threads) if in_process == "threads" else None), 0.0
+        return
+    t = time.perf_counter()
+    with make_executor(engine, address, workers) as ex:
+        yield ex, time.perf_counter() - t
 
 
 def distributes(engine: str, workers: int) -> bool:

@@ -1,0 +1,85 @@
+"""The shared command runner: folder in, folder out (hloc style), for every radsfm command.
+
+``run_command`` does what each command needs around its library function, in one place:
+
+1. OUTPUT checked before any work (not INPUT, not inside it, ``--overwrite`` for an existing one);
+2. matplotlib imported on a background thread while the model is read and solved (when the
+   command draws plots);
+3. INPUT read (``read_model``), the command's ``solve(model)`` run;
+4. ``report.json`` built (version, command line, resolved config, seed, statistics, timings);
+5. the model, plots and report written into a temporary folder beside OUTPUT and renamed into
+   place (``atomic_output_dir``): a failed run leaves nothing behind, INPUT is never touched.
+
+A command supplies ``solve(model) -> result`` (the result has ``stats`` and ``timings``) and
+``write(out_dir, result, model_format, report)``, which writes the model files and its extras
+(plots, PLY) and may add entries to the report.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any, Protocol, TypeVar
+
+from radsfm.io.colmap import Model, atomic_output_dir, check_output, read_model
+from radsfm.report.json_report import build_report, write_report
+
+
+class CommandResult(Protocol):
+    stats: dict[str, Any]
+    timings: dict[str, float]
+
+
+R = TypeVar("R", bound=CommandResult)
+
+
+def run_command(
+    command: str,
+    input_path: str | Path,
+    output_path: str | Path,
+    solve: Callable[[Model], R],
+    write: Callable[[Path, R, str, dict[str, Any]], None],
+    *,
+    config: dict[str, Any],
+    seed: int | None,
+    overwrite: bool = False,
+    plots: bool = False,
+    extra: dict[str, Any] | None = None,
+) -> tuple[R, dict[str, Any]]:
+    """Runs one command from INPUT to OUTPUT (see the module docstring); returns the result and
+    the report. ``config`` is the resolved configuration written to the report. Raises
+    ModelError / ConfigError on bad input, before anything is written."""
+    input_path, output_path = Path(input_path), Path(output_path)
+    check_output(input_path, output_path, overwrite)
+    preloading = None
+    if plots:
+        from radsfm.report.plots import preload_in_background
+
+        preloading = preload_in_background()
+    t0 = time.perf_counter()
+    model = read_model(input_path)
+    t_read = time.perf_counter() - t0
+    result = solve(model)
+    result.timings = {"read_model_s": t_read, **result.timings}
+    report = build_report(
+        command,
+        config,
+        seed,
+        result.stats,
+        result.timings,
+        extra={
+            "input": str(input_path),
+            "output": str(output_path),
+            "input_format": model.format,
+            **(extra or {}),
+        },
+    )
+    with atomic_output_dir(output_path, overwrite) as tmp:
+        if preloading is not None:
+            preloading.join()
+        write(tmp, result, model.format, report)
+        result.timings["total_s"] = time.perf_counter() - t0
+        report["timings_s"] = dict(result.timings)
+        write_report(tmp / "report.json", report)
+    return result, report

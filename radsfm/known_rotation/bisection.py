@@ -1,0 +1,405 @@
+"""The L-infinity solve of paper 002: bisection over the LP feasibility tests, per connected
+component, with outlier rounds (``solve_known_rotation``).
+
+Each component of the camera-point graph is solved on its own (its gauge is its own). A round
+bisects eps between a lower bound (infeasible LPs) and an upper bound (the max residual that a
+feasible LP's solution certifies) until they are within ``tolerance``; when the optimum is above
+``max_error``, the LP at ``max_error`` names the outliers (the support of its multipliers, the
+witness rule) and the round is repeated without them, at most ``max_outlier_rounds`` times.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from radsfm.config import KnownRotationConfig
+from radsfm.errors import KnownRotationError
+from radsfm.known_rotation.lp import (
+    HYBRID_GAP,
+    HYBRID_MAX_OBS,
+    LPStep,
+    _KnownRotationLP,
+)
+from radsfm.known_rotation.problem import KnownRotationProblem
+
+# --------------------------------------------------------------------------------------------
+# Bisection
+
+
+@dataclass
+class _Bisection:
+    eps: float
+    t: np.ndarray
+    X: np.ndarray
+    residuals: np.ndarray
+    eps_lower: float
+    steps: list[LPStep]
+    certified: bool  # eps_upper - eps_lower <= tolerance
+
+
+def _bisect(
+    lp: _KnownRotationLP,
+    options: KnownRotationConfig,
+    eps_upper: float,
+    init: tuple[np.ndarray, np.ndarray] | None,
+    steps: list[LPStep] | None = None,
+) -> _Bisection:
+    """Algorithm 1 with the upper bound tightened to each solution's max residual.
+
+    'bisection': next eps is the midpoint. 'dinkelbach': next eps is just below the current upper
+    bound (eps_u - tolerance/2): the LP's max-margin solution at that level is the Dinkelbach step
+    (its max residual is the next upper bound), and an infeasible answer there certifies the
+    optimum within the tolerance; when a step gains less than a quarter of the gap the next one is
+    a bisection step (safeguard against slow Dinkelbach tails).
+    """
+    tol = options.tolerance
+    steps = [] if steps is None else steps
+    eps_l = 0.0
+    eps_u = eps_upper
+    best_t: np.ndarray | None = None
+    best_X: np.ndarray | None = None
+    best_r: np.ndarray | None = None
+    r: np.ndarray | None
+    if init is not None:
+        r = lp.residuals(*init)
+        if np.max(r) <= eps_u:
+            best_t, best_X, best_r = init[0], init[1], r
+            eps_u = float(np.max(r))
+    max_x = float(np.max(lp.norm_x)) if lp.model == "radial" else 1e7
+
+    if best_t is None:
+        # Find a first feasible level (doubling), starting at eps_upper.
+        eps = eps_u
+        while True:
+            t, X, s, status, dt = lp.solve(eps)
+            rmax = float(np.max(lp.residuals(t, X))) if t is not None else np.inf
+            ok = t is not None and rmax <= eps * (1 + 1e-9) + 1e-12
+            steps.append(LPStep(eps, bool(ok), s, rmax, dt, status))
+            if t is not None and np.isfinite(rmax):
+                best_t, best_X, best_r = t, X, lp.residuals(t, X)
+                eps_u = rmax
+                break
+            eps_l = eps
+            if eps > max_x:
+                raise KnownRotationError(
+                    "the cheirality constraints alone are infeasible (no positions put every "
+                    "point in front of its cameras): wrong rotations or gross outliers"
+                )
+            eps = min(2 * eps, max_x * (1 + 1e-6) + 1.0)
+
+    last_gain = np.inf
+    best_not_central = False
+    while len(steps) < options.max_lps:
+        gap = eps_u - eps_l
+        if gap <= tol:
+            break
+        if options.scheme == "dinkelbach" and last_gain > 0.25 * gap:
+            eps = max(eps_u - tol / 2, 0.5 * (eps_l + eps_u))
+        elif eps_l <= 0.0:
+            eps = eps_u / 4  # no lower bound yet: descend fast (eps* is usually ~1 px)
+        elif eps_u > 2 * eps_l:
+            eps = float(np.sqrt(eps_l * eps_u))  # geometric while the bracket is wide
+        else:
+            eps = 0.5 * (eps_l + eps_u)
+        warm = (
+            options.hybrid
+            and lp.method != "structured"  # already fast; the hybrid is for HiGHS's IPM
+            and lp.m <= HYBRID_MAX_OBS
+            and eps_l > 0.0
+            and gap < HYBRID_GAP * eps_u
+        )
+        t, X, s, status, dt = lp.solve(eps, warm_simplex=warm)
+        eps = getattr(lp, "last_eps", eps)  # the level actually decided (see solve)
+        if t is None and np.isnan(s):
+            # undecided at the solver's accuracy: stop with the bracket so far (reported as
+            # not certified when it is wider than the tolerance)
+            steps.append(LPStep(eps, False, s, np.inf, dt, status))
+            break
+        r = lp.residuals(t, X) if t is not None else None
+        rmax = float(np.max(r)) if r is not None else np.inf
+        ok = rmax <= eps * (1 + 1e-9) + 1e-12
+        steps.append(
+            LPStep(eps, bool(ok), s, rmax, dt, status + (" (warm simplex)" if warm else ""))
+        )
+        prev_u = eps_u
+        if r is not None and rmax < eps_u:
+            best_t, best_X, best_r, eps_u = t, X, r, rmax
+            # a warm-simplex vertex, or an interior point solve stopped at its infeasibility
+            # certificate: an upper bound, but not a central point of the sublevel set
+            best_not_central = warm or lp.last_not_central
+        if not ok and s > 0:
+            eps_l = max(eps_l, eps)
+        elif not ok:
+            # s* <= 0 but the solution misses eps by solver tolerance: count it as feasible
+            # at its own residual (already taken as upper bound), no lower bound.
+            pass
+        last_gain = prev_u - eps_u if ok else 0.0
+    if best_not_central:
+        # A warm-simplex vertex or an early-stopped interior point iterate certified the upper
+        # bound: not a central point of the sublevel set. One interior point solve at that
+        # level gives a central solution (max residual <= eps_u, much closer to the truth).
+        t, X, s, status, dt = lp.solve(eps_u * (1 + 1e-9))
+        r = lp.residuals(t, X) if t is not None else None
+        rmax = float(np.max(r)) if r is not None else np.inf
+        steps.append(LPStep(eps_u, rmax <= eps_u * (1 + 1e-6), s, rmax, dt, status + " (central)"))
+        if r is not None and rmax <= eps_u * (1 + 1e-6):
+            best_t, best_X, best_r, eps_u = t, X, r, max(rmax, eps_l)
+    assert best_t is not None and best_X is not None and best_r is not None
+    return _Bisection(eps_u, best_t, best_X, best_r, eps_l, steps, bool(eps_u - eps_l <= tol))
+
+
+# --------------------------------------------------------------------------------------------
+# Driver: preprocessing, components, outliers
+
+
+@dataclass
+class ComponentReport:
+    cameras: np.ndarray  # global camera indices
+    num_points: int
+    num_observations: int  # in the final LP
+    lp_rows: int
+    lp_cols: int
+    lp_nonzeros: int
+    lp_method: str
+    eps: float  # final L-infinity radial error (px)
+    eps_lower: float
+    outlier_rounds: int
+    steps: list[LPStep]  # the final round's LPs (outlier test, then the bisection)
+
+
+@dataclass
+class KnownRotationResult:
+    t: np.ndarray  # (I, d) NaN for cameras not solved
+    X: np.ndarray  # (J, 3) NaN for dropped points
+    eps: float  # max over components of the L-infinity error (px)
+    residuals: np.ndarray  # (M,) px, NaN for observations not in the final LPs
+    obs_used: np.ndarray  # (M,) bool
+    outliers: np.ndarray  # (K,) observation indices removed as outliers, in removal order
+    dropped_obs: np.ndarray  # (M,) bool: dropped as under-determined (point < min_views, ...)
+    point_solved: np.ndarray  # (J,) bool
+    camera_solved: np.ndarray  # (I,) bool
+    num_points_dropped: int
+    num_cameras_dropped: int
+    components: list[ComponentReport]
+    total_time: float
+    lp_time: float
+    num_lps: int
+    model: str = "radial"
+    removed_pairs: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), np.int64))
+
+    def summary(self) -> dict:
+        return {
+            "model": self.model,
+            "eps": self.eps,
+            "num_lps": self.num_lps,
+            "lp_time": self.lp_time,
+            "total_time": self.total_time,
+            "outliers_removed": len(self.outliers),
+            "points_dropped": self.num_points_dropped,
+            "cameras_dropped": self.num_cameras_dropped,
+            "components": [
+                {
+                    "cameras": len(c.cameras),
+                    "points": c.num_points,
+                    "observations": c.num_observations,
+                    "lp_rows": c.lp_rows,
+                    "lp_cols": c.lp_cols,
+                    "lp_nonzeros": c.lp_nonzeros,
+                    "lp_method": c.lp_method,
+                    "eps": c.eps,
+                    "outlier_rounds": c.outlier_rounds,
+                    "lps_final_round": len(c.steps),
+                }
+                for c in self.components
+            ],
+        }
+
+
+def _prune(obs: np.ndarray, cam: np.ndarray, pt: np.ndarray, min_views: int) -> np.ndarray:
+    """Observation indices (subset of ``obs``) after iteratively dropping points seen by fewer
+    than ``min_views`` distinct cameras and cameras with fewer than 2 observations."""
+    while True:
+        c, p = cam[obs], pt[obs]
+        # distinct (camera, point) pairs per point
+        pair = np.unique(np.stack([p, c], 1), axis=0) if len(obs) else np.zeros((0, 2), int)
+        views = np.bincount(pair[:, 0], minlength=int(pt.max(initial=0)) + 1)
+        cam_obs = np.bincount(c, minlength=int(cam.max(initial=0)) + 1)
+        keep = (views[p] >= min_views) & (cam_obs[c] >= 2)
+        if keep.all():
+            return obs
+        obs = obs[keep]
+
+
+def _components(obs: np.ndarray, cam: np.ndarray, pt: np.ndarray) -> list[np.ndarray]:
+    """Connected components of the camera-point graph (label propagation with numpy)."""
+    if len(obs) == 0:
+        return []
+    c, p = cam[obs], pt[obs]
+    ucam, ci = np.unique(c, return_inverse=True)
+    upt, pi = np.unique(p, return_inverse=True)
+    lab_c = np.arange(len(ucam))
+    while True:
+        lab_p = np.full(len(upt), len(ucam))
+        np.minimum.at(lab_p, pi, lab_c[ci])
+        new_c = lab_c.copy()
+        np.minimum.at(new_c, ci, lab_p[pi])
+        if np.array_equal(new_c, lab_c):
+            break
+        lab_c = new_c[new_c]  # pointer jumping speeds up long chains
+    lab = lab_c[ci]
+    return [obs[lab == k] for k in np.unique(lab)]
+
+
+def _local(obs, cam, pt):
+    ucam, ci = np.unique(cam[obs], return_inverse=True)
+    upt, pi = np.unique(pt[obs], return_inverse=True)
+    return ucam, upt, ci, pi
+
+
+def solve_known_rotation(
+    problem: KnownRotationProblem,
+    options: KnownRotationConfig | None = None,
+    model: str = "radial",
+) -> KnownRotationResult:
+    """Globally optimal L-infinity positions and points (per component) with outlier rounds."""
+    options = options or KnownRotationConfig()
+    options.check()
+    if model not in ("radial", "pinhole"):
+        raise ValueError("model must be radial or pinhole")
+    if model == "pinhole" and problem.focal is None:
+        raise ValueError("the pinhole baseline needs focal lengths")
+    t_start = time.perf_counter()
+    d = 2 if model == "radial" else 3
+    cam, pt = problem.obs_cam, problem.obs_point
+    x_all = problem.centred()
+    M = problem.num_observations
+    if M == 0:
+        raise KnownRotationError("the problem has no observations")
+    obs0 = _prune(np.arange(M), cam, pt, options.min_views)
+    dropped_obs = np.ones(M, bool)
+    dropped_obs[obs0] = False
+    if len(obs0) == 0:
+        raise KnownRotationError(
+            f"no point is seen by {options.min_views} or more cameras: nothing is determined"
+        )
+    t_out = np.full((problem.num_cameras, d), np.nan)
+    X_out = np.full((problem.num_points, 3), np.nan)
+    res_out = np.full(M, np.nan)
+    outliers: list[np.ndarray] = []
+    reports: list[ComponentReport] = []
+    num_lps = 0
+    lp_time = 0.0
+    eps_max = 0.0
+
+    # Work list: (observation subset, outlier rounds used, previous solution (global arrays)).
+    work: list[tuple[np.ndarray, int, tuple[np.ndarray, np.ndarray] | None]] = [
+        (c, 0, None) for c in _components(obs0, cam, pt)
+    ]
+    while work:
+        obs, rounds, prev = work.pop()
+        ucam, upt, ci, pi = _local(obs, cam, pt)
+        lp = _KnownRotationLP(
+            problem.R[ucam],
+            ci,
+            pi,
+            x_all[obs],
+            len(upt),
+            options,
+            model,
+            problem.focal[ucam] if problem.focal is not None else None,
+        )
+        init = None
+        if prev is not None:
+            init = (prev[0][ucam], prev[1][upt])
+            if not (np.all(np.isfinite(init[0])) and np.all(np.isfinite(init[1]))):
+                init = None
+        eps_u = (
+            options.eps_upper_or_none
+            if options.eps_upper_or_none is not None
+            else float(np.max(lp.norm_x) if model == "radial" else 200.0)
+        )
+        steps: list[LPStep] = []
+        if rounds < options.max_outlier_rounds:
+            # Outlier test: one LP at max_error. Infeasible: the support of its multipliers is
+            # a set of observations that cannot be fitted together within max_error (it bounds
+            # the optimum from below): detach it and start again. Feasible: no outlier round
+            # is needed, and its solution is the first upper bound of the bisection.
+            t, X, s_val, status, dt = lp.solve(options.max_error, need_duals=True)
+            r = lp.residuals(t, X) if t is not None else None
+            rmax = float(np.max(r)) if r is not None else np.inf
+            feasible = rmax <= options.max_error * (1 + 1e-9)
+            steps.append(LPStep(options.max_error, feasible, s_val, rmax, dt, status))
+            num_lps += 1
+            lp_time += dt
+            if feasible:
+                init, eps_u = (t, X), rmax
+            elif s_val > 0:
+                w = lp.last_obs_weight
+                if w is not None and np.max(w) > 0:
+                    bad_local = np.flatnonzero(w > options.witness_rel * np.max(w))
+                elif r is not None:  # primal form: the residuals that bound the optimum
+                    bad_local = np.flatnonzero(r >= rmax - max(options.tolerance, 0.01 * rmax))
+                else:
+                    raise KnownRotationError("infeasible LP without multipliers or a solution")
+                bad = obs[bad_local]
+                outliers.append(bad)
+                rest = _prune(np.setdiff1d(obs, bad), cam, pt, options.min_views)
+                dropped_obs[np.setdiff1d(obs, np.concatenate([rest, bad]))] = True
+                full_t = np.full((problem.num_cameras, d), np.nan)
+                full_X = np.full((problem.num_points, 3), np.nan)
+                if t is not None:
+                    full_t[ucam], full_X[upt] = t, X
+                for comp in _components(rest, cam, pt):
+                    work.append((comp, rounds + 1, (full_t, full_X)))
+                continue
+        b = _bisect(lp, options, eps_u, init)
+        num_lps += len(b.steps)
+        lp_time += sum(st.lp_time for st in b.steps)
+        t_out[ucam], X_out[upt] = b.t, b.X
+        res_out[obs] = b.residuals
+        eps_max = max(eps_max, b.eps)
+        reports.append(
+            ComponentReport(
+                cameras=ucam,
+                num_points=len(upt),
+                num_observations=len(obs),
+                lp_rows=lp.num_row,
+                lp_cols=lp.num_col,
+                lp_nonzeros=lp.num_nz,
+                lp_method=lp.method,
+                eps=b.eps,
+                eps_lower=b.eps_lower,
+                outlier_rounds=rounds,
+                steps=steps + b.steps,
+            )
+        )
+    out_idx = np.concatenate(outliers) if outliers else np.zeros(0, np.int64)
+    used = np.isfinite(res_out)
+    point_solved = np.all(np.isfinite(X_out), axis=1)
+    camera_solved = np.all(np.isfinite(t_out), axis=1)
+    seen_pts = np.unique(pt)
+    seen_cams = np.unique(cam)
+    return KnownRotationResult(
+        t=t_out,
+        X=X_out,
+        eps=eps_max,
+        residuals=res_out,
+        obs_used=used,
+        outliers=out_idx,
+        dropped_obs=dropped_obs,
+        point_solved=point_solved,
+        camera_solved=camera_solved,
+        num_points_dropped=int(np.sum(~point_solved[seen_pts])),
+        num_cameras_dropped=int(np.sum(~camera_solved[seen_cams])),
+        components=reports,
+        total_time=time.perf_counter() - t_start,
+        lp_time=lp_time,
+        num_lps=num_lps,
+        model=model,
+        removed_pairs=np.stack([cam[out_idx], pt[out_idx]], 1)
+        if len(out_idx)
+        else np.zeros((0, 2), np.int64),
+    )

@@ -1,0 +1,384 @@
+"""``radsfm known-rotation``: globally optimal L-infinity SfM of 1D radial cameras, then full
+cameras.
+
+``known_rotation_sfm(model, config)`` is the library entry point (the CLI only parses, loads, writes
+and renders):
+
+1. The input's rotations, tracks and principal points (its translations, points and distortion are
+   ignored: they may be garbage) go to the L-infinity LP of ``known_rotation.bisection`` (paper
+   002): per camera t1, t2 and per point X, bisection to ``tolerance`` px, outlier rounds until
+   the radial error is <= ``max_error`` px; removed outliers are detached, under-determined
+   points dropped.
+2. Unless ``no_upgrade``: per camera the upgrade of paper 001 (``_core.radial_upgrade``) with R,
+   t1, t2 known from the LP on that camera's inlier observations gives t3, f and the distortion
+   ``distortion`` (or ``auto``: the auto score of ``radsfm.rational`` over the candidates); of
+   the solver's solutions the one with the lowest pixel reprojection error wins. Each image gets
+   its own new COLMAP camera (``radsfm.localize.camera_fit.camera_for``: D(2,0) -> RADIAL
+   exactly, ...); the principal point is the input's. Cameras whose upgrade is ill-posed keep
+   their input camera and t3 = 0, are held constant in the bundle adjustment, and the report
+   says why.
+3. A full bundle adjustment through pycolmap (Ceres) of points, translations and intrinsics
+   (focal length and distortion; principal point fixed) with the rotations held constant
+   (``constant_rig_from_world_rotation``): the rotations of the output are the input's exactly.
+
+The LP solution has a global scale (the cheirality bound of the LP sets it); it is kept.
+
+With ``no_upgrade`` the output model holds what a COLMAP model can of a radial solution: every
+solved image's pose with the input rotation, t = (t1, t2, 0) (t3 is not observed by a radial
+camera; a COLMAP projection of this pose is meaningless, only the radial line through the
+principal point is), the input cameras unchanged, and the LP points (outlier observations
+detached, under-determined points deleted).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import pycolmap
+
+from radsfm.cameras import colmap_project
+from radsfm.config import KnownRotationConfig
+from radsfm.errors import KnownRotationError, ModelError
+from radsfm.io.colmap import (
+    Model,
+    apply_localizations,
+    apply_points,
+    detach_observations,
+    extract_arrays,
+)
+from radsfm.known_rotation.bisection import KnownRotationResult, solve_known_rotation
+from radsfm.known_rotation.bundle_adjust import bundle_adjust
+from radsfm.known_rotation.problem import problem_from_model
+from radsfm.known_rotation.radial_ba import adjust_lp_solution
+from radsfm.known_rotation.upgrade import resolve_pinhole, upgrade_cameras
+from radsfm.report.stats import error_stats
+
+# Upgraded cameras whose median reprojection error exceeds this times max_error join the bundle
+# adjustment only after a first adjustment without them (and a re-solve on its points).
+POOR_UPGRADE_FACTOR = 2.0
+
+
+@dataclass
+class KnownRotationSfMResult:
+    reconstruction: pycolmap.Reconstruction
+    lp: KnownRotationResult
+    stats: dict[str, Any]
+    timings: dict[str, float]
+    cameras: list[dict[str, Any]] = field(default_factory=list)
+    # Per observation (of the model's tracks): LP radial residual, and reprojection errors (px)
+    # with the upgraded cameras before / after the bundle adjustment (NaN where not used).
+    radial_residuals: np.ndarray | None = None
+    errors_before_ba: np.ndarray | None = None
+    errors_after_ba: np.ndarray | None = None
+    point_xyz: np.ndarray | None = None  # (K, 3) of the written points
+    point_errors: np.ndarray | None = None  # (K,) mean reprojection error per written point
+
+
+def _observation_errors(
+    rec: pycolmap.Reconstruction,
+    image_ids: np.ndarray,
+    obs_cam: np.ndarray,
+    obs_point: np.ndarray,
+    xy: np.ndarray,
+    X: np.ndarray,
+    use: np.ndarray,
+) -> np.ndarray:
+    """Pixel reprojection error per observation through the model's cameras (NaN where unused)."""
+    err = np.full(len(xy), np.nan)
+    for k, iid in enumerate(image_ids):
+        m = use & (obs_cam == k)
+        if not m.any():
+            continue
+        im = rec.images[int(iid)]
+        P = im.cam_from_world().matrix()
+        Xc = X[obs_point[m]] @ P[:, :3].T + P[:, 3]
+        err[m] = np.linalg.norm(colmap_project(im.camera, Xc) - xy[m], axis=1)
+    return err
+
+
+def _set_poses(rec: pycolmap.Reconstruction, poses: dict[int, pycolmap.Rigid3d]) -> None:
+    """Poses of images alone in their frame with a trivial rig (the input cameras kept)."""
+    direct, moved = {}, {}
+    for iid, pose in poses.items():
+        im = rec.images[iid]
+        frame = rec.frames[im.frame_id]
+        rig = rec.rigs[frame.rig_id]
+        if len(list(frame.data_ids)) == 1 and rig.num_sensors() == 1:
+            direct[iid] = pose
+        else:  # a multi-sensor frame: the image gets its own frame (and a copy of its camera)
+            moved[iid] = (pycolmap.Camera(im.camera), pose)
+    for iid, pose in direct.items():
+        rec.frames[rec.images[iid].frame_id].rig_from_world = pose
+    if moved:
+        apply_localizations(rec, moved)
+
+
+def known_rotation_sfm(
+    model: Model,
+    config: KnownRotationConfig = KnownRotationConfig(),  # noqa: B008
+    progress: Callable[[int, int], None] | None = None,
+) -> KnownRotationSfMResult:
+    """Positions and points from the input's rotations (L-infinity LP), then full cameras and BA.
+
+    With ``radial_ba`` (and the upgrade and BA on) the upgrade and bundle adjustment run from two
+    starts, the L2 radial adjustment of the LP solution and the LP solution itself, and the one
+    whose bundle adjustment ends at the lower (robust) cost is kept: the full adjustment has
+    local minima (focal length against t3 on narrow-angle or shallow scenes), and neither start is
+    better on every scene (measured: the radial BA start is far better on hloc-sacre-coeur, the
+    LP start slightly better on a synthetic 8-image scene). The LP is solved once.
+
+    Raises ModelError for unusable input (no registered images, nothing determined, LP/HiGHS
+    failures) and ConfigError for bad options."""
+    first = _known_rotation_sfm(model, config, progress)
+    if not (config.radial_ba and config.ba and not config.no_upgrade and "ba" in first.stats):
+        return first
+    t0 = time.perf_counter()
+    second = _known_rotation_sfm(
+        model, dataclasses.replace(config, radial_ba=False), None, lp=first.lp
+    )
+    t_second = time.perf_counter() - t0
+    costs = {
+        "radial_ba": first.stats["ba"]["final_cost"],
+        "lp": second.stats.get("ba", {}).get("final_cost", math.inf),
+    }
+    best = first if costs["radial_ba"] <= costs["lp"] else second
+    chosen = min(costs, key=lambda k: costs[k])
+    best.stats["ba_start"] = {"final_cost": costs, "chosen": chosen}
+    best.timings["second_start_s"] = t_second
+    return best
+
+
+def _known_rotation_sfm(
+    model: Model,
+    config: KnownRotationConfig,
+    progress: Callable[[int, int], None] | None = None,
+    lp: KnownRotationResult | None = None,
+) -> KnownRotationSfMResult:
+    """Positions and points from the input's rotations (L-infinity LP), then full cameras and BA.
+
+    Raises ModelError for unusable input (no registered images, nothing determined, LP/HiGHS
+    failures) and ConfigError for bad options."""
+    config.check()
+    timings: dict[str, float] = {}
+    warnings: list[str] = []
+    rec_in = model.reconstruction
+    if not any(im.has_pose for im in rec_in.images.values()):
+        raise ModelError(
+            "the input has no registered images: known-rotation needs the rotations of its poses"
+        )
+    if rec_in.num_points3D() == 0:
+        raise ModelError("the input has no 3D points: known-rotation needs its tracks")
+    t0 = time.perf_counter()
+    views, tracks = extract_arrays(model)
+    problem = problem_from_model(model)
+    timings["extract_s"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    if lp is None:
+        try:
+            lp = solve_known_rotation(problem, config)
+        except KnownRotationError as e:
+            raise ModelError(f"known-rotation LP failed: {e}") from None
+        timings["lp_total_s"] = time.perf_counter() - t0
+        timings["lp_solve_s"] = lp.lp_time
+    if not lp.camera_solved.any():
+        raise ModelError("known-rotation LP: no camera could be solved (view graph too weak)")
+    if len(lp.components) > 1:
+        warnings.append(
+            f"the view graph has {len(lp.components)} connected components: their relative "
+            "position and scale are not determined (each has its own gauge)"
+        )
+    if lp.num_cameras_dropped:
+        warnings.append(
+            f"{lp.num_cameras_dropped} camera(s) are not determined (too few observations of "
+            f"points seen by >= {config.min_views} views): poses left unregistered-like (input)"
+        )
+    if lp.eps > config.max_error:
+        warnings.append(
+            f"L-infinity radial error {lp.eps:.3g} px > max_error {config.max_error:g} px "
+            "(outlier rounds exhausted)"
+        )
+
+    rec = pycolmap.Reconstruction(rec_in)
+    n_cams = problem.num_cameras
+    M = problem.num_observations
+    obs_cam, xy = problem.obs_cam, problem.obs_xy
+    use = lp.obs_used.copy()
+    X = np.where(lp.point_solved[:, None], lp.X, 0.0)
+    t12_all = np.where(lp.camera_solved[:, None], lp.t, 0.0)
+    radial_ba_stats: dict[str, Any] = {"run": False}
+    radial_res: np.ndarray = lp.residuals
+    if config.radial_ba and use.any():
+        t0 = time.perf_counter()
+        try:
+            t12_all, X, radial_res, radial_ba_stats = adjust_lp_solution(
+                problem, lp.point_solved, lp.camera_solved, use, t12_all, X,
+                config.radial_ba_max_iterations,
+            )  # fmt: skip
+        except ValueError as e:
+            warnings.append(f"radial bundle adjustment skipped: {e}")
+        timings["radial_ba_s"] = time.perf_counter() - t0
+    keep_point = lp.point_solved.copy()
+    t0 = time.perf_counter()
+    cam_records, poses, new_cams, ba_images = upgrade_cameras(
+        rec_in, views.image_ids, problem, lp.camera_solved, t12_all, X, use, radial_res, config,
+        progress,
+    )  # fmt: skip
+    timings["upgrade_s"] = time.perf_counter() - t0
+
+    # The model: poses (input rotations), cameras, points (outliers detached, dropped deleted).
+    t0 = time.perf_counter()
+    _set_poses(rec, {k: v for k, v in poses.items() if k not in new_cams})
+    if new_cams:
+        apply_localizations(rec, new_cams)
+    keep_obs = use & keep_point[problem.obs_point]
+    keep_point = apply_points(rec, tracks, X, keep_point, keep_obs)
+    keep_obs &= keep_point[problem.obs_point]
+    timings["model_s"] = time.perf_counter() - t0
+
+    stats: dict[str, Any] = {
+        "lp": lp.summary(),
+        "num_cameras": n_cams,
+        "num_points_input": int(problem.num_points),
+        "num_observations_input": int(M),
+        "linf_radial_error_px": lp.eps,
+        "outliers_removed": int(len(lp.outliers)),
+        "observations_dropped_underdetermined": int(np.sum(lp.dropped_obs)),
+        "points_dropped": int(lp.num_points_dropped),
+        "cameras_dropped": int(lp.num_cameras_dropped),
+        "num_components": len(lp.components),
+        "bisection": _bisection_stats(lp),
+        "radial_residuals_px": error_stats(lp.residuals[use]),
+        "radial_ba": radial_ba_stats,
+        "radial_residuals_after_radial_ba_px": error_stats(radial_res[use]),
+        "no_upgrade": bool(config.no_upgrade),
+        "upgraded_cameras": len(new_cams),
+        "points_written": int(rec.num_points3D()),
+        "warnings": warnings,
+    }
+    out = KnownRotationSfMResult(
+        rec, lp, stats, timings, cam_records, radial_residuals=lp.residuals
+    )
+    if not config.no_upgrade:
+        failed = [c for c in cam_records if c["solved"] and not c["upgraded"]]
+        if failed:
+            warnings.append(
+                f"{len(failed)} camera(s) not upgraded (input camera and t3 = 0 kept, constant "
+                "in the bundle adjustment): see cameras[].reason"
+            )
+        keep_obs_up = keep_obs & np.isin(views.image_ids[obs_cam], np.array(ba_images, np.int64))
+        out.errors_before_ba = _observation_errors(
+            rec, views.image_ids, obs_cam, problem.obs_point, xy, X, keep_obs_up
+        )
+        stats["reprojection_error_before_ba_px"] = error_stats(out.errors_before_ba[keep_obs_up])
+        if config.ba and ba_images:
+            t0 = time.perf_counter()
+            # Cameras whose upgrade fits poorly (e.g. the pinhole fallback of a narrow-angle
+            # photo) would drag the points: first adjust without them, then re-solve their
+            # pose and focal length on the adjusted points, then adjust everything.
+            poor = [
+                c
+                for c in cam_records
+                if c["upgraded"]
+                and c["upgrade_error_px"]["median"] > POOR_UPGRADE_FACTOR * config.max_error
+            ]
+            poor_ids = {c["image_id"] for c in poor}
+            first = [iid for iid in ba_images if iid not in poor_ids]
+            if poor and first:
+                stats["ba_first_stage"] = bundle_adjust(
+                    rec, first, config, problem.R, views.image_ids
+                )
+                for c in poor:
+                    c["resolved_after_first_ba"] = resolve_pinhole(rec, c["image_id"])
+                    if not c["resolved_after_first_ba"]:
+                        c["upgraded"] = False
+                        c["reason"] = "upgrade_poor (no valid pose on the adjusted points)"
+                        ba_images.remove(c["image_id"])
+            stats["ba"] = bundle_adjust(rec, ba_images, config, problem.R, views.image_ids)
+            rec.update_point_3d_errors()
+            timings["ba_s"] = time.perf_counter() - t0
+            for c in cam_records:
+                if c["upgraded"]:
+                    cam = rec.images[c["image_id"]].camera
+                    c["camera_params_after_ba"] = [float(v) for v in cam.params]
+                    c["f_after_ba"] = float(cam.mean_focal_length())
+        Xa = np.zeros_like(X)
+        ids = tracks.point3D_ids
+        for k in np.flatnonzero(keep_point):
+            Xa[k] = rec.points3D[int(ids[k])].xyz
+        out.errors_after_ba = _observation_errors(
+            rec, views.image_ids, obs_cam, problem.obs_point, xy, Xa, keep_obs_up
+        )
+        if config.ba and ba_images:
+            # As COLMAP's mapper after each bundle adjustment: detach the observations whose
+            # reprojection error exceeds max_error (points left with < 2 are deleted).
+            big = keep_obs_up & ~(out.errors_after_ba <= config.max_error)
+            stats["observations_filtered_after_ba"] = int(big.sum())
+            if big.sum() > 0.5 * max(int(keep_obs_up.sum()), 1):
+                warnings.append(
+                    f"the bundle adjustment left {int(big.sum())} of {int(keep_obs_up.sum())} "
+                    f"observations above {config.max_error:g} px (detached): the distortion "
+                    "model cannot fit these cameras; try --distortion auto or another model"
+                )
+            if big.any():
+                keep_point = detach_observations(rec, tracks, keep_point, keep_obs, big)
+                keep_obs &= ~big & keep_point[problem.obs_point]
+                keep_obs_up &= keep_obs
+                out.errors_after_ba[~keep_obs_up] = np.nan
+        stats["reprojection_error_after_ba_px"] = error_stats(out.errors_after_ba[keep_obs_up])
+    # Points for the PLY, coloured by mean reprojection error (radial residual with no_upgrade).
+    ids_w = np.array(sorted(rec.points3D.keys()), dtype=np.int64)
+    out.point_xyz = np.array([rec.points3D[int(p)].xyz for p in ids_w]).reshape(-1, 3)
+    per_obs = out.errors_after_ba if out.errors_after_ba is not None else lp.residuals
+    owner = problem.obs_point
+    fin = np.isfinite(per_obs) & keep_obs
+    s = np.bincount(owner[fin], per_obs[fin], minlength=problem.num_points)
+    n = np.bincount(owner[fin], minlength=problem.num_points)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean = s / n
+    index = {int(p): k for k, p in enumerate(tracks.point3D_ids)}
+    out.point_errors = np.array([mean[index[int(p)]] for p in ids_w])
+    stats["cameras"] = cam_records
+    stats["cameras_summary"] = {
+        "solved": int(sum(c["solved"] for c in cam_records)),
+        "upgraded": int(sum(c["upgraded"] for c in cam_records)),
+        "f_px": [c.get("f_after_ba", c.get("f")) for c in cam_records],
+    }
+    return out
+
+
+def _bisection_stats(lp: KnownRotationResult) -> list[dict[str, Any]]:
+    """Per connected component: its LP's size and method, eps, and every bisection step."""
+    return [
+        {
+            "component": c,
+            "cameras": len(comp.cameras),
+            "points": comp.num_points,
+            "observations": comp.num_observations,
+            "lp_rows": comp.lp_rows,
+            "lp_cols": comp.lp_cols,
+            "lp_nonzeros": comp.lp_nonzeros,
+            "lp_method": comp.lp_method,
+            "eps": comp.eps,
+            "eps_lower": comp.eps_lower,
+            "outlier_rounds": comp.outlier_rounds,
+            "steps": [
+                {
+                    "eps": s.eps,
+                    "feasible": s.feasible,
+                    "max_residual": s.max_residual,
+                    "slack": s.slack,
+                    "lp_time_s": s.lp_time,
+                    "status": s.status,
+                }
+                for s in comp.steps
+            ],
+        }
+        for c, comp in enumerate(lp.components)
+    ]

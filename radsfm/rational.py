@@ -1,0 +1,150 @@
+"""The rational radial models of paper 001: catalogue, names, projection and the auto score.
+
+Paper 001 (Larsson et al., ICCV 2019) writes the lens as a radial rational function, eq. (4),
+
+    h(r) = (1 + sum_k mu_k r^2k) / (1 + sum_k lambda_k r^2k),
+
+used as a distortion model D(np, nd) (x = f h(|p|) p, p the pinhole point) or an undistortion
+model U(np, nd) (p = h(|x| / f) x / f). The catalogue of the models the core implements (code
+'D20', paper name 'D(2,0)', kind, parameter counts, minimal sample of the upgrade) is the C++
+table of ``_core.rational_models()``; everything here, the config and the CLI read it from there.
+
+``auto_scores`` is the one model-selection score of radsfm (``distortion: auto`` in localize and
+in the known-rotation upgrade): truncated squared residuals over a shared noise estimate plus a
+BIC-like penalty per distortion parameter.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from radsfm import _core
+from radsfm.errors import ConfigError
+
+
+@dataclass(frozen=True)
+class RationalModel:
+    code: str  # core spelling, 'D20'
+    name: str  # paper spelling, 'D(2,0)'
+    kind: str  # 'D' (distortion) or 'U' (undistortion)
+    num_mu: int  # np: numerator coefficients
+    num_lambda: int  # nd: denominator coefficients
+    minimal_sample: int  # points of the minimal upgrade (2 + np + nd)
+
+    @property
+    def num_params(self) -> int:
+        return self.num_mu + self.num_lambda
+
+
+def _catalogue() -> dict[str, RationalModel]:
+    if not hasattr(_core, "rational_models"):  # TEMPORARY until the core binds the table
+        return {
+            c: RationalModel(
+                c, f"{c[0]}({c[1]},{c[2]})", c[0], int(c[1]), int(c[2]), 2 + int(c[1]) + int(c[2])
+            )
+            for c in ("D10", "D20", "D30", "D33", "U01", "U10", "U02", "U03")
+        }
+    return {
+        m.code: RationalModel(m.code, m.name, m.kind, m.num_mu, m.num_lambda, m.minimal_sample)
+        for m in _core.rational_models()
+    }
+
+
+MODELS: dict[str, RationalModel] = _catalogue()
+IMPLEMENTED: tuple[str, ...] = tuple(MODELS)
+# The models ``distortion: auto`` tries by default (localize and known-rotation), and the weight of
+# the auto score's penalty per distortion parameter (1 = BIC).
+AUTO_CANDIDATES: tuple[str, ...] = ("D10", "D20", "D30", "U01", "U10", "U02", "U03")
+AUTO_PENALTY = 2.0
+# Rayleigh median: the median of |e| for isotropic 2D Gaussian noise of per-axis std sigma.
+_RAYLEIGH_MEDIAN = math.sqrt(2.0 * math.log(2.0))
+MIN_SIGMA_PX = 0.05  # floor of the noise estimate of the auto score (noise-free data)
+
+
+def paper_name(code: str) -> str:
+    """'D20' -> 'D(2,0)'."""
+    return MODELS[code].name
+
+
+def parse_distortion(value: Any, key: str = "localize.distortion") -> str:
+    """'auto', or a model in paper ('D(2,0)') or core ('D20') spelling -> 'auto' / 'D20'.
+
+    Raises ConfigError naming ``key`` for unknown names."""
+    choices = "auto, " + ", ".join(paper_name(c) for c in IMPLEMENTED)
+    if not isinstance(value, str):
+        raise ConfigError(f"{key} must be one of {choices}, got {value!r}")
+    s = re.sub(r"[\s(),]", "", value).upper()
+    if s == "AUTO":
+        return "auto"
+    if s not in MODELS:
+        raise ConfigError(f"{key} must be one of {choices}, got {value!r}")
+    return s
+
+
+def project(
+    X_cam_or_world: np.ndarray,
+    R: np.ndarray,
+    t: np.ndarray,
+    f: float,
+    mu,
+    lam,
+    code: str,
+    pp: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Pixels (N, 2) of points through the rational model (the core's project_radial) and a
+    validity mask (NaN rows: behind the camera or past the model's fold)."""
+    X = np.ascontiguousarray(X_cam_or_world, dtype=np.float64).reshape(-1, 3)
+    uv, valid = _core.project_radial(
+        X,
+        np.ascontiguousarray(R, dtype=np.float64),
+        np.ascontiguousarray(t, dtype=np.float64),
+        float(f),
+        [float(v) for v in mu],
+        [float(v) for v in lam],
+        code,
+        np.ascontiguousarray(pp, dtype=np.float64),
+    )
+    uv = np.array(uv, dtype=np.float64).reshape(-1, 2)
+    valid = np.asarray(valid, dtype=bool).reshape(-1) & np.all(np.isfinite(uv), axis=1)
+    uv[~valid] = np.nan
+    return uv, valid
+
+
+def auto_scores(
+    errors: dict[str, np.ndarray], max_error: float, penalty: float = AUTO_PENALTY
+) -> dict[str, dict[str, Any]]:
+    """The auto score of each candidate model (lower is better) from its reprojection errors
+    (px, inf where a match does not project) on the same matches:
+
+        score = sum_i min(e_i^2, max_error^2) / sigma^2 + penalty * k * ln(n),
+
+    k the model's distortion parameters, n the matches, sigma one noise estimate shared by the
+    candidates (the best candidate's median inlier error over the Rayleigh median, floored at
+    MIN_SIGMA_PX) so that the fits are compared on one scale; truncation makes the score robust to
+    the outliers any candidate leaves."""
+    T2 = max_error**2
+    medians = []
+    clean: dict[str, np.ndarray] = {}
+    for code, e in errors.items():
+        e = np.where(np.isfinite(e), e, np.inf)
+        clean[code] = e
+        inl = e[e <= max_error]
+        if inl.size:
+            medians.append(float(np.median(inl)))
+    sigma = max(min(medians) / _RAYLEIGH_MEDIAN, MIN_SIGMA_PX) if medians else 1.0
+    scores: dict[str, dict[str, Any]] = {}
+    for code, e in clean.items():
+        k = MODELS[code].num_params
+        fit = float(np.sum(np.minimum(e**2, T2))) / sigma**2
+        scores[code] = {
+            "score": fit + penalty * k * math.log(max(len(e), 2)),
+            "inliers": int(np.sum(e <= max_error)),
+            "num_params": k,
+            "sigma_px": sigma,
+        }
+    return scores
