@@ -30,7 +30,8 @@ from typing import Any
 from radsfm import known_rotation, localize, retriangulate
 from radsfm.config import Config, ConfigError, to_dict
 from radsfm.engine import Executor, make_executor
-from radsfm.io.colmap import ModelError, same_path
+from radsfm.errors import ModelError
+from radsfm.io.output import same_path
 from radsfm.report.json_report import build_report, write_report
 
 # Batch command -> (its folder-in, folder-out main, its config section).

@@ -13,6 +13,8 @@ shared validation helpers.
 from __future__ import annotations
 
 import dataclasses
+import math
+import re
 import sys
 from dataclasses import dataclass, field, fields
 from pathlib import Path
@@ -56,7 +58,15 @@ if hasattr(_core, "RansacOptions"):
 else:  # TEMPORARY
     import types
 
-    _RANSAC = types.SimpleNamespace(max_error=12.0, min_iterations=100, max_iterations=10000, confidence=0.9999, seed=0, lo=True, final_refinement=True)
+    _RANSAC = types.SimpleNamespace(
+        max_error=12.0,
+        min_iterations=100,
+        max_iterations=10000,
+        confidence=0.9999,
+        seed=0,
+        lo=True,
+        final_refinement=True,
+    )
 # retriangulate.method: the two-view hypotheses of a track.
 TRIANGULATION_METHODS = ("itd", "lindstrom", "dlt")
 # itd.lambda_solver: the root of (15) per ITD iteration.
@@ -93,12 +103,53 @@ class ITDConfig:
     max_iterations: int = _opt(_ITD.max_iterations, "Alg. 1 maxiter")
 
     def check(self) -> None:
+        _check_common(self, "itd")
         if self.lambda_solver not in LAMBDA_SOLVERS:
             raise ConfigError("itd.lambda_solver must be 'halley', 'newton' or 'quartic'")
         if not self.eps1 > 0 or not self.eps2 >= 0:
             raise ConfigError("itd.eps1 must be > 0 and itd.eps2 >= 0")
         if self.max_iterations < 1:
             raise ConfigError("itd.max_iterations must be >= 1")
+
+
+# Limits every option of that name has, in every section (the core's types and the machine's):
+# integers go to C++ ints (int32) except the seeds (uint64; below 2^63 for Python's seed mixing);
+# every float option is finite; and these upper bounds, past which a value only exhausts memory
+# or time (a grid of fit_grid^2 rays, one thread per core, a pixel threshold beyond any image).
+INT32_MAX = 2**31 - 1
+SEED_MAX = 2**63 - 1
+UPPER_LIMITS: dict[str, float] = {
+    "threads": 1024,
+    "workers": 1024,
+    "chunks": 1_000_000,
+    "fit_grid": 1000,
+    "max_error": 1e6,
+    "max_pairs": 1_000_000,
+    "lo_candidates": 10_000,
+    "max_lps": 100_000,
+}
+
+
+def _check_common(obj: Any, where: str) -> None:
+    """The limits above for every field of a section (nested sections have their own check)."""
+    for f in fields(obj):
+        v = getattr(obj, f.name)
+        name = f"{where}.{f.name}"
+        if isinstance(v, bool) or dataclasses.is_dataclass(v):
+            continue
+        if isinstance(v, int):
+            hi = SEED_MAX if f.name == "seed" else INT32_MAX
+            hi = int(min(hi, UPPER_LIMITS.get(f.name, hi)))
+            if v > hi:
+                raise ConfigError(f"{name} must be at most {hi}, got {v}")
+            if v < -INT32_MAX:
+                raise ConfigError(f"{name} must be at least -{INT32_MAX}, got {v}")
+        elif isinstance(v, float):
+            if not math.isfinite(v):
+                raise ConfigError(f"{name} must be a finite number, got {v}")
+            hi_f = UPPER_LIMITS.get(f.name)
+            if hi_f is not None and v > hi_f:
+                raise ConfigError(f"{name} must be at most {hi_f:g}, got {v:g}")
 
 
 def _check_candidates(candidates: Any, penalty: float, where: str) -> None:
@@ -190,6 +241,7 @@ class RetriangulateConfig(EngineOptions):
     itd: ITDConfig = _opt(ITDConfig(), "ITD solver (paper 000, Algorithm 1)")
 
     def check(self) -> None:
+        _check_common(self, "retriangulate")
         if self.method not in TRIANGULATION_METHODS:
             raise ConfigError("retriangulate.method must be one of itd, lindstrom, dlt")
         if not self.max_error > 0:
@@ -294,6 +346,7 @@ class LocalizeConfig(EngineOptions):
     )
 
     def check(self) -> None:
+        _check_common(self, "localize")
         parse_distortion(self.distortion, "localize.distortion")
         _check_candidates(self.candidates, self.auto_penalty, "localize")
         if self.camera_model:
@@ -407,6 +460,7 @@ class KnownRotationConfig:
         return self.eps_upper if self.eps_upper > 0 else None
 
     def check(self) -> None:
+        _check_common(self, "known_rotation")
         for name in ("tolerance", "max_error", "time_limit", "box"):
             if not 0 < getattr(self, name) < float("inf"):
                 raise ConfigError(f"known_rotation.{name} must be a finite number > 0")
@@ -458,6 +512,7 @@ class BatchConfig:
     plots: bool = _opt(True, "write OUT/summary.png")
 
     def check(self) -> None:
+        _check_common(self, "batch")
         if (
             not isinstance(self.commands, list)
             or not self.commands
@@ -489,6 +544,7 @@ class DemoConfig:
     known_rotation_points: int = _opt(300, "points of the known-rotation scene")
 
     def check(self) -> None:
+        _check_common(self, "demo")
         if self.num_images < 2 or self.num_points < 1:
             raise ConfigError("demo needs num_images >= 2 and num_points >= 1")
         if self.known_rotation_points < 20:
@@ -533,7 +589,50 @@ def to_dict(obj: Any) -> dict[str, Any]:
     return dataclasses.asdict(obj)
 
 
-def _merge(obj: Any, updates: dict[str, Any], where: str) -> Any:
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """yaml.safe_load that refuses a key given twice in one mapping (YAML keeps the last one
+    silently, which hides a typo'd override)."""
+
+
+def _construct_mapping(loader: yaml.SafeLoader, node: yaml.MappingNode, deep: bool = False):
+    seen: dict[Any, int] = {}
+    for key_node, _ in node.value:
+        key = loader.construct_object(key_node, deep=deep)
+        if key in seen:
+            raise ConfigError(
+                f"the key {key!r} is given twice (lines {seen[key] + 1} and "
+                f"{key_node.start_mark.line + 1})"
+            )
+        seen[key] = key_node.start_mark.line
+    return loader.construct_mapping(node, deep=deep)
+
+
+_UniqueKeyLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping)
+
+
+def _split_list(raw: str) -> list[str] | None:
+    """'[D(1,0), U(0,1)]' -> ['D(1,0)', 'U(0,1)']: a flow list split at the commas outside
+    parentheses (YAML would split 'D(1,0)' itself); None if ``raw`` is not a bracketed list."""
+    t = raw.strip()
+    if not (t.startswith("[") and t.endswith("]")):
+        return None
+    items, depth, cur = [], 0, ""
+    for ch in t[1:-1]:
+        depth += ch == "("
+        depth -= ch == ")"
+        if ch == "," and depth == 0:
+            items.append(cur.strip())
+            cur = ""
+        else:
+            cur += ch
+    if cur.strip():
+        items.append(cur.strip())
+    return [re.sub(r"^['\"]|['\"]$", "", x) for x in items]
+
+
+def _merge(obj: Any, updates: dict[str, Any] | None, where: str) -> Any:
+    if updates is None and where:  # a section whose options are all commented out
+        return obj
     if not isinstance(updates, dict):
         raise ConfigError(f"{where or 'config'} must be a mapping")
     known = {f.name: f for f in fields(obj)}
@@ -586,11 +685,13 @@ def load_config(
     if config_file is not None:
         path = Path(config_file)
         try:
-            data = yaml.safe_load(path.read_text())
+            data = yaml.load(path.read_text(), Loader=_UniqueKeyLoader)  # noqa: S506 (safe)
         except OSError as e:
             raise ConfigError(f"cannot read config file {path}: {e.strerror}") from None
         except UnicodeDecodeError:
             raise ConfigError(f"config file {path} is not a text (UTF-8) YAML file") from None
+        except ConfigError as e:
+            raise ConfigError(f"config file {path}: {e}") from None
         except yaml.YAMLError as e:
             mark = getattr(e, "problem_mark", None)
             where = f" (line {mark.line + 1}, column {mark.column + 1})" if mark else ""
@@ -602,10 +703,13 @@ def load_config(
             raise ConfigError(f"--set expects key=value, got '{item}'")
         key, raw = item.split("=", 1)
         key = key.strip()
+        items = _split_list(raw)
         try:
             value = yaml.safe_load(raw) if raw.strip() else ""
         except yaml.YAMLError:
             value = raw
+        if items is not None and isinstance(value, list) and any("(" in x for x in items):
+            value = items  # model names such as D(1,0) contain commas
         parts = key.split(".")
         if section is not None and parts[0] not in {f.name for f in fields(Config)}:
             parts = [section, *parts]

@@ -17,8 +17,9 @@ import numpy as np
 from radsfm import known_rotation, localize, retriangulate
 from radsfm.baselines.colmap_triangulation import colmap_retriangulate
 from radsfm.config import DemoConfig, KnownRotationConfig, LocalizeConfig, RetriangulateConfig
+from radsfm.errors import ModelError
 from radsfm.geometry import rotation_angle_deg, umeyama
-from radsfm.io.colmap import ModelError, atomic_output_dir
+from radsfm.io.output import atomic_output_dir
 from radsfm.synthetic import SyntheticOptions, make_synthetic_model
 
 

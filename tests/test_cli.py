@@ -335,7 +335,7 @@ def _observed_in_unposed_image(tmp, rec):
     rec.add_image(image)
     assert not rec.images[99].has_pose
     rec.add_observation(next(iter(rec.points3D.keys())), pycolmap.TrackElement(99, 0))
-    return _bin_model(tmp, rec), [], ["image", "99", "does not exist"]
+    return _bin_model(tmp, rec), [], ["image", "99", "not in the model"]
 
 
 def _frame_of_image_missing(tmp, rec):
@@ -423,7 +423,7 @@ def _negative_max_error(tmp, rec):
 
 
 def _nan_max_error(tmp, rec):
-    return _bin_model(tmp, rec), ["--max-error", "nan"], ["max_error", "> 0"]
+    return _bin_model(tmp, rec), ["--max-error", "nan"], ["max_error", "finite"]
 
 
 def _negative_threads(tmp, rec):

@@ -14,12 +14,11 @@ from radsfm.io.colmap import (
     Model,
     ModelError,
     apply_points,
-    atomic_output_dir,
     check_model,
-    check_output,
     extract_arrays,
     read_model,
 )
+from radsfm.io.output import atomic_output_dir, check_output
 
 
 def reference_arrays(rec: pycolmap.Reconstruction, point_ids) -> dict[str, np.ndarray]:

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import os
 import sys
+from typing import Any
 
 # The heavy work runs on radsfm's own C++ threads; numpy's BLAS threads would only spin beside them
 # (a user's explicit setting wins).
@@ -62,14 +63,47 @@ def _register() -> None:
 _register()
 
 
+class Terminated(BaseException):
+    """SIGTERM, raised in the main thread so that every ``finally`` (the temporary OUTPUT
+    folder's cleanup among them) runs, as for Ctrl-C."""
+
+
+def _on_sigterm(signum: int, frame: Any) -> None:
+    raise Terminated()
+
+
+def _install_signal_handlers() -> None:
+    """radsfm's own SIGTERM handler. pycolmap installs glog's failure-signal handler when it is
+    imported, which prints a stack dump and re-raises the signal, so that no cleanup runs;
+    pycolmap is imported first and its handler replaced. SIGINT stays Python's (KeyboardInterrupt,
+    which click turns into Abort)."""
+    import signal
+
+    import pycolmap  # noqa: F401  (installs glog's handlers, replaced below)
+
+    signal.signal(signal.SIGTERM, _on_sigterm)
+
+
 def main() -> None:
+    """The ``radsfm`` entry point: one line and a non-zero exit for every failure (1: bad input or
+    options, 2: usage, 70: internal error, 130: Ctrl-C, 143: SIGTERM); nothing is left behind
+    by an interrupted run (see ``radsfm.io.colmap.atomic_output_dir``)."""
+    _install_signal_handlers()
     try:
-        cli.main(standalone_mode=True)
-    except SystemExit:
-        raise
-    except KeyboardInterrupt:
+        cli.main(standalone_mode=False)
+    except click.exceptions.Exit as e:
+        sys.exit(e.exit_code)
+    except click.ClickException as e:
+        e.show()
+        sys.exit(e.exit_code)
+    except (click.exceptions.Abort, KeyboardInterrupt):
         click.echo("Interrupted; nothing was written.", err=True)
         sys.exit(130)
+    except Terminated:
+        click.echo("Terminated; nothing was written.", err=True)
+        sys.exit(143)
+    except SystemExit:
+        raise
     except Exception as e:  # an internal error: one line unless debugging
         if os.environ.get("RADSFM_DEBUG"):
             raise

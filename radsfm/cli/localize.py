@@ -88,10 +88,12 @@ def degeneracy_lines(stats: dict[str, Any]) -> list[str]:
 )
 @click.option(
     "--distortion",
-    type=click.Choice(DISTORTION_CHOICES, case_sensitive=False),
     default=None,
-    help="Rational distortion model (paper 001): auto (try them all, pick by inliers and "
-    "residual with a penalty per parameter, default) or a D(np,nd) / U(np,nd) model.",
+    metavar="MODEL|auto",
+    help="Rational distortion model (paper 001): auto (try the candidates, pick by inliers and "
+    "residual with a penalty per parameter, default) or one of "
+    + ", ".join(DISTORTION_CHOICES[1:])
+    + " (also written D20, U01, ...).",
 )
 @click.option(
     "--camera-model",

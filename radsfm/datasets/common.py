@@ -40,7 +40,8 @@ from typing import Any
 import numpy as np
 import pycolmap
 
-from radsfm.io.colmap import atomic_output_dir, read_model, write_model
+from radsfm.io.colmap import read_model, write_model
+from radsfm.io.output import atomic_output_dir
 from radsfm.report.stats import error_stats
 
 __all__ = [

@@ -10,14 +10,9 @@ touched.
 
 from __future__ import annotations
 
-import contextlib
 import copy
-import os
-import shutil
 import struct
 import tempfile
-import uuid
-from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -27,6 +22,7 @@ import pycolmap
 from radsfm import _core
 from radsfm.cameras import check_camera
 from radsfm.errors import InvalidCameraError, ModelError, UnsupportedCameraModelError
+from radsfm.io.validate import validate_model, validate_tracks
 
 MODEL_FILES = ("cameras", "images", "points3D")
 MAX_CAMERA_PARAMS = 16
@@ -179,6 +175,8 @@ def read_model(path: str | Path) -> Model:
     fmt = detect_format(path)
     _check_rigs_frames(path, fmt)
     arrays = _validate_binary(path) if fmt == "bin" else None
+    if arrays is not None:  # before pycolmap's reader, whose checks end in raw C++ messages
+        validate_tracks(arrays[0], arrays[1], path)
     try:
         rec = pycolmap.Reconstruction()
         if fmt == "bin":
@@ -192,7 +190,21 @@ def read_model(path: str | Path) -> Model:
         raise ModelError(
             f"cannot read the COLMAP model in {path}: {msg} (corrupt or truncated?)"
         ) from None
+    if arrays is None:  # text: the bulk arrays of its binary form (extract_arrays reuses them)
+        arrays = _binary_arrays(rec)
+    validate_model(rec, arrays[0], arrays[1], path)
     return Model(rec, path, fmt, arrays)
+
+
+def _binary_arrays(rec: pycolmap.Reconstruction, tmp_dir: str | Path | None = None):
+    """The core's parse of images.bin / points3D.bin of an in-memory model (written to a
+    temporary folder)."""
+    with tempfile.TemporaryDirectory(dir=tmp_dir) as d:
+        rec.write_binary(d)
+        return (
+            _core.read_images_bin(str(Path(d) / "images.bin")),
+            _core.read_points3D_bin(str(Path(d) / "points3D.bin")),
+        )
 
 
 def check_model(rec: pycolmap.Reconstruction, drop_short_tracks: bool = False) -> list[str]:
@@ -225,15 +237,9 @@ def extract_arrays(
     rec = model.reconstruction
     if model.binary_arrays is not None:
         images, points = model.binary_arrays
-    else:
-        with contextlib.ExitStack() as stack:
-            if model.format == "bin" and model.path is not None:
-                src = model.path
-            else:
-                src = Path(stack.enter_context(tempfile.TemporaryDirectory(dir=tmp_dir)))
-                rec.write_binary(str(src))
-            images = _core.read_images_bin(str(src / "images.bin"))
-            points = _core.read_points3D_bin(str(src / "points3D.bin"))
+    else:  # built in memory: validated here, as read_model validates what it reads
+        images, points = _binary_arrays(rec, tmp_dir)
+        validate_model(rec, images, points)
 
     # Cameras and poses: one Python step per camera / image (few), never per observation.
     cam_ids = np.array(sorted(rec.cameras.keys()), dtype=np.int64)
@@ -350,56 +356,6 @@ def write_model(rec: pycolmap.Reconstruction, path: Path, fmt: str) -> None:
         rec.write_text(str(path))
     else:
         rec.write_binary(str(path))
-
-
-def same_path(a: Path, b: Path) -> bool:
-    try:
-        return a.resolve() == b.resolve() or (b.exists() and a.exists() and os.path.samefile(a, b))
-    except OSError:
-        return False
-
-
-def check_output(input_path: Path, output: Path, overwrite: bool) -> None:
-    if same_path(input_path, output):
-        raise ModelError("OUTPUT must differ from INPUT: radsfm never overwrites its input model")
-    inp = input_path.resolve()
-    out = output.resolve()
-    if inp in out.parents:
-        raise ModelError("OUTPUT must not be inside the INPUT model folder")
-    if out in inp.parents:
-        raise ModelError("OUTPUT must not contain the INPUT model folder")
-    if output.exists() and not overwrite:
-        raise ModelError(f"OUTPUT {output} exists; pass --overwrite to replace it")
-    if output.exists() and not output.is_dir():
-        raise ModelError(f"OUTPUT {output} exists and is not a folder")
-
-
-@contextlib.contextmanager
-def atomic_output_dir(output: str | Path, overwrite: bool = False) -> Iterator[Path]:
-    """Yields a temporary folder beside ``output``; on success it replaces ``output`` by rename."""
-    output = Path(output)
-    parent = output.resolve().parent
-    parent.mkdir(parents=True, exist_ok=True)
-    tmp = parent / f".{output.name}.radsfm-tmp-{uuid.uuid4().hex[:8]}"
-    tmp.mkdir()
-    try:
-        yield tmp
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-    if output.exists():
-        if not overwrite:
-            shutil.rmtree(tmp, ignore_errors=True)
-            raise ModelError(f"OUTPUT {output} appeared while running; not replaced")
-        old = parent / f".{output.name}.radsfm-old-{uuid.uuid4().hex[:8]}"
-        os.replace(output, old)
-        os.replace(tmp, output)
-        if old.is_symlink():  # OUTPUT was a symlink: rmtree refuses links (and would leave it)
-            old.unlink()
-        else:
-            shutil.rmtree(old, ignore_errors=True)
-    else:
-        os.replace(tmp, output)
 
 
 def apply_localizations(

@@ -22,7 +22,8 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any, Protocol, TypeVar
 
-from radsfm.io.colmap import Model, atomic_output_dir, check_output, read_model
+from radsfm.io.colmap import Model, read_model
+from radsfm.io.output import atomic_output_dir, check_output
 from radsfm.report.json_report import build_report, write_report
 
 

@@ -324,7 +324,12 @@ def _known_rotation_sfm(
                 warnings.append(
                     f"the bundle adjustment left {int(big.sum())} of {int(keep_obs_up.sum())} "
                     f"observations above {config.max_error:g} px (detached): the distortion "
-                    "model cannot fit these cameras; try --distortion auto or another model"
+                    "model cannot fit these cameras; "
+                    + (
+                        "try another --camera-model or a richer --distortion"
+                        if config.distortion == "auto" or config.camera_model
+                        else "try --distortion auto or another model"
+                    )
                 )
             if big.any():
                 keep_point = detach_observations(rec, tracks, keep_point, keep_obs, big)

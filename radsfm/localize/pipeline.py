@@ -90,7 +90,20 @@ def ransac_options(cfg: LocalizeConfig, seed: int) -> _core.RansacOptions:
 
 def _core_call(x, X, pp, scale, code, cfg: LocalizeConfig, seed: int) -> dict[str, Any]:
     if not hasattr(_core, "RansacOptions"):  # TEMPORARY
-        return _core.localize_radial(x, X, pp, float(scale), code, max_error=float(cfg.max_error), min_iterations=int(cfg.min_iterations), max_iterations=int(cfg.max_iterations), confidence=float(cfg.confidence), seed=int(seed), lo=bool(cfg.lo), refine=bool(cfg.refine))
+        return _core.localize_radial(
+            x,
+            X,
+            pp,
+            float(scale),
+            code,
+            max_error=float(cfg.max_error),
+            min_iterations=int(cfg.min_iterations),
+            max_iterations=int(cfg.max_iterations),
+            confidence=float(cfg.confidence),
+            seed=int(seed),
+            lo=bool(cfg.lo),
+            refine=bool(cfg.refine),
+        )
     return _core.localize_radial(x, X, pp, float(scale), code, options=ransac_options(cfg, seed))
 
 

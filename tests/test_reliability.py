@@ -1,0 +1,322 @@
+"""Reliability (issue 16): broken models and options give one line and a non-zero exit, and no
+fault or interrupt leaves anything but the old or the new OUTPUT behind.
+
+Each case reproduces a finding of the adversarial round first (a model or option that used to end
+in an internal error, or a fault that used to leave a temporary folder), then checks the fix."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+import radsfm.io.output as io_output
+from radsfm.cli import cli
+from radsfm.config import ConfigError, load_config
+from radsfm.io.colmap import ModelError, read_model
+from radsfm.io.output import atomic_output_dir
+
+from .conftest import _small_reconstruction, _tree_hashes, _write_model
+
+COMMANDS = ("retriangulate", "localize", "known-rotation")
+
+
+def invoke(*args) -> object:
+    return CliRunner().invoke(cli, [str(a) for a in args])
+
+
+def one_line_error(result, *words: str) -> str:
+    out = result.output
+    assert result.exit_code != 0, out
+    assert "Traceback" not in out and "internal error" not in out, out
+    lines = [line for line in out.splitlines() if line.strip()]
+    assert len(lines) == 1 and lines[0].startswith("Error: "), out
+    for w in words:
+        assert w.lower() in lines[0].lower(), (w, lines[0])
+    return lines[0]
+
+
+def leftovers(parent: Path, name: str) -> list[str]:
+    return sorted(p.name for p in parent.iterdir() if p.name.startswith(f".{name}.radsfm-"))
+
+
+# --- broken models ----------------------------------------------------------------------------
+
+
+def _broken(tmp_path: Path, kind: str) -> Path:
+    rec = _small_reconstruction()
+    fmt = "bin"
+    if kind == "duplicate_observation":
+        pt = rec.points3D[next(iter(rec.points3D))]
+        el = pt.track.elements[0]
+        pt.track.add_element(el.image_id, el.point2D_idx)
+    elif kind == "observation_in_two_tracks":
+        a, b = list(rec.points3D)[:2]
+        el = rec.points3D[a].track.elements[0]
+        rec.points3D[b].track.add_element(el.image_id, el.point2D_idx)
+    elif kind == "huge_image":
+        cam = rec.cameras[1]
+        cam.width = 2**40
+        rec.cameras[1] = cam
+    elif kind == "empty_image":
+        cam = rec.cameras[1]
+        cam.width = 0
+        rec.cameras[1] = cam
+    elif kind == "duplicate_name":
+        ids = sorted(rec.images)
+        rec.images[ids[1]].name = rec.images[ids[0]].name
+    elif kind in ("non_unit_quaternion", "zero_quaternion"):
+        fmt = "txt"
+    elif kind == "non_finite_point":
+        rec.points3D[next(iter(rec.points3D))].xyz = np.array([np.nan, 0.0, 1.0])
+    path = _write_model(rec, tmp_path / kind, fmt)
+    if fmt == "txt":  # scale (or zero) the quaternion of the second frame in frames.txt
+        lines = (path / "frames.txt").read_text().splitlines()
+        data = [k for k, line in enumerate(lines) if line and not line.startswith("#")]
+        f = lines[data[1]].split()
+        q = np.array([float(v) for v in f[2:6]]) * (6.7 if kind == "non_unit_quaternion" else 0)
+        f[2:6] = [repr(float(v)) for v in q]
+        lines[data[1]] = " ".join(f)
+        (path / "frames.txt").write_text("\n".join(lines) + "\n")
+    return path
+
+
+BROKEN = {
+    "duplicate_observation": ("twice",),
+    "observation_in_two_tracks": ("both list",),
+    "huge_image": ("image size", "largest supported"),
+    "empty_image": ("image size",),
+    "duplicate_name": ("same name",),
+    "non_unit_quaternion": ("quaternion", "norm 6.7"),
+    "zero_quaternion": ("quaternion", "norm 0"),
+    "non_finite_point": ("non-finite",),
+}
+
+
+@pytest.mark.parametrize("kind", sorted(BROKEN))
+def test_broken_model_is_refused_by_read_model(tmp_path, kind):
+    path = _broken(tmp_path, kind)
+    with pytest.raises(ModelError) as e:
+        read_model(path)
+    msg = str(e.value)
+    assert str(path) in msg  # names the file
+    for w in BROKEN[kind]:
+        assert w in msg, msg
+
+
+@pytest.mark.parametrize("command", COMMANDS)
+@pytest.mark.parametrize("kind", ["duplicate_observation", "huge_image", "non_unit_quaternion"])
+def test_broken_model_one_line_error_in_every_command(tmp_path, command, kind):
+    path = _broken(tmp_path, kind)
+    before = _tree_hashes(path)
+    out = tmp_path / "out"
+    one_line_error(invoke(command, path, out, "-q"), *BROKEN[kind])
+    assert not out.exists() and not leftovers(tmp_path, "out")
+    assert _tree_hashes(path) == before
+
+
+def test_in_memory_model_is_validated_too():
+    from radsfm.config import RetriangulateConfig
+    from radsfm.io.colmap import Model
+    from radsfm.retriangulate import retriangulate
+
+    rec = _small_reconstruction()
+    pt = rec.points3D[next(iter(rec.points3D))]
+    el = pt.track.elements[0]
+    pt.track.add_element(el.image_id, el.point2D_idx)
+    with pytest.raises(ModelError, match="twice"):
+        retriangulate(Model.from_reconstruction(rec), RetriangulateConfig(plots=False))
+
+
+# --- options at their limits ------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "override, words",
+    [
+        ("max_error=inf", ("max_error", "finite")),
+        ("max_error=1e300", ("max_error", "at most")),
+        ("threads=99999999999", ("threads",)),
+        ("seed=18446744073709551616", ("seed",)),
+        ("max_iterations=100000000000000000000", ("max_iterations",)),
+        ("fit_grid=100000", ("fit_grid", "at most 1000")),
+        ("refine_max_iterations=9999999999", ("refine_max_iterations",)),
+    ],
+)
+def test_option_limits_are_the_same_everywhere(override, words):
+    key = override.split("=")[0]
+    sections = [s for s in ("retriangulate", "localize", "known_rotation") if _has(s, key)]
+    assert sections
+    messages = []
+    for section in sections:
+        with pytest.raises(ConfigError) as e:
+            load_config(None, [f"{section}.{override}"])
+        messages.append(str(e.value).replace(section, "SECTION"))
+        for w in words:
+            assert w in str(e.value)
+    assert len(set(messages)) == 1, messages  # the same limit, the same message
+
+
+def _has(section: str, key: str) -> bool:
+    from radsfm.config import Config
+
+    return hasattr(getattr(Config(), section), key)
+
+
+def test_cli_flags_at_their_limits_one_line(tmp_path):
+    model = _write_model(_small_reconstruction(), tmp_path / "m")
+    for args in (
+        ("retriangulate", "--threads", "99999999999"),
+        ("retriangulate", "--seed", str(2**64)),
+        ("localize", "--max-error", "1e300"),
+        ("retriangulate", "--max-error", "inf"),
+    ):
+        one_line_error(
+            invoke(args[0], model, tmp_path / "o", *args[1:], "-q"), args[1][2:].replace("-", "_")
+        )
+        assert not (tmp_path / "o").exists()
+
+
+def test_yaml_duplicate_key_empty_section_and_model_lists(tmp_path):
+    dup = tmp_path / "dup.yaml"
+    dup.write_text("retriangulate:\n  max_error: 2\n  max_error: 3\n")
+    with pytest.raises(ConfigError, match="twice"):
+        load_config(dup)
+    empty = tmp_path / "empty.yaml"
+    empty.write_text("localize:\n  # max_error: 3\nretriangulate:\n  max_error: 2\n")
+    assert load_config(empty).retriangulate.max_error == 2.0
+    c = load_config(None, ["localize.candidates=[D(1,0),U(0,1)]"])
+    assert c.localize.candidates == ["D(1,0)", "U(0,1)"]
+    c = load_config(None, ["localize.candidates=[D10, U01]"])
+    assert c.localize.candidates == ["D10", "U01"]
+
+
+def test_distortion_in_core_spelling_on_the_command_line(tmp_path):
+    model = _write_model(_small_reconstruction(), tmp_path / "m")
+    r = invoke("localize", model, tmp_path / "o", "--distortion", "D20", "-q")
+    assert r.exit_code == 0, r.output
+    one_line_error(invoke("localize", model, tmp_path / "o2", "--distortion", "D99"), "D99")
+
+
+# --- OUTPUT checked before the work -----------------------------------------------------------
+
+
+def test_output_problems_found_before_any_work(tmp_path, monkeypatch):
+    model = _write_model(_small_reconstruction(), tmp_path / "m")
+    (tmp_path / "afile").write_text("x")
+    import radsfm.retriangulate as rt
+
+    def no_work(*a, **k):  # the checks must come first: the solve is never reached
+        raise AssertionError("solved before the OUTPUT check")
+
+    monkeypatch.setattr(rt, "retriangulate", no_work)
+    one_line_error(invoke("retriangulate", model, tmp_path / "afile" / "sub" / "out"), "is a file")
+    (tmp_path / "work").mkdir()
+    monkeypatch.chdir(tmp_path / "work")
+    one_line_error(invoke("retriangulate", model, "."), "current folder")
+
+
+# --- faults while writing ---------------------------------------------------------------------
+
+
+def _old_output(tmp_path: Path) -> tuple[Path, dict]:
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "old.txt").write_text("the previous run")
+    return out, _tree_hashes(out)
+
+
+def test_failed_final_rename_keeps_the_old_output_and_leaves_nothing(tmp_path, monkeypatch):
+    out, old = _old_output(tmp_path)
+    real = os.replace
+
+    def replace(src, dst):
+        if ".radsfm-tmp-" in str(src):
+            raise OSError(30, "Read-only file system")
+        return real(src, dst)
+
+    monkeypatch.setattr(io_output.os, "replace", replace)
+    with pytest.raises(ModelError, match="cannot write OUTPUT"):
+        with atomic_output_dir(out, overwrite=True) as tmp:
+            (tmp / "new.txt").write_text("new")
+    assert _tree_hashes(out) == old
+    assert leftovers(tmp_path, "out") == []
+
+
+def test_interrupt_during_the_swap_leaves_the_new_output_only(tmp_path, monkeypatch):
+    """SIGINT arriving while the old OUTPUT is being removed: held back until the swap is done,
+    so OUTPUT is the new one, complete, and the old one is gone."""
+    out, _ = _old_output(tmp_path)
+    real_rmtree = shutil.rmtree
+
+    def rmtree(path, *a, **k):
+        if ".radsfm-old-" in str(path):
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.05)
+        return real_rmtree(path, *a, **k)
+
+    monkeypatch.setattr(io_output.shutil, "rmtree", rmtree)
+    with pytest.raises(KeyboardInterrupt):
+        with atomic_output_dir(out, overwrite=True) as tmp:
+            (tmp / "new.txt").write_text("new")
+    assert sorted(p.name for p in out.iterdir()) == ["new.txt"]
+    assert leftovers(tmp_path, "out") == []
+
+
+def test_write_error_leaves_nothing(tmp_path, monkeypatch):
+    model = _write_model(_small_reconstruction(), tmp_path / "m")
+    import radsfm.retriangulate as rt
+
+    def full_disk(*a, **k):
+        raise OSError(28, "No space left on device", "points3D.bin")
+
+    monkeypatch.setattr(rt, "write_model", full_disk)
+    one_line_error(invoke("retriangulate", model, tmp_path / "out", "-q"), "no space left")
+    assert not (tmp_path / "out").exists() and leftovers(tmp_path, "out") == []
+
+
+@pytest.mark.parametrize("sig, code, word", [(signal.SIGTERM, 143, "Terminated"),
+                                             (signal.SIGINT, 130, "Interrupted")])  # fmt: skip
+@pytest.mark.parametrize("overwrite", [False, True])
+def test_signal_during_a_run_exits_cleanly(tmp_path, sig, code, word, overwrite):
+    """A real process interrupted while it solves: one line, exit 130 / 143, OUTPUT untouched
+    (absent, or the old one with --overwrite), nothing beside it; no glog stack dump."""
+    model = _write_model(_small_reconstruction(num_points=20000, num_images=10), tmp_path / "m")
+    out = tmp_path / "out"
+    old = None
+    if overwrite:
+        out, old = _old_output(tmp_path)
+    args = [
+        sys.executable,
+        "-m",
+        "radsfm.cli",
+        "retriangulate",
+        str(model),
+        str(out),
+        "--threads",
+        "1",
+    ]
+    if overwrite:
+        args.append("--overwrite")
+    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(2.5)  # past the imports, inside the read / solve
+    proc.send_signal(sig)
+    stdout, stderr = proc.communicate(timeout=120)
+    if proc.returncode == 0:
+        pytest.skip("the run finished before the signal (a very fast machine)")
+    assert proc.returncode == code, stderr
+    lines = [line for line in stderr.splitlines() if line.strip()]
+    assert lines[-1].startswith(word) and "Traceback" not in stderr and "SIGTERM" not in stderr
+    assert leftovers(tmp_path, "out") == []
+    if overwrite:
+        assert _tree_hashes(out) == old
+    else:
+        assert not out.exists()
