@@ -158,6 +158,8 @@ known_rotation:
   ba_max_iterations: 100
   # refit to a COLMAP model: grid of rays per axis
   fit_grid: 40
+  # plausible f as a multiple of the image diagonal [min, max]: an upgrade or a bundle adjustment outside it is not accepted (the camera keeps its input camera; reported)
+  focal_range: [0.05, 20.0]
   # HiGHS random seed
   seed: 0
   # write plots/*.png (bisection convergence, residual histograms)

@@ -164,6 +164,18 @@ def _check_candidates(candidates: Any, penalty: float, where: str) -> None:
         raise ConfigError(f"{where}.auto_penalty must be a finite number >= 0")
 
 
+def _check_focal_range(fr: Any, where: str) -> None:
+    if (
+        not isinstance(fr, list)
+        or len(fr) != 2
+        or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in fr)
+        or not 0 < fr[0] < fr[1] < float("inf")
+    ):
+        raise ConfigError(
+            f"{where}.focal_range must be [min, max] with 0 < min < max (x image diagonal)"
+        )
+
+
 @dataclass(frozen=True)
 class EngineOptions:
     """Where a command's independent tasks run (``radsfm.engine``); the first fields of the
@@ -371,16 +383,7 @@ class LocalizeConfig(EngineOptions):
             raise ConfigError("localize.fronto_parallel_deg must be in [0, 90] deg")
         if not self.max_focal_rel_std > 0:
             raise ConfigError("localize.max_focal_rel_std must be > 0")
-        fr = self.focal_range
-        if (
-            not isinstance(fr, list)
-            or len(fr) != 2
-            or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in fr)
-            or not 0 < fr[0] < fr[1] < float("inf")
-        ):
-            raise ConfigError(
-                "localize.focal_range must be [min, max] with 0 < min < max (x image diagonal)"
-            )
+        _check_focal_range(self.focal_range, "localize")
         if self.on_degenerate not in ("keep", "reject"):
             raise ConfigError(
                 f"localize.on_degenerate must be keep or reject, got {self.on_degenerate!r}"
@@ -451,6 +454,11 @@ class KnownRotationConfig:
     ba: bool = _opt(True, "full bundle adjustment (pycolmap) after the upgrade, rotations fixed")
     ba_max_iterations: int = _opt(100, "bundle adjustment: Ceres iterations")
     fit_grid: int = _opt(40, "refit to a COLMAP model: grid of rays per axis")
+    focal_range: list = _opt(
+        [0.05, 20.0],
+        "plausible f as a multiple of the image diagonal [min, max]: an upgrade or a bundle "
+        "adjustment outside it is not accepted (the camera keeps its input camera; reported)",
+    )
     seed: int = _opt(0, "HiGHS random seed")
     plots: bool = _opt(True, "write plots/*.png (bisection convergence, residual histograms)")
 
@@ -489,6 +497,7 @@ class KnownRotationConfig:
             )
         if self.radial_ba_max_iterations < 1:
             raise ConfigError("known_rotation.radial_ba_max_iterations must be >= 1")
+        _check_focal_range(self.focal_range, "known_rotation")
         if self.seed < 0:
             raise ConfigError("known_rotation.seed must be >= 0")
 

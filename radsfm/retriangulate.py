@@ -254,6 +254,15 @@ def retriangulate(
     apply_points(rec, tracks, xyz, keep_point, keep_obs)
     timings["apply_s"] = time.perf_counter() - t3
 
+    if not keep_point.any():
+        warnings.append(
+            f"no track could be re-triangulated ({T} failed, by reason in "
+            "tracks_failed_by_reason): the written model has no 3D points"
+        )
+    elif keep_point.mean() < 0.5:
+        warnings.append(
+            f"{int(T - keep_point.sum())} of {T} tracks failed (see tracks_failed_by_reason)"
+        )
     radius = observation_radius(views, tracks, model.reconstruction)
     failed = {name: int(np.sum(status == code)) for code, name in TRACK_STATUS.items() if code}
     stats: dict[str, Any] = {

@@ -6,6 +6,7 @@ in an internal error, or a fault that used to leave a temporary folder), then ch
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import signal
@@ -15,6 +16,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import pycolmap
 import pytest
 from click.testing import CliRunner
 
@@ -320,3 +322,103 @@ def test_signal_during_a_run_exits_cleanly(tmp_path, sig, code, word, overwrite)
         assert _tree_hashes(out) == old
     else:
         assert not out.exists()
+
+
+# --- no silent nonsense in the output ---------------------------------------------------------
+
+
+def test_retriangulate_warns_when_every_track_fails(tmp_path):
+    """Zero baseline: every camera at the same centre, so no track spans the minimum angle."""
+    rec = _small_reconstruction()
+    for frame in rec.frames.values():
+        R = frame.rig_from_world.rotation
+        frame.rig_from_world = pycolmap.Rigid3d(R, -(R.matrix() @ np.array([0.0, 0.0, -5.0])))
+    model = _write_model(rec, tmp_path / "m")
+    out = tmp_path / "out"
+    r = invoke("retriangulate", model, out, "-q")
+    assert r.exit_code == 0, r.output
+    report = json.loads((out / "report.json").read_text())
+    assert report["stats"]["points_out"] == 0 == pycolmap.Reconstruction(str(out)).num_points3D()
+    assert any("no track could be re-triangulated" in w for w in report["stats"]["warnings"])
+
+
+def test_known_rotation_warns_on_parallel_axes():
+    from radsfm.known_rotation.pipeline import PARALLEL_AXES_DEG, axis_spread_deg
+
+    R = np.repeat(np.eye(3)[None], 4, axis=0)
+    assert axis_spread_deg(R) == 0.0 < PARALLEL_AXES_DEG
+    c, s = np.cos(0.3), np.sin(0.3)
+    R[1] = [[c, 0, s], [0, 1, 0], [-s, 0, c]]
+    assert axis_spread_deg(R) > 10
+
+
+@pytest.mark.parametrize("command", COMMANDS)
+def test_report_counts_equal_the_written_model(tmp_path, command):
+    model = _write_model(_small_reconstruction(outlier_ratio=0.05), tmp_path / "m")
+    out = tmp_path / "out"
+    r = invoke(command, model, out, "-q")
+    assert r.exit_code == 0, r.output
+    stats = json.loads((out / "report.json").read_text())["stats"]
+    written = pycolmap.Reconstruction(str(out))
+    key = {"retriangulate": "points_out", "known-rotation": "points_written"}.get(command)
+    if key is not None:
+        assert stats[key] == written.num_points3D()
+    if command == "known-rotation":
+        obs = sum(p.track.length() for p in written.points3D.values())
+        assert stats["observations_written"] == obs
+    if command == "retriangulate":
+        obs = sum(p.track.length() for p in written.points3D.values())
+        assert stats["observations_kept"] == obs
+    for cam in written.cameras.values():  # never a camera with a non-positive or NaN focal
+        assert np.all(np.isfinite(cam.params)) and cam.mean_focal_length() > 0
+
+
+def test_bundle_adjustment_guard_undoes_a_worse_adjustment_and_rejects_wild_focals():
+    from radsfm.config import KnownRotationConfig
+    from radsfm.known_rotation.pipeline import _guard_bundle_adjustment
+
+    before = _small_reconstruction()
+    ids = sorted(before.images)
+    records = [{"image_id": i} for i in ids]
+    worse = pycolmap.Reconstruction(before)
+    rng = np.random.default_rng(0)
+    for p in worse.points3D.values():
+        p.xyz = p.xyz + rng.normal(scale=0.5, size=3)
+    warnings: list[str] = []
+    ba = {"usable": True}
+    kept = _guard_bundle_adjustment(
+        worse, pycolmap.Reconstruction(before), ids, records, KnownRotationConfig(), ba, warnings
+    )
+    assert ba["kept"].startswith("before") and warnings
+    assert np.allclose(
+        kept.points3D[next(iter(kept.points3D))].xyz,
+        before.points3D[next(iter(before.points3D))].xyz,
+    )
+    # Same points, one camera with an absurd focal length: that camera goes back, the rest stays.
+    wild = pycolmap.Reconstruction(before)
+    cam_id = wild.images[ids[0]].camera_id
+    cam = wild.cameras[cam_id]
+    params = np.array(cam.params)
+    params[list(cam.focal_length_idxs())] = 1e9
+    cam.params = params
+    wild.cameras[cam_id] = cam
+    warnings = []
+    ba = {"usable": True}
+    kept = _guard_bundle_adjustment(
+        wild, pycolmap.Reconstruction(before), ids, records, KnownRotationConfig(), ba, warnings
+    )
+    assert ba["kept"] == "after"
+    assert kept.cameras[cam_id].mean_focal_length() == before.cameras[cam_id].mean_focal_length()
+    assert records[0]["ba_rejected_focal_px"] == pytest.approx(1e9)
+    # and Ceres' unusable flag alone undoes it
+    ba = {"usable": False}
+    _guard_bundle_adjustment(
+        pycolmap.Reconstruction(before), before, ids, records, KnownRotationConfig(), ba, []
+    )
+    assert "unusable" in ba["kept"]
+
+
+def test_bench_papers_without_data_exits_non_zero(tmp_path):
+    r = invoke("bench", "papers", "--quick", "--data", tmp_path / "none", "--out", tmp_path / "r")
+    assert r.exit_code != 0
+    assert "no section could run" in r.output and str(tmp_path / "none") in r.output

@@ -22,13 +22,14 @@ from typing import Any
 import numpy as np
 
 from radsfm.config import KnownRotationConfig
+from radsfm.datasets.root import data_root
 from radsfm.io.colmap import Model, extract_arrays
 from radsfm.known_rotation import KnownRotationProblem, problem_from_model, solve_known_rotation
 from radsfm.known_rotation.lp import _KnownRotationLP
 from radsfm.pointclouds import similarity_registration
 from radsfm.synthetic.known_rotation import K_DIRECTION, make_scene
 
-DATA_ROOT = Path("../shared/data")
+DATA_ROOT = data_root()
 REAL_MODELS = (
     "libmv-tears-of-steel/colmap_converted/problem_01",
     "libmv-tears-of-steel/colmap_converted/problem_02",
@@ -164,8 +165,10 @@ def scaling(quick: bool, seed: int) -> list[dict[str, Any]]:
     return out
 
 
-def run(quick: bool = False, seed: int = 0, console=None) -> dict[str, Any]:
-    figures = {"table1": table1(quick, seed), "scaling": scaling(quick, seed),
+def run(
+    quick: bool = False, seed: int = 0, console=None, data: str | Path | None = None
+) -> dict[str, Any]:
+    figures = {"table1": table1(quick, seed, data_root(data)), "scaling": scaling(quick, seed),
                "paper_corner": PAPER_CORNER, "seed": seed}  # fmt: skip
     if console is not None:
         print_figures(figures, console)

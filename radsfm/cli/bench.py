@@ -14,6 +14,13 @@ BENCHMARKS = ("retriangulate", "localize", "known-rotation", "papers")
 @click.option("--quick", is_flag=True, help="Smaller problem sizes (a smoke run).")
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option(
+    "--data",
+    "data_dir",
+    type=click.Path(file_okay=False),
+    default=None,
+    help="Folder of the real datasets [default: $RADSFM_SHARED_DATA, else ../shared/data].",
+)
+@click.option(
     "--json",
     "json_out",
     type=click.Path(dir_okay=False),
@@ -29,7 +36,7 @@ BENCHMARKS = ("retriangulate", "localize", "known-rotation", "papers")
     help="papers: folder of report.md, report.json and plots/ (created; files overwritten).",
 )
 @user_errors
-def command(name, quick, seed, json_out, out_dir):
+def command(name, quick, seed, data_dir, json_out, out_dir):
     """Run a benchmark and print its figures side by side with the peers and the paper.
 
     \b
@@ -64,15 +71,15 @@ def command(name, quick, seed, json_out, out_dir):
     elif name == "known-rotation":
         from radsfm.bench.known_rotation import run
 
-        figures = run(quick=quick, seed=seed, console=console)
+        figures = run(quick=quick, seed=seed, console=console, data=data_dir)
     elif name == "papers":
-        figures = _papers(out_dir, quick, seed, console)
+        figures = _papers(out_dir, quick, seed, console, data_dir)
     if json_out:
         with open(json_out, "w") as f:
             json.dump(figures, f, indent=2)
 
 
-def _papers(out_dir, quick, seed, console) -> dict:
+def _papers(out_dir, quick, seed, console, data_dir=None) -> dict:
     import json
 
     from rich.table import Table
@@ -86,10 +93,14 @@ def _papers(out_dir, quick, seed, console) -> dict:
             f"[bold yellow]OpenCV is missing[/bold yellow]: {missing}. The chessboard "
             "sections are skipped (the report says so)."
         )
+    from radsfm.datasets.root import data_root
+
+    root = data_root(data_dir)
     rep = run_papers(
         out_dir,
         quick=quick,
         seed=seed,
+        data_root=root,
         progress=lambda title: console.print(f"[bold]running[/bold] {title} ..."),
     )
     for sec in rep.sections:
@@ -107,4 +118,9 @@ def _papers(out_dir, quick, seed, console) -> dict:
             console.print(note.replace("*", ""))
         console.print(f"({sec.time_s:.1f} s)")
     console.print(f"report: {rep.out_dir / 'report.md'} ({rep.time_s:.1f} s)")
+    if not any(sec.tables for sec in rep.sections):
+        raise click.ClickException(
+            f"no section could run (real data looked for in {root}; give --data DIR or set "
+            "RADSFM_SHARED_DATA): see the skipped lines above"
+        )
     return json.loads((rep.out_dir / "report.json").read_text())

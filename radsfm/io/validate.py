@@ -117,8 +117,7 @@ def validate_tracks(images: dict, points: dict, path=None, rec=None) -> None:
         if rec is not None and iid in rec.images and not rec.images[iid].has_pose:
             # in memory only: pycolmap does not write images without a pose
             raise ModelError(
-                f"3D points are observed in image {iid} ({rec.images[iid].name}), which has no "
-                "pose"
+                f"3D points are observed in image {iid} ({rec.images[iid].name}), which has no pose"
             )
         raise ModelError(
             f"{where}point3D {int(pids[owner[k]])} is observed in image {int(obs_img[k])}, "

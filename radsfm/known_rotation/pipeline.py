@@ -59,6 +59,8 @@ from radsfm.known_rotation.radial_ba import adjust_lp_solution
 from radsfm.known_rotation.upgrade import resolve_pinhole, upgrade_cameras
 from radsfm.report.stats import error_stats
 
+# Optical axes closer than this (deg) for every pair of cameras: the degenerate configuration.
+PARALLEL_AXES_DEG = 1.0
 # Upgraded cameras whose median reprojection error exceeds this times max_error join the bundle
 # adjustment only after a first adjustment without them (and a re-solve on its points).
 POOR_UPGRADE_FACTOR = 2.0
@@ -178,6 +180,13 @@ def _known_rotation_sfm(
     views, tracks = extract_arrays(model)
     problem = problem_from_model(model)
     timings["extract_s"] = time.perf_counter() - t0
+    spread = axis_spread_deg(problem.R)
+    if spread < PARALLEL_AXES_DEG:
+        warnings.append(
+            f"the cameras' optical axes are parallel (at most {spread:.2g} deg apart): 1D radial "
+            "cameras then do not determine the positions along the axis nor the focal lengths "
+            "(paper 002 Sec. 4), so the upgrade and the bundle adjustment are ill-posed"
+        )
 
     t0 = time.perf_counter()
     if lp is None:
@@ -300,7 +309,12 @@ def _known_rotation_sfm(
                         c["upgraded"] = False
                         c["reason"] = "upgrade_poor (no valid pose on the adjusted points)"
                         ba_images.remove(c["image_id"])
+            before_ba = pycolmap.Reconstruction(rec)
             stats["ba"] = bundle_adjust(rec, ba_images, config, problem.R, views.image_ids)
+            rec = _guard_bundle_adjustment(
+                rec, before_ba, ba_images, cam_records, config, stats["ba"], warnings
+            )
+            out.reconstruction = rec
             rec.update_point_3d_errors()
             timings["ba_s"] = time.perf_counter() - t0
             for c in cam_records:
@@ -349,6 +363,8 @@ def _known_rotation_sfm(
         mean = s / n
     index = {int(p): k for k, p in enumerate(tracks.point3D_ids)}
     out.point_errors = np.array([mean[index[int(p)]] for p in ids_w])
+    stats["points_written"] = int(rec.num_points3D())  # after the post-BA filter
+    stats["observations_written"] = int(sum(p.track.length() for p in rec.points3D.values()))
     stats["cameras"] = cam_records
     stats["cameras_summary"] = {
         "solved": int(sum(c["solved"] for c in cam_records)),
@@ -356,6 +372,72 @@ def _known_rotation_sfm(
         "f_px": [c.get("f_after_ba", c.get("f")) for c in cam_records],
     }
     return out
+
+
+def axis_spread_deg(R: np.ndarray) -> float:
+    """The largest angle (deg) between an optical axis and their mean direction, x2: 0 when
+    every camera looks the same way (rotations (I, 3, 3) cam_from_world; the axis is row 3)."""
+    z = np.asarray(R, dtype=np.float64).reshape(-1, 3, 3)[:, 2, :]
+    if len(z) < 2:
+        return 0.0
+    m = z.mean(axis=0)
+    m /= max(float(np.linalg.norm(m)), 1e-300)
+    return 2.0 * float(np.degrees(np.arccos(np.clip(np.min(z @ m), -1.0, 1.0))))
+
+
+def _guard_bundle_adjustment(
+    rec: pycolmap.Reconstruction,
+    before: pycolmap.Reconstruction,
+    image_ids: list[int],
+    cam_records: list[dict[str, Any]],
+    config: KnownRotationConfig,
+    ba: dict[str, Any],
+    warnings: list[str],
+) -> pycolmap.Reconstruction:
+    """The bundle adjustment is kept only where it made sense. First, a camera whose focal length
+    left ``focal_range`` (or is not finite) goes back to its upgraded camera and pose of before
+    the adjustment, reported in its record; then, when Ceres reports an unusable solution or the
+    median reprojection error (over the points) grew, the model before it is kept
+    (``ba["kept"]`` says which and why)."""
+
+    def median_error(r: pycolmap.Reconstruction) -> float:
+        """Median over the 3D points of their mean reprojection error (px)."""
+        e = np.array([p.error for p in r.points3D.values()], dtype=np.float64)
+        e = e[np.isfinite(e) & (e >= 0)]
+        return float(np.median(e)) if e.size else math.inf
+
+    lo, hi = config.focal_range
+    by_id = {c["image_id"]: c for c in cam_records}
+    for iid in image_ids:
+        im = rec.images[iid]
+        cam = im.camera
+        f = float(cam.mean_focal_length())
+        diag = math.hypot(cam.width, cam.height)
+        if math.isfinite(f) and lo * diag <= f <= hi * diag:
+            continue
+        old = before.images[iid]
+        rec.cameras[cam.camera_id] = old.camera
+        rec.frames[im.frame_id].rig_from_world = before.frames[old.frame_id].rig_from_world
+        by_id[iid]["ba_rejected_focal_px"] = f
+        warnings.append(
+            f"image {iid} ({im.name}): the bundle adjustment moved its focal length to {f:.4g} px "
+            f"(outside focal_range [{lo:g}, {hi:g}] x the diagonal); its upgraded camera is kept"
+        )
+    before.update_point_3d_errors()
+    rec.update_point_3d_errors()
+    med_before, med_after = median_error(before), median_error(rec)
+    ba["median_error_before_px"], ba["median_error_after_px"] = med_before, med_after
+    if not ba.get("usable", True) or not med_after <= med_before * (1 + 1e-6):
+        why = (
+            "Ceres reported an unusable solution"
+            if not ba.get("usable", True)
+            else f"it raised the median reprojection error ({med_before:.3g} -> {med_after:.3g} px)"
+        )
+        ba["kept"] = f"before (bundle adjustment undone: {why})"
+        warnings.append(f"the bundle adjustment was undone: {why}")
+        return before
+    ba["kept"] = "after"
+    return rec
 
 
 def _bisection_stats(lp: KnownRotationResult) -> list[dict[str, Any]]:

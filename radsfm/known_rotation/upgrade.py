@@ -237,11 +237,24 @@ def upgrade_cameras(
             config.candidates, config.max_error, config.auto_penalty,
         )  # fmt: skip
         rec_i.update(info)
+        diag = math.hypot(width, height)
+        lo, hi = config.focal_range
+        if sol is not None and not lo * diag <= sol["f"] <= hi * diag:
+            rec_i["implausible_focal_px"] = sol["f"]
+            sol = None  # the data do not determine a usable camera: try the pinhole fallback
         if sol is None:
             sol = pinhole_upgrade(xy[m], Xi, R, t12, pp, float(cam_in.mean_focal_length()))
+            if sol is not None and not lo * diag <= sol["f"] <= hi * diag:
+                rec_i["implausible_focal_px"] = sol["f"]
+                sol = None
             rec_i["fallback"] = sol["fallback"] if sol is not None else None
         if sol is None:
-            rec_i["reason"] = "upgrade_ill_posed (no valid solution)"
+            rec_i["reason"] = (
+                f"upgrade_ill_posed (focal length {rec_i['implausible_focal_px']:.4g} px outside "
+                f"focal_range [{lo:g}, {hi:g}] x the image diagonal)"
+                if "implausible_focal_px" in rec_i
+                else "upgrade_ill_posed (no valid solution)"
+            )
             continue
         Xc = Xi @ R.T + sol["t"]
         # A radial camera does not see depth: a few LP points may come out behind the upgraded

@@ -8,7 +8,6 @@ written under the report's ``plots/`` folder, JSON-able figures) and the CLI ren
 from __future__ import annotations
 
 import math
-import os
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -16,13 +15,11 @@ from typing import Any
 
 import numpy as np
 
-#: Default location of the real datasets (``../shared/data`` next to the repository), overridable
-#: with the environment variable RADSFM_SHARED_DATA or ``Context.data_root``.
-DEFAULT_DATA_ROOT = Path(
-    os.environ.get(
-        "RADSFM_SHARED_DATA", Path(__file__).resolve().parents[3].parent / "shared" / "data"
-    )
-)
+from radsfm.datasets.root import data_root
+
+#: Default location of the real datasets (``radsfm.datasets.root.data_root``), overridable with
+#: ``--data DIR`` (``Context.data_root``).
+DEFAULT_DATA_ROOT = data_root()
 
 ROS_FISHEYE = "ros-fisheye-chessboard"
 OPENCV_STEREO = "opencv-stereo-chessboard"
