@@ -184,9 +184,7 @@ def read_model(path: str | Path) -> Model:
         else:
             rec.read_text(str(path))
     except (RuntimeError, ValueError, IndexError, KeyError, MemoryError, OSError) as e:
-        msg = str(e).strip().splitlines()[-1] if str(e).strip() else type(e).__name__
-        if msg.endswith("map::at"):  # std::unordered_map::at from a dangling id
-            msg = "an id referenced in the model (camera, rig, frame or image) does not exist"
+        msg = _reader_message(str(e).strip().splitlines()[-1] if str(e).strip() else "", fmt)
         raise ModelError(
             f"cannot read the COLMAP model in {path}: {msg} (corrupt or truncated?)"
         ) from None
@@ -194,6 +192,28 @@ def read_model(path: str | Path) -> Model:
         arrays = _binary_arrays(rec)
     validate_model(rec, arrays[0], arrays[1], path)
     return Model(rec, path, fmt, arrays)
+
+
+def _reader_message(msg: str, fmt: str) -> str:
+    """pycolmap's / COLMAP's reader exceptions in the model's terms (its texts name C++ source
+    lines and containers, not the file at fault)."""
+    import re
+
+    m = re.search(r"(Rig|Camera|Frame|Image|Point3D) with ID (\d+) does not exist", msg)
+    if m:
+        kind, ident = m.group(1), m.group(2)
+        files = {"Rig": "rigs", "Camera": "cameras", "Frame": "frames", "Image": "images"}
+        where = files.get(kind, "points3D")
+        return f"{kind.lower()} {ident} is referred to but not defined in {where}.{fmt}"
+    if msg.endswith("map::at") or "_M_range_check" in msg or "out of range" in msg:
+        return (
+            "an id or index referenced in the model (camera, rig, frame, image or point2D) does "
+            "not exist"
+        )
+    m = re.search(r"Check failed: (.*)$", msg)
+    if m:
+        return f"COLMAP's consistency check failed ({m.group(1).strip()})"
+    return msg or "unreadable"
 
 
 def _binary_arrays(rec: pycolmap.Reconstruction, tmp_dir: str | Path | None = None):
