@@ -28,11 +28,11 @@ def preload_in_background():
 
 
 def _save_per_image(fig, path: Path) -> None:
-    """Saves a 7 x 4 in single-axes figure with fixed margins. The per-image plots of
-    `radsfm localize` are drawn two per image: tight_layout (one extra draw) and legend
-    placement by `loc="best"` (a search over every data point) made up about half of their cost,
-    which dominated the command's wall time on models of a few dozen images."""
-    fig.subplots_adjust(left=0.11, right=0.98, bottom=0.12, top=0.92)
+    """Saves a 7 x 4 in single-axes figure with fixed margins. tight_layout (one extra draw)
+    and legend placement by `loc="best"` (a search over every data point) made up about half of
+    a plot's cost, which dominated the wall time of `radsfm localize` (two plots per image) and
+    of `radsfm retriangulate` on small models; every single-axes plot is saved this way."""
+    fig.subplots_adjust(left=0.13, right=0.98, bottom=0.12, top=0.92)
     fig.savefig(path)
 
 
@@ -60,9 +60,8 @@ def plot_error_histograms(
     ax.set_xlabel("reprojection error in the distorted image (px)")
     ax.set_ylabel("observations")
     ax.set_title("Reprojection error before / after re-triangulation")
-    ax.legend()
-    fig.tight_layout()
-    fig.savefig(path)
+    ax.legend(loc="upper right")
+    _save_per_image(fig, path)
     plt.close(fig)
 
 
@@ -82,9 +81,8 @@ def plot_error_vs_radius(path: Path, rows: list[dict[str, Any]]) -> None:
     ax.set_ylabel("reprojection error (px)")
     ax.set_ylim(bottom=0)
     ax.set_title("Error against distance from the principal point")
-    ax.legend()
-    fig.tight_layout()
-    fig.savefig(path)
+    ax.legend(loc="upper right")
+    _save_per_image(fig, path)
     plt.close(fig)
 
 
@@ -102,8 +100,7 @@ def plot_iteration_histogram(path: Path, histogram: dict[int, int], max_iteratio
     ax.set_xlabel(f"ITD iterations (Algorithm 1); red: reached max_iterations = {max_iterations}")
     ax.set_ylabel("two-view solves")
     ax.set_title("ITD iterations per two-view solve")
-    fig.tight_layout()
-    fig.savefig(path)
+    _save_per_image(fig, path)
     plt.close(fig)
 
 

@@ -84,12 +84,9 @@ struct Worker {
   const ViewSet& views;
   const TrackTriangulationOptions& opt;
   TrackTriangulationStats stats;
-  std::vector<std::pair<int, int>> pairs;
-  struct Hypothesis {
-    double score;
-    Eigen::Vector3d X;
-  };
-  std::vector<Hypothesis> hyps;
+  std::vector<std::pair<int, int>> pairs, sorted_pairs;
+  std::vector<double> baseline;
+  std::vector<int> pair_order;
   std::vector<uint64_t> seen_sets;
   SplitMix64 rng{0};
   int64_t sample_left = 0;
@@ -143,18 +140,35 @@ struct Worker {
     return false;
   }
 
+  // Short tracks: every pair, widest baseline (camera centres farthest apart) first, so that
+  // the adaptive stop usually ends the search on a well-conditioned pair. Ties keep index order.
+  void order_by_baseline(const int32_t* img) {
+    baseline.resize(pairs.size());
+    for (size_t k = 0; k < pairs.size(); ++k)
+      baseline[k] = (views.center(img[pairs[k].first]) - views.center(img[pairs[k].second]))
+                        .squaredNorm();
+    pair_order.resize(pairs.size());
+    for (size_t k = 0; k < pairs.size(); ++k) pair_order[k] = static_cast<int>(k);
+    std::stable_sort(pair_order.begin(), pair_order.end(),
+                     [&](int a, int b) { return baseline[a] > baseline[b]; });
+    sorted_pairs.resize(pairs.size());
+    for (size_t k = 0; k < pairs.size(); ++k) sorted_pairs[k] = pairs[pair_order[k]];
+    pairs.swap(sorted_pairs);
+  }
+
   // All pairs for short tracks; for long ones a seeded sample of distinct pairs, drawn lazily
   // (more_pairs) so that the common early stop costs only the pairs it uses, each pair's second
   // view the farthest (camera centre) of 3 random candidates: long tracks of slowly moving cameras
   // (video) have many pairs below the triangulation-angle threshold, and wide baselines are the
   // useful ones. At most 3 * max_pairs pairs are drawn (the caller stops at max_pairs valid ones).
-  void pick_pairs(int n, uint64_t track_seed) {
+  void pick_pairs(int n, uint64_t track_seed, const int32_t* img) {
     pairs.clear();
     const int64_t all = static_cast<int64_t>(n) * (n - 1) / 2;
     sample_left = 0;
     if (all <= opt.max_pairs) {
       for (int i = 0; i < n; ++i)
         for (int j = i + 1; j < n; ++j) pairs.emplace_back(i, j);
+      order_by_baseline(img);
       return;
     }
     rng = SplitMix64(track_seed);
@@ -232,37 +246,88 @@ struct Worker {
     return true;
   }
 
+  // Errors of X on every observation and their MSAC score; stops early (returns false) once
+  // more than max_outliers observations are outliers: such a hypothesis cannot have more inliers
+  // than the best so far.
+  bool score(const int32_t* img, const Eigen::Vector2d* xy, int n, const Eigen::Vector3d& X,
+             int max_outliers, std::vector<double>* e, int* inliers, double* msac) {
+    const double thr = opt.max_error_px, thr2 = thr * thr;
+    e->resize(n);
+    int out = 0;
+    double sum = 0.0;
+    for (int k = 0; k < n; ++k) {
+      const double v = views.reprojection_error(img[k], X, xy[k]);
+      (*e)[k] = v;
+      if (v < thr) {
+        sum += v * v;
+      } else {
+        sum += thr2;
+        if (++out > max_outliers) return false;
+      }
+    }
+    *inliers = n - out;
+    *msac = sum;
+    return true;
+  }
+
+  // LO-RANSAC per track. Pair hypotheses (see pick_pairs) are drawn in order; each valid one (in
+  // front of both views, triangulation angle >= the minimum) is scored on all observations
+  // (MSAC, early exit); a new best hypothesis (more inliers, then lower MSAC) is locally
+  // optimised (LM on its inliers, lo_iterations steps, inliers re-selected), once per inlier
+  // set, and the refined point replaces the best refined one if it is better (prefer_inliers:
+  // inliers, then MSAC; else MSAC). The search stops as RANSAC does, for short and long tracks
+  // alike: after N = log(1 - confidence) / log(1 - w^2) pairs for the best inlier ratio w
+  // (N = 0 when every observation is an inlier: the first pair that explains the whole track
+  // ends it), at least min_pairs pairs for long (sampled) tracks; the winner is then refined once
+  // to convergence.
   TrackStatus run(int64_t track, const int32_t* img, const Eigen::Vector2d* xy, int n,
                   Eigen::Vector3d* X_out, uint8_t* inlier, double* error_out) {
-    const double thr = opt.max_error_px, thr2 = thr * thr;
+    const double thr = opt.max_error_px;
     for (int i = 0; i < n; ++i) inlier[i] = 0, error_out[i] = kInf;
     *X_out = Eigen::Vector3d::Constant(std::numeric_limits<double>::quiet_NaN());
     if (n < 2) return TrackStatus::kTooShort;
-    pick_pairs(n, mix_seed(opt.seed, static_cast<uint64_t>(track)));
+    pick_pairs(n, mix_seed(opt.seed, static_cast<uint64_t>(track)), img);
     const double cos_min_angle = std::cos(opt.min_tri_angle_deg * M_PI / 180.0);
-    auto msac = [&](const std::vector<double>& ev) {
-      double score = 0.0;
-      for (int k = 0; k < n; ++k) score += std::min(ev[k] * ev[k], thr2);
-      return score;
-    };
     auto count_inliers = [&](const std::vector<double>& ev) {
       int c = 0;
       for (int k = 0; k < n; ++k) c += ev[k] < thr;
       return c;
     };
-    hyps.clear();
-    // Long tracks (sampled pairs) stop adaptively, as RANSAC does: once the best hypothesis so far
-    // has w = inliers / n, N = log(1 - confidence) / log(1 - w^2) pairs suffice.
+    auto msac_of = [&](const std::vector<double>& ev) {
+      double sc = 0.0;
+      for (int k = 0; k < n; ++k) sc += std::min(ev[k] * ev[k], thr * thr);
+      return sc;
+    };
     const bool sampled = static_cast<int64_t>(n) * (n - 1) / 2 > opt.max_pairs;
-    int best_unrefined_inliers = 0, drawn = 0, angle_rejected = 0;
-    // ITD hypotheses are solved kGroup pairs at a time (lock-step lanes, itd_cameras_many); the
-    // other methods one by one. The adaptive stop is checked before each pair as usual.
+    const double log_fail = std::log(1.0 - opt.confidence);
+    // pairs needed for inlier ratio w (RANSAC's bound for a 2-point sample)
+    auto needed = [&](int inl) -> double {
+      const double w = static_cast<double>(inl) / n;
+      const double miss = 1.0 - w * w;
+      return miss <= 0.0 ? 0.0 : log_fail / std::log(miss);
+    };
+    const int min_drawn = sampled ? opt.min_pairs : 1;
+    int hyp_inliers = 0;                  // best unrefined hypothesis
+    double hyp_score = kInf;
+    int best_inliers = 0;                 // best refined (or, without refine, unrefined) point
+    double best_score = kInf;
+    Eigen::Vector3d X_best;
+    std::vector<double>& e_best = best_err;
+    bool any = false, refine_failed = false;
+    int drawn = 0, valid = 0, angle_rejected = 0;
+    seen_sets.clear();
+    PointRefinementOptions lo_refinement = opt.refinement;
+    lo_refinement.max_iterations = std::min(opt.refinement.max_iterations, opt.lo_iterations);
+    // ITD hypotheses are solved in lock-step groups (itd_cameras_many): the first pair alone
+    // (it often ends the search), then kGroup at a time; the other methods one by one.
     constexpr int kGroup = 4;
     const bool grouped = opt.method == TriangulationMethod::kITD;
-    for (size_t g = 0;; g += grouped ? kGroup : 1) {
-      if (g + kGroup > pairs.size() && sampled) more_pairs(img, n, 2 * kGroup);
+    bool stop = false;
+    for (size_t g = 0; !stop;) {
+      if (sampled && g + kGroup > pairs.size()) more_pairs(img, n, 2 * kGroup);
       if (g >= pairs.size()) break;
-      const int gm = grouped ? static_cast<int>(std::min<size_t>(kGroup, pairs.size() - g)) : 1;
+      const int want = grouped ? (g == 0 ? 1 : kGroup) : 1;
+      const int gm = static_cast<int>(std::min<size_t>(want, pairs.size() - g));
       bool solved[kGroup] = {false, false, false, false};
       Eigen::Vector3d Xg[kGroup];
       if (grouped) {
@@ -285,19 +350,13 @@ struct Worker {
         }
       }
       for (int q = 0; q < gm; ++q) {
-        const auto [i, j] = pairs[g + q];
-        if (sampled && static_cast<int>(hyps.size()) >= opt.max_pairs) {
-          g = pairs.size();  // enough valid hypotheses
+        const int best_w = std::max(hyp_inliers, best_inliers);
+        if ((sampled && valid >= opt.max_pairs) ||
+            (any && drawn >= min_drawn && drawn >= needed(best_w))) {
+          stop = true;
           break;
         }
-        if (sampled && drawn >= opt.min_pairs && best_unrefined_inliers > 0) {
-          const double w = static_cast<double>(best_unrefined_inliers) / n;
-          const double miss = 1.0 - w * w;
-          if (miss <= 0.0 || drawn >= std::log(1.0 - opt.confidence) / std::log(miss)) {
-            g = pairs.size();  // stop the outer loop too
-            break;
-          }
-        }
+        const auto [i, j] = pairs[g + q];
         ++drawn;
         if (img[i] == img[j]) continue;
         Eigen::Vector3d X;
@@ -317,75 +376,72 @@ struct Worker {
           ++angle_rejected;
           continue;
         }
-        errors(img, xy, n, X, &err);
-        hyps.push_back({msac(err), X});
-        best_unrefined_inliers = std::max(best_unrefined_inliers, count_inliers(err));
+        ++valid;
+        int inl = 0;
+        double sc = 0.0;
+        // Early exit: with prefer_inliers a hypothesis with fewer inliers than the best can
+        // never become the best; by MSAC alone every hypothesis is scored in full.
+        const int max_out = opt.prefer_inliers ? n - hyp_inliers : n;
+        if (!score(img, xy, n, X, max_out, &err, &inl, &sc)) continue;
+        const bool new_best = opt.prefer_inliers
+                                  ? (inl > hyp_inliers || (inl == hyp_inliers && sc < hyp_score))
+                                  : sc < hyp_score;
+        if (!new_best || inl < 2) continue;
+        hyp_inliers = inl;
+        hyp_score = sc;
+        // Local optimisation of the new best, once per inlier set.
+        Eigen::Vector3d Xh = X;
+        cand_err = err;
+        if (opt.refine) {
+          uint64_t set_hash = 1469598103934665603ULL;
+          for (int k = 0; k < n; ++k)
+            if (cand_err[k] < thr)
+              set_hash = (set_hash ^ static_cast<uint64_t>(k + 1)) * 1099511628211ULL;
+          if (std::find(seen_sets.begin(), seen_sets.end(), set_hash) != seen_sets.end())
+            continue;
+          if (static_cast<int>(seen_sets.size()) >= opt.lo_candidates) continue;  // LO budget
+          seen_sets.push_back(set_hash);
+          if (!refine_inliers(img, xy, n, lo_refinement, &Xh, &cand_err)) {
+            refine_failed = true;
+            continue;
+          }
+          inl = count_inliers(cand_err);
+          if (inl < 2) continue;
+          sc = msac_of(cand_err);
+        }
+        const bool better = opt.prefer_inliers
+                                ? (inl > best_inliers || (inl == best_inliers && sc < best_score))
+                                : (sc < best_score || (sc == best_score && inl > best_inliers));
+        if (better) {
+          best_score = sc;
+          best_inliers = inl;
+          X_best = Xh;
+          e_best = cand_err;
+          any = true;
+        }
       }
-      if (g >= pairs.size()) break;
+      g += gm;
     }
-    if (hyps.empty())  // every solvable pair below the angle threshold: report it as such
-      return angle_rejected > 0 ? TrackStatus::kSmallAngle : TrackStatus::kNoValidPair;
-    // Local optimisation (LO-RANSAC): the best few hypotheses are refined on their inliers and
-    // re-scored, since a two-view point's errors on the other views are not yet representative.
-    const int n_lo = opt.refine ? std::min<int>(opt.lo_candidates, hyps.size()) : 1;
-    std::partial_sort(hyps.begin(), hyps.begin() + n_lo, hyps.end(),
-                      [](const Hypothesis& a, const Hypothesis& b) { return a.score < b.score; });
-    double best_score = kInf;
-    int best_inliers = 0;
-    Eigen::Vector3d X;
-    std::vector<double>& e = best_err;
-    bool any = false, refine_failed = false;
-    seen_sets.clear();
-    PointRefinementOptions lo_refinement = opt.refinement;
-    lo_refinement.max_iterations = std::min(opt.refinement.max_iterations, opt.lo_iterations);
-    for (int h = 0; h < n_lo; ++h) {
-      // With every observation an inlier nothing can beat the current best on inliers, and its
-      // MSAC tie-break would refine the same set to the same optimum.
-      if (opt.prefer_inliers && best_inliers == n) break;
-      Eigen::Vector3d Xh = hyps[h].X;
-      errors(img, xy, n, Xh, &cand_err);
-      if (count_inliers(cand_err) < 2) continue;
-      // Hypotheses with the same inlier set refine to the same point: refine each set once.
-      uint64_t set_hash = 1469598103934665603ULL;
-      for (int k = 0; k < n; ++k)
-        if (cand_err[k] < thr) set_hash = (set_hash ^ static_cast<uint64_t>(k + 1)) * 1099511628211ULL;
-      if (std::find(seen_sets.begin(), seen_sets.end(), set_hash) != seen_sets.end()) continue;
-      seen_sets.push_back(set_hash);
-      if (opt.refine && !refine_inliers(img, xy, n, lo_refinement, &Xh, &cand_err)) {
-        refine_failed = true;
-        continue;
-      }
-      const int inl = count_inliers(cand_err);
-      if (inl < 2) continue;
-
-      const double score = msac(cand_err);
-      const bool better = opt.prefer_inliers
-                              ? (inl > best_inliers || (inl == best_inliers && score < best_score))
-                              : (score < best_score || (score == best_score && inl > best_inliers));
-      if (better) {
-        best_score = score;
-        best_inliers = inl;
-        X = Xh;
-        e = cand_err;
-        any = true;
-      }
+    if (!any) {
+      if (valid == 0)  // every solvable pair below the angle threshold: report it as such
+        return angle_rejected > 0 ? TrackStatus::kSmallAngle : TrackStatus::kNoValidPair;
+      return refine_failed ? TrackStatus::kRefineFailed : TrackStatus::kTooFewInliers;
     }
-    if (!any) return refine_failed ? TrackStatus::kRefineFailed : TrackStatus::kTooFewInliers;
-    // The winner of the (short) local optimisation is refined to convergence.
-    if (opt.refine && n_lo > 1) {
-      Eigen::Vector3d Xf = X;
-      cand_err = e;
+    // The winner of the (short) local optimisation is refined once, to convergence.
+    if (opt.refine) {
+      Eigen::Vector3d Xf = X_best;
+      cand_err = e_best;
       if (refine_inliers(img, xy, n, opt.refinement, &Xf, &cand_err) &&
           count_inliers(cand_err) >= 2) {
-        X = Xf;
-        e = cand_err;
+        X_best = Xf;
+        e_best = cand_err;
       }
     }
-    if (!spans_min_angle(img, n, e, X, cos_min_angle)) return TrackStatus::kSmallAngle;
-    *X_out = X;
+    if (!spans_min_angle(img, n, e_best, X_best, cos_min_angle)) return TrackStatus::kSmallAngle;
+    *X_out = X_best;
     for (int k = 0; k < n; ++k) {
-      inlier[k] = e[k] < thr;
-      error_out[k] = e[k];
+      inlier[k] = e_best[k] < thr;
+      error_out[k] = e_best[k];
     }
     return TrackStatus::kOk;
   }

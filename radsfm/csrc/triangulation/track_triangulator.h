@@ -1,22 +1,24 @@
 // Multi-view re-triangulation of COLMAP tracks, robust and distortion-aware.
 //
-// Per track (observations x_i in images i, poses and cameras known):
-//  1. two-view hypotheses over pairs of views (all pairs when n(n-1)/2 <= max_pairs, otherwise
-//     distinct pairs drawn with a per-track RNG seeded from (seed, track index), so the result does
-//     not depend on the thread count, biased to wide baselines, evaluated until max_pairs valid
-//     hypotheses or RANSAC's stopping bound for the best inlier ratio so far is met): ITD (paper 000), Lindstrom's niter2 on undistorted
-//     points, or DLT; each must be in front of both cameras with a triangulation angle >=
-//     min_tri_angle_deg;
+// Per track (observations x_i in images i, poses and cameras known), LO-RANSAC over pairs:
+//  1. two-view hypotheses over pairs of views: all pairs, widest baseline first, when
+//     n(n-1)/2 <= max_pairs; otherwise distinct pairs drawn with a per-track RNG seeded from
+//     (seed, track index), so the result does not depend on the thread count, biased to wide
+//     baselines. ITD (paper 000), Lindstrom's niter2 on undistorted points, or DLT; each must be
+//     in front of both cameras with a triangulation angle >= min_tri_angle_deg;
 //  2. MSAC score of each hypothesis on all the track's observations, by the distorted reprojection
-//     error in pixels: sum_i min(e_i^2, max_error^2);
-//  3. local optimisation: the lo_candidates best hypotheses have their inliers (e_i < max_error, in
-//     front) refined by Levenberg-Marquardt on the distorted reprojection error, inliers re-selected
-//     and the point re-refined until the set is stable (at most 3 rounds), then re-scored by MSAC;
-//     (lo_iterations LM steps each), the best refined point wins and is refined to convergence:
-//     most inliers, then lowest MSAC score (prefer_inliers, COLMAP's
-//     support measure; it keeps more observations per point and measured a lower 3D error than
-//     ranking by MSAC alone when the distortion is slightly wrong), or lowest MSAC score;
-//  4. a track is kept when >= 2 inliers remain with a triangulation angle >= min_tri_angle_deg among
+//     error in pixels: sum_i min(e_i^2, max_error^2), with an early exit once it has more outliers
+//     than the best hypothesis so far;
+//  3. local optimisation on every new best hypothesis (more inliers, then lower MSAC), once per
+//     inlier set and at most lo_candidates times: Levenberg-Marquardt on its inliers
+//     (lo_iterations steps, inliers re-selected until stable, at most 3 rounds), re-scored; the
+//     best refined point wins: most inliers, then lowest MSAC (prefer_inliers, COLMAP's support
+//     measure), or lowest MSAC;
+//  4. adaptive stop for every track: once N = log(1 - confidence) / log(1 - w^2) pairs were drawn
+//     for the best inlier ratio w (N = 0 when every observation is an inlier: the first pair that
+//     explains the whole track ends the search), at least min_pairs for sampled tracks, at most
+//     max_pairs valid hypotheses; the winner is refined once more, to convergence;
+//  5. a track is kept when >= 2 inliers remain with a triangulation angle >= min_tri_angle_deg among
 //     them; the other observations are outliers (to detach). Failed tracks carry a status.
 #pragma once
 
@@ -52,8 +54,8 @@ struct TrackTriangulationOptions {
   bool prefer_inliers = true;      // rank refined candidates by inlier count, then MSAC
   int min_pairs = 6;               // sampled (long) tracks: at least this many pairs ...
   double confidence = 0.9999;      // ... then stop once RANSAC's bound log(1-c)/log(1-w^2) is met
-  int lo_candidates = 10;
-  int lo_iterations = 3;           // LM iterations per candidate in the local optimisation          // best hypotheses refined and re-scored (local optimisation)
+  int lo_candidates = 10;          // local optimisations per track at most (one per new best)
+  int lo_iterations = 3;           // LM iterations per local optimisation
   bool force_generic_itd = false;  // use generic ITD even for division/pinhole cameras (tests)
   uint64_t seed = 0;
   int num_threads = 0;             // 0 = all hardware threads
