@@ -1,5 +1,5 @@
 """Generic LO-RANSAC (radsfm/csrc/robust/lo_ransac.h) through the test-only 2D line-fit binding
-`_core.ransac_line_fit`: recovery with 50% outliers, the adaptive stopping rule
+`_testing.ransac_line_fit`: recovery with 50% outliers, the adaptive stopping rule
 k = ceil(log(1 - confidence) / log(1 - w^s)) clamped to [min, max], determinism, LO switches and
 option checks."""
 
@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from radsfm import _core
+from radsfm import _core, _testing
 
 THR = 0.05
 
@@ -60,7 +60,7 @@ def test_required_iterations_formula():
 def test_line_fit_50_percent_outliers():
     rng = np.random.default_rng(0)
     pts, mask, (a, b) = line_data(rng, 400, 0.5, noise=0.01)
-    r = _core.ransac_line_fit(pts, THR, seed=1)
+    r = _testing.ransac_line_fit(pts, THR, seed=1)
     assert r["success"]
     ea, eb = line_to_ab(r["line"])
     assert abs(ea - a) < 5e-3 and abs(eb - b) < 5e-3
@@ -82,7 +82,7 @@ def test_iteration_count_follows_adaptive_formula(w):
     for seed in range(10):
         rng = np.random.default_rng(100 + seed)
         pts, mask, _ = line_data(rng, 200, w)
-        r = _core.ransac_line_fit(pts, THR, seed=seed, min_iterations=0, confidence=conf)
+        r = _testing.ransac_line_fit(pts, THR, seed=seed, min_iterations=0, confidence=conf)
         k = expected_iterations(mask.mean(), 2, conf, 0, 10000)
         assert r["num_inliers"] == mask.sum()
         assert r["iterations"] >= k
@@ -91,23 +91,23 @@ def test_iteration_count_follows_adaptive_formula(w):
     # min_iterations clamps from below, max_iterations from above
     rng = np.random.default_rng(7)
     pts, mask, _ = line_data(rng, 200, 0.7)
-    assert _core.ransac_line_fit(pts, THR, seed=0, min_iterations=500)["iterations"] == 500
-    r = _core.ransac_line_fit(pts, THR, seed=0, min_iterations=0, max_iterations=3)
+    assert _testing.ransac_line_fit(pts, THR, seed=0, min_iterations=500)["iterations"] == 500
+    r = _testing.ransac_line_fit(pts, THR, seed=0, min_iterations=0, max_iterations=3)
     assert r["iterations"] <= 3
 
 
 def test_same_seed_same_result():
     rng = np.random.default_rng(3)
     pts, _, _ = line_data(rng, 300, 0.4, noise=0.01)
-    r1 = _core.ransac_line_fit(pts, THR, seed=42, lo=False, final_refinement=False)
-    r2 = _core.ransac_line_fit(pts, THR, seed=42, lo=False, final_refinement=False)
+    r1 = _testing.ransac_line_fit(pts, THR, seed=42, lo=False, final_refinement=False)
+    r2 = _testing.ransac_line_fit(pts, THR, seed=42, lo=False, final_refinement=False)
     for key in ("iterations", "num_inliers", "models_evaluated", "best_score"):
         assert r1[key] == r2[key]
     np.testing.assert_array_equal(r1["line"], r2["line"])
     np.testing.assert_array_equal(r1["inliers"], r2["inliers"])
     # without LO, different seeds draw different minimal samples: different (unrefined) lines
     lines = {
-        tuple(_core.ransac_line_fit(pts, THR, seed=s, lo=False, final_refinement=False)["line"])
+        tuple(_testing.ransac_line_fit(pts, THR, seed=s, lo=False, final_refinement=False)["line"])
         for s in range(5)
     }
     assert len(lines) > 1
@@ -116,11 +116,11 @@ def test_same_seed_same_result():
 def test_lo_switches_and_improvement():
     rng = np.random.default_rng(5)
     pts, mask, (a, b) = line_data(rng, 300, 0.5, noise=0.015)
-    plain = _core.ransac_line_fit(pts, THR, seed=0, lo=False, final_refinement=False)
+    plain = _testing.ransac_line_fit(pts, THR, seed=0, lo=False, final_refinement=False)
     assert plain["lo_runs"] == 0 and plain["refinements"] == 0
-    final = _core.ransac_line_fit(pts, THR, seed=0, lo=False, final_refinement=True)
+    final = _testing.ransac_line_fit(pts, THR, seed=0, lo=False, final_refinement=True)
     assert final["lo_runs"] == 0 and final["refinements"] >= 1
-    full = _core.ransac_line_fit(pts, THR, seed=0)
+    full = _testing.ransac_line_fit(pts, THR, seed=0)
     assert full["lo_runs"] >= 1
     # LO / refinement only accept strictly better MSAC scores
     assert final["best_score"] <= plain["best_score"]
@@ -129,15 +129,15 @@ def test_lo_switches_and_improvement():
 
 def test_degenerate_and_invalid_options():
     # fewer points than the sample size: nothing found
-    r = _core.ransac_line_fit(np.zeros((1, 2)), THR)
+    r = _testing.ransac_line_fit(np.zeros((1, 2)), THR)
     assert not r["success"] and r["num_inliers"] == 0
     # all points identical: every sample is degenerate, no model
-    r = _core.ransac_line_fit(np.ones((20, 2)), THR, max_iterations=50)
+    r = _testing.ransac_line_fit(np.ones((20, 2)), THR, max_iterations=50)
     assert not r["success"]
     pts = np.random.default_rng(0).normal(size=(20, 2))
     with pytest.raises(ValueError):
-        _core.ransac_line_fit(pts, THR, confidence=1.0)
+        _testing.ransac_line_fit(pts, THR, confidence=1.0)
     with pytest.raises(ValueError):
-        _core.ransac_line_fit(pts, -1.0)
+        _testing.ransac_line_fit(pts, -1.0)
     with pytest.raises(ValueError):
-        _core.ransac_line_fit(pts, THR, min_iterations=10, max_iterations=5)
+        _testing.ransac_line_fit(pts, THR, min_iterations=10, max_iterations=5)

@@ -1,6 +1,6 @@
 """`radsfm bench localize`: the radial absolute-pose solvers and LO-RANSAC against their peers.
 
-1. Per-solver runtime, single thread, timed in a C++ loop (`_core.bench_radial_solver`) on
+1. Per-solver runtime, single thread, timed in a C++ loop (`_testing.bench_radial_solver`) on
    noise-free random minimal instances (normalised units, as in tests/test_radial_solvers.py):
    1D radial P5P and each upgrade, against the paper's Table 2 (paper 001, univariate column;
    the PEP column too where the paper recommends it). D(3,3) (8-point upgrade, solved as the
@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from radsfm import _core
+from radsfm import _core, _testing
 from radsfm.bench.radial_data import (
     radial_instance,
     radial_instance_wide,
@@ -231,7 +231,7 @@ def solver_timings(seed: int, sizes: Sizes) -> dict[str, Any]:
         us, sols, exact = [], [], []
         for _ in range(sizes.solver_instances):
             x, X, R, t, f, mu, lam = _solver_instance(rng, name)
-            sec, sink = _core.bench_radial_solver(
+            sec, sink = _testing.bench_radial_solver(
                 name, x, X, R, np.ascontiguousarray(t), sizes.solver_iterations
             )
             us.append(1e6 * sec)

@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from radsfm import _core
+from radsfm import _core, _testing
 from radsfm.bench.reference import reference_optimum, two_view_cost
 from radsfm.bench.two_view_data import default_camera, make_two_view
 from radsfm.two_view import correct, intersect_rays, triangulate_linear
@@ -65,7 +65,7 @@ def solver_timings(seed: int, quick: bool) -> dict[str, Any]:
         "lindstrom",
         "dlt",
     ):
-        ns = _core.bench_two_view(
+        ns = _testing.bench_two_view(
             method,
             int(cam.model),
             cam.width,
@@ -78,7 +78,7 @@ def solver_timings(seed: int, quick: bool) -> dict[str, Any]:
             5,
             False,
         )
-        ns_pt = _core.bench_two_view(
+        ns_pt = _testing.bench_two_view(
             method,
             int(cam.model),
             cam.width,

@@ -1,4 +1,4 @@
-// Python bindings of the camera models (camera_models.h), vectorised over points.
+// Python bindings of the camera models (camera/models.h), vectorised over points.
 // Inputs: float64 C-contiguous numpy arrays; outputs: new numpy arrays. Failed points get NaN
 // values (pixels / uv / Jacobians) and valid = False. The GIL is released around the loops.
 #include <nanobind/nanobind.h>
@@ -11,7 +11,7 @@
 #include <string>
 #include <vector>
 
-#include "camera_models.h"
+#include "camera/models.h"
 
 namespace nb = nanobind;
 

@@ -1,6 +1,6 @@
 // Per-image localisation with unknown focal length and rational radial distortion (paper 001):
-// LO-RANSAC over 1D radial P5P + upgrade (robust/absolute_pose_radial.h), projection with the
-// rational model (solvers/rational_model.h), and a test-only LO-RANSAC line fit.
+// LO-RANSAC over 1D radial P5P + upgrade (robust/estimators/absolute_pose_radial.h), projection with the
+// rational model (solvers/rational_model.h).
 #include <nanobind/stl/string.h>
 #include <nanobind/stl/vector.h>
 
@@ -9,8 +9,7 @@
 #include <memory>
 
 #include "bindings/common.h"
-#include "robust/absolute_pose_radial.h"
-#include "robust/line_estimator.h"
+#include "robust/estimators/absolute_pose_radial.h"
 #include "robust/lo_ransac.h"
 #include "solvers/rational_model.h"
 
@@ -19,30 +18,6 @@ namespace {
 
 using radial::RadialCamera;
 using radial::RadialModel;
-
-NpArray<bool> bool_array(const std::vector<char>& v) {
-  const size_t n = v.size();
-  bool* p = new bool[n > 0 ? n : 1];
-  for (size_t i = 0; i < n; ++i) p[i] = v[i] != 0;
-  nb::capsule owner(p, [](void* q) noexcept { delete[] static_cast<bool*>(q); });
-  size_t shape[1] = {n};
-  return NpArray<bool>(p, 1, shape, owner);
-}
-
-std::vector<Eigen::Vector2d> read_points2(const CArray<double>& a, const char* name) {
-  check_shape(a, {-1, 2}, name);
-  std::vector<Eigen::Vector2d> p(a.shape(0));
-  for (size_t i = 0; i < p.size(); ++i) p[i] << a.data()[2 * i], a.data()[2 * i + 1];
-  return p;
-}
-
-radial::Points3D read_points3(const CArray<double>& a, const char* name) {
-  check_shape(a, {-1, 3}, name);
-  radial::Points3D p(a.shape(0));
-  for (size_t i = 0; i < p.size(); ++i)
-    p[i] << a.data()[3 * i], a.data()[3 * i + 1], a.data()[3 * i + 2];
-  return p;
-}
 
 NpArray<double> mat3_np(const Eigen::Matrix3d& R) {
   std::vector<double> v(9);
@@ -267,50 +242,6 @@ void register_localize(nb::module_& m) {
         nb::arg("inlier_ratio"), nb::arg("sample_size"), nb::arg("confidence"),
         nb::arg("min_iterations") = 0, nb::arg("max_iterations") = 1000000,
         "Adaptive RANSAC iteration count ceil(log(1 - confidence) / log(1 - w^s)), clamped.");
-
-  m.def(
-      "ransac_line_fit",
-      [](const CArray<double>& points, double threshold, uint64_t seed, int min_iterations,
-         int max_iterations, double confidence, bool lo, bool final_refinement) {
-        const auto pts = read_points2(points, "points");
-        robust::RansacOptions opt;
-        opt.max_error = threshold;
-        opt.seed = seed;
-        opt.min_iterations = min_iterations;
-        opt.max_iterations = max_iterations;
-        opt.confidence = confidence;
-        opt.lo = lo;
-        opt.final_refinement = final_refinement;
-        opt.check();
-        robust::LineEstimator est(pts);
-        Eigen::Vector3d line = Eigen::Vector3d::Zero();
-        std::vector<int> inl;
-        robust::RansacStats st;
-        {
-          nb::gil_scoped_release release;
-          st = robust::lo_ransac(est, opt, &line, &inl);
-        }
-        std::vector<char> mask(pts.size(), 0);
-        for (int i : inl) mask[i] = 1;
-        nb::dict d;
-        d["success"] = st.found;
-        d["line"] = to_numpy(std::vector<double>{line(0), line(1), line(2)}, {3});
-        d["inliers"] = bool_array(mask);
-        d["num_inliers"] = st.num_inliers;
-        d["inlier_ratio"] = st.inlier_ratio;
-        d["iterations"] = st.iterations;
-        d["lo_runs"] = st.lo_runs;
-        d["refinements"] = st.refinements;
-        d["models_evaluated"] = st.models_evaluated;
-        d["best_score"] = st.best_score;
-        return d;
-      },
-      nb::arg("points"), nb::arg("threshold"), nb::arg("seed") = 0, nb::arg("min_iterations") = 0,
-      nb::arg("max_iterations") = 10000, nb::arg("confidence") = 0.99, nb::arg("lo") = true,
-      nb::arg("final_refinement") = true,
-      "Test-only: LO-RANSAC 2D line fit (a x + b y + c = 0, a^2 + b^2 = 1; MSAC on the point-line\n"
-      "distance; LO = total least squares on the inliers). Returns a dict with line, inliers,\n"
-      "num_inliers, inlier_ratio, iterations, lo_runs, refinements, models_evaluated, best_score.");
 }
 
 }  // namespace radsfm::bindings

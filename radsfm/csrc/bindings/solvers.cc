@@ -1,24 +1,17 @@
 // Radial-distortion absolute pose solvers (paper 001, Larsson et al. ICCV 2019): 1D radial P5P,
-// upgrade solvers (t3, f, distortion), the Sturm root finder, and in-C++ timing loops.
+// upgrade solvers (t3, f, distortion), the Sturm root finder and the polynomial eigenvalue solver
+// (the in-C++ timing loop of the solvers: radsfm._testing).
 #include <nanobind/stl/string.h>
 #include <nanobind/stl/vector.h>
 
-#include <chrono>
 #include <limits>
 
 #include "bindings/common.h"
+#include "bindings/upgrade_solvers.h"
 #include "misc/sturm.h"
 #include "solvers/p5p_radial_1d.h"
-#include "solvers/radial_upgrade.h"
-#include "solvers/upgrade_d10.h"
-#include "solvers/upgrade_d20.h"
-#include "solvers/upgrade_d30.h"
-#include "solvers/upgrade_d33.h"
 #include "solvers/pep.h"
-#include "solvers/upgrade_u01.h"
-#include "solvers/upgrade_u02.h"
-#include "solvers/upgrade_u03.h"
-#include "solvers/upgrade_u10.h"
+#include "solvers/radial_upgrade.h"
 
 namespace radsfm::bindings {
 namespace {
@@ -27,31 +20,6 @@ using radial::Points2D;
 using radial::Points3D;
 using radial::RadialCamera;
 using radial::RadialPose1D;
-
-Points2D points2(const CArray<double>& a) {
-  check_shape(a, {-1, 2}, "x");
-  Points2D p(a.shape(0));
-  for (size_t i = 0; i < p.size(); ++i) p[i] << a.data()[2 * i], a.data()[2 * i + 1];
-  return p;
-}
-
-Points3D points3(const CArray<double>& a) {
-  check_shape(a, {-1, 3}, "X");
-  Points3D p(a.shape(0));
-  for (size_t i = 0; i < p.size(); ++i)
-    p[i] << a.data()[3 * i], a.data()[3 * i + 1], a.data()[3 * i + 2];
-  return p;
-}
-
-RadialPose1D pose1d(const CArray<double>& R, const CArray<double>& t) {
-  check_shape(R, {3, 3}, "R");
-  if (t.ndim() != 1 || t.shape(0) < 2) throw std::invalid_argument("t must have shape (2,) or (3,)");
-  RadialPose1D p;
-  for (int r = 0; r < 3; ++r)
-    for (int c = 0; c < 3; ++c) p.R(r, c) = R.data()[3 * r + c];
-  p.t << t.data()[0], t.data()[1];
-  return p;
-}
 
 NpArray<double> mat_np(const Eigen::Matrix3d& R) {
   std::vector<double> v(9);
@@ -92,25 +60,6 @@ radial::RadialModel parse_model(const std::string& m) {
   throw std::invalid_argument("model must be 'D' or 'U'");
 }
 
-int run_upgrade(const std::string& name, const Points2D& x, const Points3D& X,
-                const RadialPose1D& pose, const radial::UpgradeOptions& opt,
-                std::vector<RadialCamera>* out) {
-  if (name == "u01") return radial::upgrade_u01(x, X, pose, out, opt.damping);
-  if (name == "u10") return radial::upgrade_u10(x, X, pose, out, opt);
-  if (name == "d10") return radial::upgrade_d10(x, X, pose, out, opt);
-  if (name == "d20") return radial::upgrade_d20(x, X, pose, out, opt);
-  if (name == "d30") return radial::upgrade_d30(x, X, pose, out, opt);
-  if (name == "d30_pep") {
-    radial::UpgradeOptions o = opt;
-    o.use_pep = true;
-    return radial::upgrade_d30(x, X, pose, out, o);
-  }
-  if (name == "d33") return radial::upgrade_d33(x, X, pose, out, opt);
-  if (name == "u02") return radial::upgrade_u02(x, X, pose, out, opt);
-  if (name == "u03") return radial::upgrade_u03(x, X, pose, out, opt);
-  throw std::invalid_argument("unknown upgrade solver " + name);
-}
-
 }  // namespace
 
 void register_solvers(nb::module_& m) {
@@ -131,8 +80,8 @@ void register_solvers(nb::module_& m) {
   m.def(
       "p5p_radial_1d",
       [](const CArray<double>& x, const CArray<double>& X) {
-        const Points2D xx = points2(x);
-        const Points3D XX = points3(X);
+        const Points2D xx = read_points2(x, "x");
+        const Points3D XX = read_points3(X, "X");
         if (xx.size() != XX.size()) throw std::invalid_argument("x and X differ in length");
         std::vector<RadialPose1D> out;
         radial::p5p_radial_1d(xx, XX, &out);
@@ -145,8 +94,8 @@ void register_solvers(nb::module_& m) {
   m.def(
       "p5p_radial_1d_nonminimal",
       [](const CArray<double>& x, const CArray<double>& X, int refine_iterations) {
-        const Points2D xx = points2(x);
-        const Points3D XX = points3(X);
+        const Points2D xx = read_points2(x, "x");
+        const Points3D XX = read_points3(X, "X");
         if (xx.size() != XX.size()) throw std::invalid_argument("x and X differ in length");
         std::vector<RadialPose1D> out;
         radial::p5p_radial_1d_nonminimal(xx, XX, &out, refine_iterations);
@@ -159,14 +108,14 @@ void register_solvers(nb::module_& m) {
       "radial_upgrade",
       [](const std::string& name, const CArray<double>& x, const CArray<double>& X,
          const CArray<double>& R, const CArray<double>& t, double damping, int polish) {
-        const Points2D xx = points2(x);
-        const Points3D XX = points3(X);
+        const Points2D xx = read_points2(x, "x");
+        const Points3D XX = read_points3(X, "X");
         if (xx.size() != XX.size()) throw std::invalid_argument("x and X differ in length");
         radial::UpgradeOptions opt;
         opt.damping = damping;
         opt.polish_iterations = polish;
         std::vector<RadialCamera> out;
-        run_upgrade(name, xx, XX, pose1d(R, t), opt, &out);
+        run_upgrade(name, xx, XX, read_pose1d(R, t), opt, &out);
         return cams_to_list(out);
       },
       nb::arg("solver"), nb::arg("x"), nb::arg("X"), nb::arg("R"), nb::arg("t"),
@@ -179,14 +128,14 @@ void register_solvers(nb::module_& m) {
       [](const std::string& model, int np, int nd, const CArray<double>& x,
          const CArray<double>& X, const CArray<double>& R, const CArray<double>& t,
          double damping, int polish) {
-        const Points2D xx = points2(x);
-        const Points3D XX = points3(X);
+        const Points2D xx = read_points2(x, "x");
+        const Points3D XX = read_points3(X, "X");
         if (xx.size() != XX.size()) throw std::invalid_argument("x and X differ in length");
         radial::UpgradeOptions opt;
         opt.damping = damping;
         opt.polish_iterations = polish;
         std::vector<RadialCamera> out;
-        radial::upgrade_rational(parse_model(model), np, nd, xx, XX, pose1d(R, t), &out, opt);
+        radial::upgrade_rational(parse_model(model), np, nd, xx, XX, read_pose1d(R, t), &out, opt);
         return cams_to_list(out);
       },
       nb::arg("model"), nb::arg("np"), nb::arg("nd"), nb::arg("x"), nb::arg("X"), nb::arg("R"),
@@ -227,32 +176,6 @@ void register_solvers(nb::module_& m) {
       "Real solutions of sum_k t^k A_k v = 0 (coeffs = [A_0, A_1, ...], square; balance: of the "
       "companion matrix): returns (t sorted, "
       "list of unit v, size of the linearisation, path: 0 eig, 1 reversed eig, 2 QZ).");
-
-  m.def(
-      "bench_radial_solver",
-      [](const std::string& name, const CArray<double>& x, const CArray<double>& X,
-         const CArray<double>& R, const CArray<double>& t, int iterations) {
-        const Points2D xx = points2(x);
-        const Points3D XX = points3(X);
-        const RadialPose1D pose = pose1d(R, t);
-        size_t sink = 0;
-        const auto t0 = std::chrono::steady_clock::now();
-        if (name == "p5p") {
-          std::vector<RadialPose1D> out;
-          for (int i = 0; i < iterations; ++i) sink += radial::p5p_radial_1d(xx, XX, &out);
-        } else {
-          std::vector<RadialCamera> out;
-          radial::UpgradeOptions opt;
-          for (int i = 0; i < iterations; ++i) sink += run_upgrade(name, xx, XX, pose, opt, &out);
-        }
-        const auto t1 = std::chrono::steady_clock::now();
-        const double sec = std::chrono::duration<double>(t1 - t0).count() / std::max(iterations, 1);
-        return nb::make_tuple(sec, sink);
-      },
-      nb::arg("solver"), nb::arg("x"), nb::arg("X"), nb::arg("R"), nb::arg("t"),
-      nb::arg("iterations") = 10000,
-      "Seconds per call of a solver ('p5p' or an upgrade name) in a C++ loop, and the total "
-      "number of solutions returned.");
 }
 
 }  // namespace radsfm::bindings

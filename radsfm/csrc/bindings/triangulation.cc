@@ -1,9 +1,8 @@
 // Triangulation: ITD (division and generic), Lindstrom's niter2, DLT/midpoint, the multi-view track
-// triangulator, reprojection errors and the in-C++ timing loops used by `radsfm bench`.
+// triangulator, reprojection errors (the timing loops of `radsfm bench`: radsfm._testing).
 #include <nanobind/stl/string.h>
 #include <nanobind/stl/vector.h>
 
-#include <chrono>
 
 #include "bindings/common.h"
 #include "misc/univariate.h"
@@ -14,29 +13,6 @@
 
 namespace radsfm::bindings {
 namespace {
-
-Camera make_camera(int model_id, int width, int height, const CArray<double>& params) {
-  if (!camera_model_supported(model_id))
-    throw std::invalid_argument("unsupported camera model id " + std::to_string(model_id));
-  Camera c;
-  c.model_id = static_cast<CameraModelId>(model_id);
-  c.width = width;
-  c.height = height;
-  const int np = num_camera_params(c.model_id);
-  if (params.ndim() != 1 || static_cast<int>(params.shape(0)) < np)
-    throw std::invalid_argument("camera " + camera_model_name(c.model_id) + " needs " +
-                                std::to_string(np) + " params");
-  for (int i = 0; i < np; ++i) c.params[i] = params.data()[i];
-  return c;
-}
-
-Eigen::Matrix3d mat3(const CArray<double>& a, const char* name) {
-  check_shape(a, {3, 3}, name);
-  Eigen::Matrix3d M;
-  for (int r = 0; r < 3; ++r)
-    for (int c = 0; c < 3; ++c) M(r, c) = a.data()[3 * r + c];
-  return M;
-}
 
 ViewSet make_views(const CArray<int32_t>& model_ids, const CArray<int32_t>& widths,
                    const CArray<int32_t>& heights, const CArray<double>& params,
@@ -93,18 +69,6 @@ TrackSet make_tracks(const ViewSet& v, const CArray<int64_t>& offsets,
     if (obs_image.data()[o] < 0 || obs_image.data()[o] >= v.num_images())
       throw std::invalid_argument("obs_image index out of range");
   return t;
-}
-
-template <typename Fn>
-double time_ns_per_call(int64_t n, int repeats, Fn&& fn) {
-  double best = 1e300;
-  for (int r = 0; r < repeats; ++r) {
-    const auto t0 = std::chrono::steady_clock::now();
-    for (int64_t i = 0; i < n; ++i) fn(i);
-    const auto t1 = std::chrono::steady_clock::now();
-    best = std::min(best, std::chrono::duration<double, std::nano>(t1 - t0).count() / n);
-  }
-  return best;
 }
 
 }  // namespace
@@ -219,8 +183,8 @@ void register_triangulation(nb::module_& m) {
          const CArray<double>& p2, const CArray<double>& E, const CArray<double>& px1,
          const CArray<double>& px2, const ITDOptions& opt, bool force_generic,
          const std::string& method, bool batch) {
-        const Camera c1 = make_camera(model1, w1, h1, p1), c2 = make_camera(model2, w2, h2, p2);
-        const Eigen::Matrix3d E12 = mat3(E, "E");
+        const Camera c1 = make_colmap_camera(model1, w1, h1, p1), c2 = make_colmap_camera(model2, w2, h2, p2);
+        const Eigen::Matrix3d E12 = read_mat3(E, "E");
         const long n = static_cast<long>(px1.shape(0));
         check_shape(px1, {n, 2}, "px1");
         check_shape(px2, {n, 2}, "px2");
@@ -285,7 +249,7 @@ void register_triangulation(nb::module_& m) {
   m.def(
       "lindstrom_niter2",
       [](const CArray<double>& F, const CArray<double>& x1, const CArray<double>& x2) {
-        const Eigen::Matrix3d Fm = mat3(F, "F");
+        const Eigen::Matrix3d Fm = read_mat3(F, "F");
         const long n = static_cast<long>(x1.shape(0));
         check_shape(x1, {n, 2}, "x1");
         check_shape(x2, {n, 2}, "x2");
@@ -404,103 +368,6 @@ void register_triangulation(nb::module_& m) {
           nb::arg("offsets"), nb::arg("obs_image"), nb::arg("obs_xy"), nb::arg("xyz"),
           nb::arg("threads") = 0,
           "Distorted reprojection error (px) per observation; inf if behind the camera.");
-
-  m.def(
-      "bench_two_view",
-      [](const std::string& method, int model, int w, int h, const CArray<double>& params,
-         const CArray<double>& E, const CArray<double>& px1, const CArray<double>& px2,
-         const ITDOptions& opt, int repeats, bool with_point) {
-        const Camera cam = make_camera(model, w, h, params);
-        const Eigen::Matrix3d E12 = mat3(E, "E");
-        const long n = static_cast<long>(px1.shape(0));
-        check_shape(px1, {n, 2}, "px1");
-        check_shape(px2, {n, 2}, "px2");
-        const auto* a = reinterpret_cast<const Eigen::Vector2d*>(px1.data());
-        const auto* b = reinterpret_cast<const Eigen::Vector2d*>(px2.data());
-        // Camera 1 at the origin, camera 2 from E only matters through the rays for with_point;
-        // use (I, 0) and the pose recovered from E's construction is not needed for timing.
-        RayView v1{Eigen::Matrix3d::Identity(), Eigen::Vector3d::Zero(), Eigen::Vector3d::Zero()};
-        RayView v2{Eigen::Matrix3d::Identity(), Eigen::Vector3d(1, 0, 0), Eigen::Vector3d::Zero()};
-        volatile double sink = 0.0;
-        ITDOptions o = opt;
-        double ns = 0.0;
-        nb::gil_scoped_release release;
-        if (method == "itd_newton" || method == "itd_halley" || method == "itd_quartic" ||
-            method == "itd_generic") {
-          o.lambda_solver = method == "itd_quartic"  ? LambdaSolver::kQuartic
-                            : method == "itd_newton" ? LambdaSolver::kNewton
-                                                     : LambdaSolver::kHalley;
-          const bool generic = method == "itd_generic";
-          ns = time_ns_per_call(n, repeats, [&](int64_t i) {
-            const ITDResult r = itd_cameras(cam, cam, E12, a[i], b[i], o, generic);
-            double s = r.x1(0);
-            if (with_point) {
-              v1.ray = r.ray1, v2.ray = r.ray2;
-              Eigen::Vector3d X;
-              triangulate_two_rays(v1, v2, &X);
-              s += X(0);
-            }
-            sink = sink + s;
-          });
-        } else if (method == "itd_newton_batch" || method == "itd_halley_batch") {
-          o.lambda_solver =
-              method == "itd_newton_batch" ? LambdaSolver::kNewton : LambdaSolver::kHalley;
-          std::vector<ITDResult> out(n);
-          double best = 1e300;
-          for (int r = 0; r < repeats; ++r) {
-            const auto t0 = std::chrono::steady_clock::now();
-            itd_cameras_batch(cam, cam, E12, a, b, static_cast<int>(n), o, out.data());
-            double s = 0.0;
-            for (long i = 0; i < n; ++i) {
-              s += out[i].x1(0);
-              if (with_point) {
-                v1.ray = out[i].ray1, v2.ray = out[i].ray2;
-                Eigen::Vector3d X;
-                triangulate_two_rays(v1, v2, &X);
-                s += X(0);
-              }
-            }
-            sink = sink + s;
-            const auto t1 = std::chrono::steady_clock::now();
-            best = std::min(best, std::chrono::duration<double, std::nano>(t1 - t0).count() / n);
-          }
-          ns = best;
-        } else if (method == "lindstrom") {
-          ns = time_ns_per_call(n, repeats, [&](int64_t i) {
-            Eigen::Vector3d r1, r2;
-            lindstrom_cameras(cam, cam, E12, a[i], b[i], &r1, &r2);
-            double s = r1(0);
-            if (with_point) {
-              v1.ray = r1, v2.ray = r2;
-              Eigen::Vector3d X;
-              triangulate_two_rays(v1, v2, &X);
-              s += X(0);
-            }
-            sink = sink + s;
-          });
-        } else if (method == "dlt") {
-          ns = time_ns_per_call(n, repeats, [&](int64_t i) {
-            Eigen::Vector2d uv1, uv2;
-            cam_from_img_uv(cam, a[i], &uv1);
-            cam_from_img_uv(cam, b[i], &uv2);
-            RayView vs[2] = {v1, v2};
-            vs[0].ray << uv1, 1.0;
-            vs[1].ray << uv2, 1.0;
-            Eigen::Vector3d X;
-            triangulate_dlt(vs, 2, &X);
-            sink = sink + X(0);
-          });
-        } else {
-          throw std::invalid_argument("unknown method " + method);
-        }
-        return ns;
-      },
-      nb::arg("method"), nb::arg("model"), nb::arg("width"), nb::arg("height"), nb::arg("params"),
-      nb::arg("E12"), nb::arg("px1"), nb::arg("px2"), nb::arg("options"), nb::arg("repeats") = 3,
-      nb::arg("with_point") = false,
-      "Single-thread ns per point of a two-view method (itd_newton, itd_halley, itd_newton_batch, "
-      "itd_halley_batch, itd_quartic, itd_generic, lindstrom, dlt), timed in C++ (best of "
-      "`repeats`).");
 }
 
 }  // namespace radsfm::bindings

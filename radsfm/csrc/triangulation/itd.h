@@ -29,7 +29,7 @@
 
 #include <Eigen/Core>
 
-#include "camera_models.h"
+#include "camera/models.h"
 
 namespace radsfm {
 

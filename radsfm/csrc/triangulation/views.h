@@ -5,7 +5,7 @@
 #include <Eigen/Core>
 #include <vector>
 
-#include "camera_models.h"
+#include "camera/models.h"
 
 namespace radsfm {
 

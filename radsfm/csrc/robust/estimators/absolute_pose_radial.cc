@@ -1,4 +1,4 @@
-#include "robust/absolute_pose_radial.h"
+#include "robust/estimators/absolute_pose_radial.h"
 
 #include <Eigen/Dense>
 #include <Eigen/Geometry>

@@ -1,4 +1,4 @@
-// COLMAP camera models (see camera_models.h). Written against COLMAP 4.2.1's
+// COLMAP camera models (see camera/models.h). Written against COLMAP 4.2.1's
 // src/colmap/sensor/models.h and verified numerically against pycolmap 4.2.1 (tests/test_cameras.py).
 //
 // Every model is a struct with
@@ -8,7 +8,7 @@
 // "Coordinates" are normalised uv for the perspective models and COLMAP's fisheye coordinates
 // uv * atan(|uv|) / |uv| for the fisheye ones (kFisheye). T is double or Dual<N>, P (params) double
 // or the same Dual<N>, so one template gives the value and (through dual numbers) every Jacobian.
-#include "camera_models.h"
+#include "camera/models.h"
 
 #include <Eigen/Dense>
 #include <algorithm>
