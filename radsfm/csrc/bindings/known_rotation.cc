@@ -1,5 +1,9 @@
 // Known-rotation SfM (paper 002): the structured interior point solver of its feasibility LP
 // (lp/known_rotation_ipm.h), used by radsfm.known_rotation for lp_method "structured".
+#include <nanobind/stl/optional.h>
+
+#include <optional>
+
 #include "bindings/common.h"
 #include "lp/known_rotation_ipm.h"
 
@@ -14,12 +18,29 @@ std::vector<T> copy_array(const CArray<T>& a) {
 }  // namespace
 
 void register_known_rotation(nb::module_& m) {
+  nb::class_<lp::IpmOptions>(m, "IpmOptions",
+                             "Settings of known_rotation_lp_ipm (lp/known_rotation_ipm.h).")
+      .def(nb::init<>())
+      .def_rw("max_iterations", &lp::IpmOptions::max_iterations)
+      .def_rw("tolerance", &lp::IpmOptions::tolerance,
+              "Primal / dual residuals and relative gap.")
+      .def_rw("verbose", &lp::IpmOptions::verbose, "One line per iteration on stderr.")
+      .def_rw("early_stop", &lp::IpmOptions::early_stop,
+              "Stop as soon as the multipliers certify s* > 0 (stop_reason 2).")
+      .def_rw("mehrotra_start", &lp::IpmOptions::mehrotra_start,
+              "Mehrotra's starting point (else: rows 1 inside, uniform multipliers).")
+      .def_rw("refinement_steps", &lp::IpmOptions::refinement_steps,
+              "Iterative refinement steps of each normal-equations solve (at most).");
+
   m.def(
       "known_rotation_lp_ipm",
       [](const CArray<double>& Rd, const CArray<int64_t>& cam, const CArray<int64_t>& pt,
          const CArray<double>& A, const CArray<double>& B, const CArray<double>& H,
          const CArray<double>& c, const CArray<bool>& void_obs, int num_cameras, int num_points,
-         int gauge, double box, int max_iterations, double tolerance, bool verbose, bool early_stop, int refinement_steps) {
+         int gauge, double box, std::optional<int> max_iterations,
+         std::optional<double> tolerance, std::optional<bool> verbose,
+         std::optional<bool> early_stop, std::optional<int> refinement_steps,
+         const std::optional<lp::IpmOptions>& options) {
         check_shape(Rd, {-1, -1, 3}, "Rd");
         const long m = static_cast<long>(Rd.shape(0));
         const long d = static_cast<long>(Rd.shape(1));
@@ -45,12 +66,14 @@ void register_known_rotation(nb::module_& m) {
         data.box = box;
         std::vector<uint8_t> vo(m);
         for (long o = 0; o < m; ++o) vo[o] = void_obs.data()[o] ? 1 : 0;
-        lp::IpmOptions opt;
-        opt.max_iterations = max_iterations;
-        opt.tolerance = tolerance;
-        opt.verbose = verbose;
-        opt.early_stop = early_stop;
-        opt.refinement_steps = refinement_steps;
+        // Defaults: a default-constructed IpmOptions (lp/known_rotation_ipm.h); options, if given,
+        // replaces them and the keywords given override it.
+        lp::IpmOptions opt = options ? *options : lp::IpmOptions();
+        if (max_iterations) opt.max_iterations = *max_iterations;
+        if (tolerance) opt.tolerance = *tolerance;
+        if (verbose) opt.verbose = *verbose;
+        if (early_stop) opt.early_stop = *early_stop;
+        if (refinement_steps) opt.refinement_steps = *refinement_steps;
         lp::IpmResult r;
         {
           nb::gil_scoped_release release;
@@ -72,12 +95,14 @@ void register_known_rotation(nb::module_& m) {
       },
       nb::arg("Rd"), nb::arg("cam"), nb::arg("pt"), nb::arg("A"), nb::arg("B"), nb::arg("H"),
       nb::arg("c"), nb::arg("void_obs"), nb::arg("num_cameras"), nb::arg("num_points"),
-      nb::arg("gauge"), nb::arg("box"), nb::arg("max_iterations") = 100,
-      nb::arg("tolerance") = 1e-9, nb::arg("verbose") = false,
-      nb::arg("early_stop") = false, nb::arg("refinement_steps") = 8,
+      nb::arg("gauge"), nb::arg("box"), nb::arg("max_iterations") = nb::none(),
+      nb::arg("tolerance") = nb::none(), nb::arg("verbose") = nb::none(),
+      nb::arg("early_stop") = nb::none(), nb::arg("refinement_steps") = nb::none(),
+      nb::kw_only(), nb::arg("options") = nb::none(),
       "Solve the known-rotation feasibility LP at one eps by the structured interior point "
       "method (Schur complement on the points); returns t, X, s, per-observation multipliers, "
-      "convergence flag, iterations and final residuals.");
+      "convergence flag, iterations and final residuals. Settings: options (an IpmOptions, "
+      "default IpmOptions()), overridden by the keywords that are given.");
 }
 
 }  // namespace radsfm::bindings

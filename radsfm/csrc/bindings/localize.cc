@@ -1,17 +1,21 @@
 // Per-image localisation with unknown focal length and rational radial distortion (paper 001):
 // LO-RANSAC over 1D radial P5P + upgrade (robust/estimators/absolute_pose_radial.h), projection with the
-// rational model (solvers/rational_model.h).
+// rational model (solvers/rational_model.h), the catalogue of named models
+// (solvers/rational_models.h) and the RANSAC options (robust/lo_ransac.h).
+#include <nanobind/stl/optional.h>
 #include <nanobind/stl/string.h>
 #include <nanobind/stl/vector.h>
 
 #include <cmath>
 #include <limits>
 #include <memory>
+#include <optional>
 
 #include "bindings/common.h"
 #include "robust/estimators/absolute_pose_radial.h"
 #include "robust/lo_ransac.h"
 #include "solvers/rational_model.h"
+#include "solvers/rational_models.h"
 
 namespace radsfm::bindings {
 namespace {
@@ -76,25 +80,78 @@ nb::tuple radius_map(const CArray<double>& r, F&& f) {
 }  // namespace
 
 void register_localize(nb::module_& m) {
+  nb::class_<radial::RationalModelInfo>(
+      m, "RationalModelInfo",
+      "A named rational radial model with a minimal upgrade solver (rational_models()).")
+      .def_prop_ro("code", [](const radial::RationalModelInfo& i) { return std::string(i.code); },
+                   "Model code, e.g. 'D20' (the model argument of localize_radial).")
+      .def_prop_ro("name", [](const radial::RationalModelInfo& i) { return std::string(i.name); },
+                   "The paper's notation, e.g. 'D(2,0)'.")
+      .def_prop_ro(
+          "kind", [](const radial::RationalModelInfo& i) { return std::string(1, i.kind_letter()); },
+          "'D' (distortion model) or 'U' (undistortion model).")
+      .def_prop_ro("num_mu", [](const radial::RationalModelInfo& i) { return i.np; },
+                   "Numerator coefficients mu (np).")
+      .def_prop_ro("num_lambda", [](const radial::RationalModelInfo& i) { return i.nd; },
+                   "Denominator coefficients lambda (nd).")
+      .def_prop_ro("minimal_sample",
+                   [](const radial::RationalModelInfo& i) { return i.minimal_sample(); },
+                   "Minimal sample of the upgrade solver, 2 + num_mu + num_lambda.")
+      .def("__repr__", [](const radial::RationalModelInfo& i) {
+        return std::string("RationalModelInfo(code='") + i.code + "', name='" + i.name + "')";
+      });
+
+  m.def(
+      "rational_models",
+      [] {
+        return std::vector<radial::RationalModelInfo>(
+            std::begin(radial::kRationalModels), std::end(radial::kRationalModels));
+      },
+      "The catalogue of named rational radial models (D10, D20, ...), in its order.");
+
+  nb::class_<robust::RansacOptions>(
+      m, "RansacOptions",
+      "LO-RANSAC settings (robust/lo_ransac.h); the defaults of localize_radial.")
+      .def(nb::init<>())
+      .def_rw("max_error", &robust::RansacOptions::max_error,
+              "Inlier threshold in the estimator's error units (localize_radial: pixels).")
+      .def_rw("min_iterations", &robust::RansacOptions::min_iterations)
+      .def_rw("max_iterations", &robust::RansacOptions::max_iterations)
+      .def_rw("confidence", &robust::RansacOptions::confidence,
+              "Confidence of the adaptive stopping rule.")
+      .def_rw("seed", &robust::RansacOptions::seed)
+      .def_rw("lo", &robust::RansacOptions::lo, "Local optimisation on every new best model.")
+      .def_rw("lo_max_rounds", &robust::RansacOptions::lo_max_rounds,
+              "Inliers -> refine -> rescore rounds per LO run (while improving).")
+      .def_rw("final_refinement", &robust::RansacOptions::final_refinement,
+              "One more local optimisation of the best model after the loop.")
+      .def("check", &robust::RansacOptions::check,
+           "Raises ValueError naming the first invalid setting.");
+
   m.def(
       "localize_radial",
       [](const CArray<double>& points2D, const CArray<double>& points3D,
          const CArray<double>& principal_point, double scale, const std::string& model,
-         double max_error, int min_iterations, int max_iterations, double confidence,
-         uint64_t seed, bool lo, bool refine) {
+         std::optional<double> max_error, std::optional<int> min_iterations,
+         std::optional<int> max_iterations, std::optional<double> confidence,
+         std::optional<uint64_t> seed, std::optional<bool> lo, std::optional<bool> refine,
+         const std::optional<robust::RansacOptions>& options) {
         const auto px = read_points2(points2D, "points2D");
         const auto X = read_points3(points3D, "points3D");
         if (principal_point.size() != 2)
           throw std::invalid_argument("principal_point must have 2 values");
         const Eigen::Vector2d pp(principal_point.data()[0], principal_point.data()[1]);
         robust::RadialLocalizeOptions opt;
-        opt.ransac.max_error = max_error;
-        opt.ransac.min_iterations = min_iterations;
-        opt.ransac.max_iterations = max_iterations;
-        opt.ransac.confidence = confidence;
-        opt.ransac.seed = seed;
-        opt.ransac.lo = lo;
-        opt.ransac.final_refinement = refine;
+        // Defaults: options, else a default-constructed RansacOptions (robust/lo_ransac.h); the
+        // keywords that are given override them.
+        if (options) opt.ransac = *options;
+        if (max_error) opt.ransac.max_error = *max_error;
+        if (min_iterations) opt.ransac.min_iterations = *min_iterations;
+        if (max_iterations) opt.ransac.max_iterations = *max_iterations;
+        if (confidence) opt.ransac.confidence = *confidence;
+        if (seed) opt.ransac.seed = *seed;
+        if (lo) opt.ransac.lo = *lo;
+        if (refine) opt.ransac.final_refinement = *refine;
         opt.ransac.check();
         robust::RadialLocalizeResult res;
         {
@@ -122,17 +179,22 @@ void register_localize(nb::module_& m) {
         return d;
       },
       nb::arg("points2D"), nb::arg("points3D"), nb::arg("principal_point"), nb::arg("scale"),
-      nb::arg("model"), nb::arg("max_error") = 12.0, nb::arg("min_iterations") = 100,
-      nb::arg("max_iterations") = 10000, nb::arg("confidence") = 0.9999, nb::arg("seed") = 0,
-      nb::arg("lo") = true, nb::arg("refine") = true,
+      nb::arg("model"), nb::arg("max_error") = nb::none(),
+      nb::arg("min_iterations") = nb::none(), nb::arg("max_iterations") = nb::none(),
+      nb::arg("confidence") = nb::none(), nb::arg("seed") = nb::none(),
+      nb::arg("lo") = nb::none(), nb::arg("refine") = nb::none(), nb::kw_only(),
+      nb::arg("options") = nb::none(),
       "Localise one image from 2D-3D matches with unknown focal length and rational radial\n"
       "distortion (Larsson et al. ICCV 2019): LO-RANSAC over 1D radial P5P + upgrade solver,\n"
       "MSAC on the distorted pixel reprojection error, LO = non-minimal P5P + damped upgrade +\n"
       "Levenberg-Marquardt on (R, t, f, mu, lambda).\n\n"
       "points2D (N,2) pixels, points3D (N,3) world, principal_point (2,) pixels (= distortion\n"
-      "centre), scale: normalisation in pixels (e.g. image half-diagonal), model in D10, D20,\n"
-      "D30, D33 (sample of 8), U01, U10, U02, U03. max_error: inlier threshold in pixels. lo: local optimisation\n"
-      "on each new best model; refine: final refinement of the best model.\n\n"
+      "centre), scale: normalisation in pixels (e.g. image half-diagonal), model: a code of\n"
+      "rational_models() (D33: sample of 8). RANSAC settings: options (a RansacOptions; default\n"
+      "RansacOptions()), overridden by the keywords that are given: max_error (inlier threshold\n"
+      "in pixels), min_iterations, max_iterations, confidence, seed, lo (local optimisation on\n"
+      "each new best model), refine (final refinement of the best model,\n"
+      "RansacOptions.final_refinement).\n\n"
       "Returns a dict: success, R (3,3), t (3,) (cam_from_world, world units), f (PIXELS), mu,\n"
       "lambda (lists), model, inliers (N,) bool, num_inliers, iterations, lo_runs,\n"
       "models_evaluated, best_score (MSAC, px^2), mean_error_px (over inliers), message (why it\n"

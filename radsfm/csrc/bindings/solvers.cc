@@ -7,7 +7,7 @@
 #include <limits>
 
 #include "bindings/common.h"
-#include "bindings/upgrade_solvers.h"
+#include "solvers/rational_models.h"
 #include "misc/sturm.h"
 #include "solvers/p5p_radial_1d.h"
 #include "solvers/pep.h"
@@ -115,13 +115,15 @@ void register_solvers(nb::module_& m) {
         opt.damping = damping;
         opt.polish_iterations = polish;
         std::vector<RadialCamera> out;
-        run_upgrade(name, xx, XX, read_pose1d(R, t), opt, &out);
+        radial::run_upgrade_solver(name, xx, XX, read_pose1d(R, t), opt, &out);
         return cams_to_list(out);
       },
       nb::arg("solver"), nb::arg("x"), nb::arg("X"), nb::arg("R"), nb::arg("t"),
       nb::arg("damping") = 0.0, nb::arg("polish_iterations") = 5,
-      "Upgrade a 1D radial pose (R, t1, t2) to a full camera: solver in {'u01', 'u02', 'u03', "
-      "'u10', 'd10', 'd20', 'd30', 'd30_pep' (D(3,0) via the PEP (14)), 'd33' (PEP)}. Returns a list of {R, t (3,), f, model, mu, lambda}.");
+      "Upgrade a 1D radial pose (R, t1, t2) to a full camera: solver = a code of rational_models() "
+      "(case-insensitive, e.g. 'd20'), optionally with the suffix '_pep' (solved as the polynomial "
+      "eigenvalue problem (14), e.g. 'd30_pep'; 'd33' always is). Returns a list of {R, t (3,), f, "
+      "model, mu, lambda}.");
 
   m.def(
       "radial_upgrade_generic",

@@ -126,7 +126,21 @@ void register_triangulation(nb::module_& m) {
           "refine_max_iterations",
           [](const TrackTriangulationOptions& o) { return o.refinement.max_iterations; },
           [](TrackTriangulationOptions& o, int v) { o.refinement.max_iterations = v; })
+      .def_prop_rw(
+          "refine_step_tolerance",
+          [](const TrackTriangulationOptions& o) { return o.refinement.step_tolerance; },
+          [](TrackTriangulationOptions& o, double v) { o.refinement.step_tolerance = v; })
+      .def_prop_rw(
+          "refine_cost_tolerance",
+          [](const TrackTriangulationOptions& o) { return o.refinement.cost_tolerance; },
+          [](TrackTriangulationOptions& o, double v) { o.refinement.cost_tolerance = v; })
       .def("check", &TrackTriangulationOptions::check);
+
+  m.def(
+      "track_status_names",
+      [] { return std::vector<std::string>(std::begin(kTrackStatusNames), std::end(kTrackStatusNames)); },
+      "Names of the track triangulator's status codes (the status array of triangulate_tracks), "
+      "indexed by the code: 0 'ok', 1 'too_short', ...");
 
   m.def(
       "solve_quartic_real",

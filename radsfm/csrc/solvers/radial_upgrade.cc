@@ -7,6 +7,7 @@
 
 #include "misc/sturm.h"
 #include "solvers/pep.h"
+#include "solvers/radial_upgrade_prepare.h"
 
 namespace radsfm::radial {
 namespace {
@@ -36,39 +37,18 @@ struct Prepared {
   double zbar = 0, sigma = 1;
 };
 
+// The shared preparation (radial_upgrade_prepare.h), keeping (s, beta, rho, z) per point.
 bool prepare(const Points2D& x, const Points3D& X, const RadialPose1D& pose, Prepared* P) {
-  const size_t n = std::min(x.size(), X.size());
-  if (n == 0) return false;
-  std::vector<Eigen::Vector3d> Xc(n);
-  Eigen::Vector3d cen = Eigen::Vector3d::Zero();
-  for (size_t i = 0; i < n; ++i) {
-    Xc[i] = pose.R * X[i];
-    Xc[i].head<2>() += pose.t;
-    cen += Xc[i];
-  }
-  cen /= static_cast<double>(n);
-  double ss = 0;
-  for (size_t i = 0; i < n; ++i) ss += (Xc[i] - cen).squaredNorm();
-  P->sigma = std::sqrt(ss / n);
-  if (!(P->sigma > 0)) return false;
-  P->zbar = cen(2);
-  double zvar = 0;
-  P->zmin = std::numeric_limits<double>::infinity();
   P->pts.clear();
-  for (size_t i = 0; i < n; ++i) {
-    const double z = (Xc[i](2) - P->zbar) / P->sigma;
-    zvar += z * z;
-    P->zmin = std::min(P->zmin, z);
-    const double s = x[i].norm();
-    if (s <= kMinRadius) continue;
-    const Eigen::Vector2d u = x[i] / s;
-    const Eigen::Vector2d q = Xc[i].head<2>() / P->sigma;
-    const double beta = u.dot(q), rho = q.norm();
-    if (!(std::abs(beta) > kMinAlign * rho)) continue;  // direction orthogonal: no information
-    P->pts.push_back({s, beta, rho, z});
-  }
-  if (std::sqrt(zvar / n) < kFrontoTol) return false;  // Sec. 4.3 degeneracy
-  return true;
+  UpgradeFrame F;
+  const bool ok = prepare_upgrade_points(
+      x, X, pose, &F, [&](double s, double beta, const Eigen::Vector2d& q, double z) {
+        P->pts.push_back({s, beta, q.norm(), z});
+      });
+  P->zmin = F.zmin;
+  P->zbar = F.zbar;
+  P->sigma = F.sigma;
+  return ok;
 }
 
 // Column layout: [f, lambda_1..nd, mu_1..np, const]; exponent of d per column.

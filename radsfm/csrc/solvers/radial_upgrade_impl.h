@@ -25,38 +25,12 @@
 #include "misc/sturm.h"
 #include "solvers/pep.h"
 #include "solvers/radial_upgrade.h"
+#include "solvers/radial_upgrade_prepare.h"
 
 namespace radsfm::radial::fixed {
 
 using namespace upgrade_tol;
-inline constexpr int kInline = 16;  // points kept on the stack (minimal samples have <= 8)
-
-// A vector of T with inline storage for up to S elements (heap beyond). Not copyable.
-template <class T, int S>
-class SmallBuffer {
- public:
-  SmallBuffer() = default;
-  SmallBuffer(const SmallBuffer&) = delete;
-  SmallBuffer& operator=(const SmallBuffer&) = delete;
-  void resize(int n) {
-    n_ = n;
-    if (n > S) {
-      heap_.resize(n);
-      p_ = heap_.data();
-    } else {
-      p_ = buf_;
-    }
-  }
-  int size() const { return n_; }
-  T& operator[](int i) { return p_[i]; }
-  const T& operator[](int i) const { return p_[i]; }
-
- private:
-  T buf_[S];
-  std::vector<T> heap_;
-  T* p_ = buf_;
-  int n_ = 0;
-};
+inline constexpr int kInline = kInlinePoints;  // points kept on the stack
 
 // Writes solutions into *out reusing its existing elements (their mu / lambda keep capacity).
 class CameraSink {
@@ -128,73 +102,50 @@ struct Upgrade {
     double zmin = 0, zbar = 0, sigma = 1;
   };
 
-  // Camera-frame points, normalisation (shift by the mean depth, scale by the RMS spread) and
-  // the per-point coefficients; false on the degenerate cases of radial_upgrade.h.
+  // The shared preparation (radial_upgrade_prepare.h) and the per-point coefficients; false on
+  // the degenerate cases of radial_upgrade.h.
   static bool prepare(const Points2D& x, const Points3D& X, const RadialPose1D& pose,
                       Prepared* P) {
-    const int N = static_cast<int>(std::min(x.size(), X.size()));
-    if (N == 0) return false;
-    SmallBuffer<Eigen::Vector3d, kInline> Xc;
-    Xc.resize(N);
-    Eigen::Vector3d cen = Eigen::Vector3d::Zero();
-    for (int i = 0; i < N; ++i) {
-      Xc[i] = pose.R * X[i];
-      Xc[i].template head<2>() += pose.t;
-      cen += Xc[i];
-    }
-    cen /= static_cast<double>(N);
-    double ss = 0;
-    for (int i = 0; i < N; ++i) ss += (Xc[i] - cen).squaredNorm();
-    P->sigma = std::sqrt(ss / N);
-    if (!(P->sigma > 0)) return false;
-    P->zbar = cen(2);
-    const double inv_sigma = 1.0 / P->sigma;
-    double zvar = 0;
-    P->zmin = std::numeric_limits<double>::infinity();
-    P->pts.resize(N);
+    P->pts.resize(static_cast<int>(std::min(x.size(), X.size())));
     int used = 0;
-    for (int i = 0; i < N; ++i) {
-      const double z = (Xc[i](2) - P->zbar) * inv_sigma;
-      zvar += z * z;
-      P->zmin = std::min(P->zmin, z);
-      const double s = x[i].norm();
-      if (s <= kMinRadius) continue;
-      const Eigen::Vector2d q = Xc[i].template head<2>() * inv_sigma;
-      const double beta = x[i].dot(q) / s;
-      if (!(beta * beta > kMinAlign * kMinAlign * q.squaredNorm())) continue;  // orthogonal
-      Point& p = P->pts[used++];
-      p.z = z;
-      p.c[K - 1] = s;
-      p.c[0] = -beta;
-      if constexpr (kUndist) {
-        const double s2 = s * s;
-        double pw = 1.0;
-        for (int k = 1; k <= ND; ++k) {
-          pw *= s2;
-          p.c[k] = -beta * pw;  // lambda'_k: -beta s^2k
-        }
-        pw = s;
-        for (int k = 1; k <= NP; ++k) {
-          pw *= s2;
-          p.c[ND + k] = pw;  // mu'_k: s^(2k+1)
-        }
-      } else {
-        const double rho2 = q.squaredNorm();
-        double pw = 1.0;
-        for (int k = 1; k <= ND; ++k) {
-          pw *= rho2;
-          p.c[k] = s * pw;  // lambda_k: s rho^2k
-        }
-        pw = 1.0;
-        for (int k = 1; k <= NP; ++k) {
-          pw *= rho2;
-          p.c[ND + k] = -beta * pw;  // mu'_k: -beta rho^2k
-        }
-      }
-    }
+    UpgradeFrame F;
+    const bool ok = prepare_upgrade_points(
+        x, X, pose, &F, [&](double s, double beta, const Eigen::Vector2d& q, double z) {
+          Point& p = P->pts[used++];
+          p.z = z;
+          p.c[K - 1] = s;
+          p.c[0] = -beta;
+          if constexpr (kUndist) {
+            const double s2 = s * s;
+            double pw = 1.0;
+            for (int k = 1; k <= ND; ++k) {
+              pw *= s2;
+              p.c[k] = -beta * pw;  // lambda'_k: -beta s^2k
+            }
+            pw = s;
+            for (int k = 1; k <= NP; ++k) {
+              pw *= s2;
+              p.c[ND + k] = pw;  // mu'_k: s^(2k+1)
+            }
+          } else {
+            const double rho2 = q.squaredNorm();
+            double pw = 1.0;
+            for (int k = 1; k <= ND; ++k) {
+              pw *= rho2;
+              p.c[k] = s * pw;  // lambda_k: s rho^2k
+            }
+            pw = 1.0;
+            for (int k = 1; k <= NP; ++k) {
+              pw *= rho2;
+              p.c[ND + k] = -beta * pw;  // mu'_k: -beta rho^2k
+            }
+          }
+        });
     P->pts.resize(used);
-    if (std::sqrt(zvar / N) < kFrontoTol) return false;  // Sec. 4.3 degeneracy
-    return true;
+    P->zmin = F.zmin;
+    P->zbar = F.zbar;
+    P->sigma = F.sigma;
+    return ok;
   }
 
   // Rows of the recovery problem at t3 = tau (normalised): e = M theta - b (image units).

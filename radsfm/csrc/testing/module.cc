@@ -9,7 +9,7 @@
 #include <chrono>
 
 #include "bindings/common.h"
-#include "bindings/upgrade_solvers.h"
+#include "solvers/rational_models.h"
 #include "robust/lo_ransac.h"
 #include "solvers/p5p_radial_1d.h"
 #include "solvers/radial_upgrade.h"
@@ -57,7 +57,7 @@ void register_testing(nb::module_& m) {
         } else {
           std::vector<RadialCamera> out;
           radial::UpgradeOptions opt;
-          for (int i = 0; i < iterations; ++i) sink += run_upgrade(name, xx, XX, pose, opt, &out);
+          for (int i = 0; i < iterations; ++i) sink += radial::run_upgrade_solver(name, xx, XX, pose, opt, &out);
         }
         const auto t1 = std::chrono::steady_clock::now();
         const double sec = std::chrono::duration<double>(t1 - t0).count() / std::max(iterations, 1);
@@ -65,7 +65,7 @@ void register_testing(nb::module_& m) {
       },
       nb::arg("solver"), nb::arg("x"), nb::arg("X"), nb::arg("R"), nb::arg("t"),
       nb::arg("iterations") = 10000,
-      "Seconds per call of a solver ('p5p' or an upgrade name) in a C++ loop, and the total "
+      "Seconds per call of a solver ('p5p' or a solver name of _core.radial_upgrade) in a C++ loop, and the total "
       "number of solutions returned.");
 
   m.def(

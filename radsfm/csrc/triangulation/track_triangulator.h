@@ -42,6 +42,18 @@ enum class TrackStatus : int8_t {
   kRefineFailed = 5,   // the refined point left the domain of a camera
 };
 
+// Names of the TrackStatus codes, indexed by the code (_core.track_status_names()).
+inline constexpr const char* kTrackStatusNames[] = {
+    "ok", "too_short", "no_valid_pair", "too_few_inliers", "small_angle", "refine_failed",
+};
+inline constexpr int kNumTrackStatuses =
+    static_cast<int>(sizeof(kTrackStatusNames) / sizeof(kTrackStatusNames[0]));
+static_assert(kNumTrackStatuses == static_cast<int>(TrackStatus::kRefineFailed) + 1,
+              "one name per TrackStatus");
+inline const char* track_status_name(TrackStatus s) {
+  return kTrackStatusNames[static_cast<int>(s)];
+}
+
 struct TrackTriangulationOptions {
   TriangulationMethod method = TriangulationMethod::kITD;
   ITDOptions itd;
@@ -52,8 +64,8 @@ struct TrackTriangulationOptions {
   bool prefer_inliers = true;      // rank refined candidates by inlier count, then MSAC
   int min_pairs = 6;               // sampled (long) tracks: at least this many pairs ...
   double confidence = 0.9999;      // ... then stop once RANSAC's bound log(1-c)/log(1-w^2) is met
-  int lo_candidates = 10;
-  int lo_iterations = 3;           // LM iterations per candidate in the local optimisation          // best hypotheses refined and re-scored (local optimisation)
+  int lo_candidates = 10;          // best hypotheses refined and re-scored (local optimisation)
+  int lo_iterations = 3;           // LM iterations per candidate in the local optimisation
   bool force_generic_itd = false;  // use generic ITD even for division/pinhole cameras (tests)
   uint64_t seed = 0;
   int num_threads = 0;             // 0 = all hardware threads

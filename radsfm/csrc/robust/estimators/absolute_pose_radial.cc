@@ -6,18 +6,12 @@
 #include <cctype>
 #include <cmath>
 #include <limits>
+#include <utility>
 
 #include "solvers/p5p_radial_1d.h"
 #include "solvers/rational_model.h"
 #include "solvers/rational_model_fixed.h"
-#include "solvers/upgrade_d10.h"
-#include "solvers/upgrade_d20.h"
-#include "solvers/upgrade_d30.h"
-#include "solvers/upgrade_d33.h"
-#include "solvers/upgrade_u01.h"
-#include "solvers/upgrade_u02.h"
-#include "solvers/upgrade_u03.h"
-#include "solvers/upgrade_u10.h"
+#include "solvers/rational_models.h"
 
 namespace radsfm::robust {
 
@@ -56,23 +50,20 @@ struct ModelTag {
   using Camera = radial::FixedRadialCamera<M, NP, ND>;
 };
 
-// Calls fn(ModelTag<...>{}) for the model of `id` (parse_radial_model_name's order).
-template <class Fn>
+// Calls fn(ModelTag<...>{}) for the model kRationalModels[id] (id in [0, kNumRationalModels)).
+template <int I = 0, class Fn>
 decltype(auto) dispatch_model(int id, Fn&& fn) {
-  constexpr RadialModel D = RadialModel::kDistortion, U = RadialModel::kUndistortion;
-  switch (id) {
-    case 0: return fn(ModelTag<D, 1, 0>{});
-    case 1: return fn(ModelTag<D, 2, 0>{});
-    case 2: return fn(ModelTag<D, 3, 0>{});
-    case 3: return fn(ModelTag<D, 3, 3>{});
-    case 4: return fn(ModelTag<U, 0, 1>{});
-    case 5: return fn(ModelTag<U, 1, 0>{});
-    case 6: return fn(ModelTag<U, 0, 2>{});
-    default: return fn(ModelTag<U, 0, 3>{});
+  constexpr const radial::RationalModelInfo& m = radial::kRationalModels[I];
+  using Tag = ModelTag<m.kind, m.np, m.nd>;
+  if constexpr (I + 1 == radial::kNumRationalModels) {
+    return fn(Tag{});
+  } else {
+    if (id == I) return fn(Tag{});
+    return dispatch_model<I + 1>(id, std::forward<Fn>(fn));
   }
 }
 
-// project_world_point behind the interface of FixedRadialCamera (models outside the eight).
+// project_world_point behind the interface of FixedRadialCamera (models outside the catalogue).
 struct GenericCamera {
   const RadialCamera& cam;
   bool project(const Eigen::Vector3d& X, Eigen::Vector2d* x) const {
@@ -85,53 +76,38 @@ struct GenericCamera {
   }
 };
 
-// id of a camera's model, -1 if it is not one of the eight.
+// id of a camera's model in kRationalModels, -1 if it is not in the catalogue.
 int model_id(const RadialCamera& cam) {
-  const int np = static_cast<int>(cam.mu.size()), nd = static_cast<int>(cam.lambda.size());
-  if (cam.model == RadialModel::kDistortion) {
-    if (nd == 0 && np >= 1 && np <= 3) return np - 1;
-    if (np == 3 && nd == 3) return 3;
-    return -1;
-  }
-  if (np == 0 && nd == 1) return 4;
-  if (np == 1 && nd == 0) return 5;
-  if (np == 0 && nd == 2) return 6;
-  if (np == 0 && nd == 3) return 7;
-  return -1;
+  return radial::find_rational_model(cam.model, static_cast<int>(cam.mu.size()),
+                                     static_cast<int>(cam.lambda.size()));
 }
+
+// D(3,3) and the like: refinement on the runtime-sized, damped and polished path.
+bool careful_refinement(int id) { return id >= 0 && radial::kRationalModels[id].careful_refinement; }
 
 }  // namespace
 
 bool parse_radial_model_name(const std::string& name, RadialModelSpec* spec) {
-  std::string n = name;
-  for (char& c : n) c = static_cast<char>(std::toupper(static_cast<unsigned char>(c)));
-  static const char* kNames[] = {"D10", "D20", "D30", "D33", "U01", "U10", "U02", "U03"};
-  const auto it = std::find_if(std::begin(kNames), std::end(kNames),
-                               [&](const char* k) { return n == k; });
-  if (it == std::end(kNames)) return false;
-  spec->id = static_cast<int>(it - std::begin(kNames));
-  spec->name = n;
-  spec->model = n[0] == 'D' ? RadialModel::kDistortion : RadialModel::kUndistortion;
-  spec->np = n[1] - '0';
-  spec->nd = n[2] - '0';
-  spec->upgrade_minimal = 2 + spec->np + spec->nd;
+  const int id = radial::find_rational_model(name);
+  if (id < 0) return false;
+  const radial::RationalModelInfo& m = radial::kRationalModels[id];
+  spec->id = id;
+  spec->name = m.code;
+  spec->model = m.kind;
+  spec->np = m.np;
+  spec->nd = m.nd;
+  spec->upgrade_minimal = m.minimal_sample();
   return true;
 }
 
 int run_radial_upgrade(const RadialModelSpec& spec, const Points2D& x, const Points3D& X,
                        const RadialPose1D& pose, std::vector<RadialCamera>* out,
                        const radial::UpgradeOptions& opt) {
-  const std::string& n = spec.name;
-  if (n == "U01") return radial::upgrade_u01(x, X, pose, out, opt.damping);
-  if (n == "U10") return radial::upgrade_u10(x, X, pose, out, opt);
-  if (n == "U02") return radial::upgrade_u02(x, X, pose, out, opt);
-  if (n == "U03") return radial::upgrade_u03(x, X, pose, out, opt);
-  if (n == "D10") return radial::upgrade_d10(x, X, pose, out, opt);
-  if (n == "D20") return radial::upgrade_d20(x, X, pose, out, opt);
-  if (n == "D30") return radial::upgrade_d30(x, X, pose, out, opt);
-  if (n == "D33") return radial::upgrade_d33(x, X, pose, out, opt);
-  out->clear();
-  return 0;
+  if (spec.id < 0 || spec.id >= radial::kNumRationalModels) {
+    out->clear();
+    return 0;
+  }
+  return radial::kRationalModels[spec.id].solve(x, X, pose, out, opt);
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -367,7 +343,7 @@ struct FixedLm {
 double refine_radial_camera_lm(const Points2D& x, const Points3D& X, const std::vector<int>& idx_in,
                                RadialCamera* cam, int max_iterations) {
   const int id = model_id(*cam);
-  if (id >= 0 && id != 3)  // D(3,3) keeps the runtime-sized version (its conditioning)
+  if (id >= 0 && !careful_refinement(id))  // D(3,3) keeps the runtime-sized version
     return dispatch_model(id, [&](auto tag) {
       using T = decltype(tag);
       return FixedLm<T::kModel, T::kNp, T::kNd>::run(x, X, idx_in, cam, max_iterations);
@@ -504,11 +480,11 @@ void AbsolutePoseRadialEstimator::refine_model(const std::vector<int>& idx, Mode
   // as the rest of the localisation, for no change in any result of `radsfm bench localize`).
   // D(3,3), whose six poorly identifiable coefficients need the damped, polished fit as LM's
   // start, keeps both polishings and runs the fits in every round.
-  const bool d33 = spec_.id == 3;
+  const bool careful = careful_refinement(spec_.id);
   const bool same = have_last_ && m->f == last_refined_.f && m->t == last_refined_.t &&
                     m->R == last_refined_.R;
-  const bool fresh = d33 || !same;
-  const bool polish = d33;
+  const bool fresh = careful || !same;
+  const bool polish = careful;
   if (refine_.nonminimal && fresh && static_cast<int>(idx.size()) > sample_size_) {
     xs_.resize(idx.size());
     Xs_.resize(idx.size());
@@ -559,7 +535,7 @@ RadialLocalizeResult localize_radial(const std::vector<Eigen::Vector2d>& pixels,
   RadialLocalizeResult res;
   RadialModelSpec spec;
   if (!parse_radial_model_name(model, &spec)) {
-    res.message = "unknown model '" + model + "' (use D10, D20, D30, D33, U01, U10, U02, U03)";
+    res.message = "unknown model '" + model + "' (use " + radial::rational_model_codes() + ")";
     return res;
   }
   res.camera.model = spec.model;

@@ -23,14 +23,14 @@
 
 namespace radsfm::robust {
 
-// One of "D10", "D20", "D30", "D33", "U01", "U10", "U02", "U03" (case-insensitive). The RANSAC
-// sample is max(5, upgrade_minimal) points (D33: 8; the 1D radial pose uses the first 5).
+// A model of the catalogue solvers/rational_models.h (D10, D20, ..., U03; case-insensitive). The
+// RANSAC sample is max(5, upgrade_minimal) points (D33: 8; the 1D radial pose uses the first 5).
 struct RadialModelSpec {
   std::string name;
   radial::RadialModel model = radial::RadialModel::kDistortion;
   int np = 0, nd = 0;
   int upgrade_minimal = 0;  // minimal sample of the upgrade solver (2 + np + nd)
-  int id = -1;              // index in D10, D20, D30, D33, U01, U10, U02, U03 (fixed-size dispatch)
+  int id = -1;              // index in radial::kRationalModels (fixed-size dispatch)
 };
 bool parse_radial_model_name(const std::string& name, RadialModelSpec* spec);
 
@@ -114,7 +114,7 @@ struct RadialLocalizeResult {
   double mean_error_px = 0;  // over the inliers
 };
 
-// pixels (N), world points (N), principal point and scale in pixels, model name as above.
+// pixels (N), world points (N), principal point and scale in pixels, model code as above.
 RadialLocalizeResult localize_radial(const std::vector<Eigen::Vector2d>& pixels,
                                      const radial::Points3D& X, const Eigen::Vector2d& pp,
                                      double scale, const std::string& model,
