@@ -53,20 +53,7 @@ __all__ = [
 # quote them): track triangulation, ITD, and the LO-RANSAC of localize.
 _TRACK = _core.TrackTriangulationOptions()
 _ITD = _core.ITDOptions()
-if hasattr(_core, "RansacOptions"):
-    _RANSAC = _core.RansacOptions()
-else:  # TEMPORARY
-    import types
-
-    _RANSAC = types.SimpleNamespace(
-        max_error=12.0,
-        min_iterations=100,
-        max_iterations=10000,
-        confidence=0.9999,
-        seed=0,
-        lo=True,
-        final_refinement=True,
-    )
+_RANSAC = _core.RansacOptions()
 # retriangulate.method: the two-view hypotheses of a track.
 TRIANGULATION_METHODS = ("itd", "lindstrom", "dlt")
 # itd.lambda_solver: the root of (15) per ITD iteration.

@@ -42,13 +42,6 @@ class RationalModel:
 
 
 def _catalogue() -> dict[str, RationalModel]:
-    if not hasattr(_core, "rational_models"):  # TEMPORARY until the core binds the table
-        return {
-            c: RationalModel(
-                c, f"{c[0]}({c[1]},{c[2]})", c[0], int(c[1]), int(c[2]), 2 + int(c[1]) + int(c[2])
-            )
-            for c in ("D10", "D20", "D30", "D33", "U01", "U10", "U02", "U03")
-        }
     return {
         m.code: RationalModel(m.code, m.name, m.kind, m.num_mu, m.num_lambda, m.minimal_sample)
         for m in _core.rational_models()

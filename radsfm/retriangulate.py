@@ -38,15 +38,7 @@ from radsfm.report.ply import error_colors, write_ply
 from radsfm.report.stats import error_stats, error_vs_radius
 
 # Track status codes of the core's track triangulator -> names (one C++ table).
-TRACK_STATUS = (
-    dict(enumerate(_core.track_status_names()))
-    if hasattr(_core, "track_status_names")
-    else dict(
-        enumerate(
-            ["ok", "too_short", "no_valid_pair", "too_few_inliers", "small_angle", "refine_failed"]
-        )
-    )  # TEMPORARY until the core binds the table
-)
+TRACK_STATUS = dict(enumerate(_core.track_status_names()))
 CHUNK_TRACKS = 20_000
 
 

@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from radsfm import _core
+from radsfm import _core, _testing
 from radsfm.baselines.colmap_triangulation import colmap_retriangulate
 from radsfm.synthetic import SyntheticOptions, make_synthetic_model
 from radsfm.synthetic.reference import reference_optimum, two_view_cost
@@ -39,14 +39,23 @@ def _rays_to_points(data, res) -> np.ndarray:
 
 
 def _solve(data, method: str, solver: str = "newton", generic: bool = False):
-    return correct(data.camera, data.camera, data.E12, data.px1, data.px2, method=method,
-                   lambda_solver=solver, force_generic=generic)
+    return correct(
+        data.camera,
+        data.camera,
+        data.E12,
+        data.px1,
+        data.px2,
+        method=method,
+        lambda_solver=solver,
+        force_generic=generic,
+    )
 
 
 def _dlt_points(data) -> np.ndarray:
     """Linear triangulation of the measured points (an LM start independent of ITD)."""
-    return triangulate_linear(data.camera, data.camera, data.R, data.t, data.px1, data.px2,
-                              fallback=data.X)
+    return triangulate_linear(
+        data.camera, data.camera, data.R, data.t, data.px1, data.px2, fallback=data.X
+    )
 
 
 def solver_timings(seed: int, quick: bool) -> dict[str, Any]:
@@ -67,7 +76,7 @@ def solver_timings(seed: int, quick: bool) -> dict[str, Any]:
         "lindstrom",
         "dlt",
     ):
-        ns = _core.bench_two_view(
+        ns = _testing.bench_two_view(
             method,
             int(cam.model),
             cam.width,
@@ -80,7 +89,7 @@ def solver_timings(seed: int, quick: bool) -> dict[str, Any]:
             5,
             False,
         )
-        ns_pt = _core.bench_two_view(
+        ns_pt = _testing.bench_two_view(
             method,
             int(cam.model),
             cam.width,

@@ -44,6 +44,18 @@ enum class TrackStatus : int8_t {
   kRefineFailed = 5,   // the refined point left the domain of a camera
 };
 
+// Names of the TrackStatus codes, indexed by the code (_core.track_status_names()).
+inline constexpr const char* kTrackStatusNames[] = {
+    "ok", "too_short", "no_valid_pair", "too_few_inliers", "small_angle", "refine_failed",
+};
+inline constexpr int kNumTrackStatuses =
+    static_cast<int>(sizeof(kTrackStatusNames) / sizeof(kTrackStatusNames[0]));
+static_assert(kNumTrackStatuses == static_cast<int>(TrackStatus::kRefineFailed) + 1,
+              "one name per TrackStatus");
+inline const char* track_status_name(TrackStatus s) {
+  return kTrackStatusNames[static_cast<int>(s)];
+}
+
 struct TrackTriangulationOptions {
   TriangulationMethod method = TriangulationMethod::kITD;
   ITDOptions itd;
