@@ -139,11 +139,14 @@ def test_localize_radial_options_and_keywords():
     o.seed = 5
     a = _core.localize_radial(x, X, PP, SCALE, "U01", options=o)
     assert a["iterations"] == 150
-    b = _core.localize_radial(x, X, PP, SCALE, "U01", min_iterations=150, max_iterations=150, seed=5)
+    b = _core.localize_radial(
+        x, X, PP, SCALE, "U01", min_iterations=150, max_iterations=150, seed=5
+    )
     assert b["iterations"] == 150 and b["f"] == a["f"]
     # a keyword that is given overrides the options
-    c = _core.localize_radial(x, X, PP, SCALE, "U01", options=o, max_iterations=120,
-                              min_iterations=120)
+    c = _core.localize_radial(
+        x, X, PP, SCALE, "U01", options=o, max_iterations=120, min_iterations=120
+    )
     assert c["iterations"] == 120
     bad = _core.RansacOptions()
     bad.min_iterations = 10
