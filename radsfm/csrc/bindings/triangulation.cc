@@ -149,6 +149,7 @@ void register_triangulation(nb::module_& m) {
         const int n = solve_quartic_real(a, b, c, d, e, r);
         return std::vector<double>(r, r + n);
       },
+      nb::arg("a"), nb::arg("b"), nb::arg("c"), nb::arg("d"), nb::arg("e"),
       "Real roots of a x^4 + b x^3 + c x^2 + d x + e (closed form, Newton-polished).");
 
   m.def(

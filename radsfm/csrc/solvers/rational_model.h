@@ -104,7 +104,13 @@ struct RationalModel : RationalCoefficients<NP, ND> {
     // h = n / d, dh/du = (n' d - n d') / d^2 (dh/dr = 2 r dh/du); without a denominator
     // (every D model of the catalogue, U(1,0)) no division, with one reciprocal otherwise.
     double h, dh_du;
-    if (nd() == 0) {
+    bool no_denominator;
+    if constexpr (ND != kDynamicSize) {
+      no_denominator = ND == 0;
+    } else {
+      no_denominator = nd() == 0;
+    }
+    if (no_denominator) {
       h = n;
       dh_du = dn;
     } else {
@@ -130,16 +136,44 @@ struct RationalModel : RationalCoefficients<NP, ND> {
       *r_out = 0;
       return true;
     }
-    if (np() == 0 && nd() == 0) {
-      *r_out = y;
-      return true;
+    // The case of the inverse: fixed at compile time for fixed counts.
+    if constexpr (NP != kDynamicSize) {
+      constexpr int kCase = inverse_case(NP, ND);
+      if constexpr (kCase == kIdentity) {
+        *r_out = y;
+        return true;
+      } else if constexpr (kCase == kDivision) {
+        return invert_division(y, r_out);
+      } else {
+        return invert_newton(y, r_out, max_iter, r_start, accept_step);
+      }
+    } else {
+      switch (inverse_case(np(), nd())) {
+        case kIdentity:
+          *r_out = y;
+          return true;
+        case kDivision:
+          return invert_division(y, r_out);
+        default:
+          return invert_newton(y, r_out, max_iter, r_start, accept_step);
+      }
     }
-    if (np() == 0 && nd() == 1) {
-      const double disc = 1 - 4 * lam[0] * y * y;
-      if (!(disc > 0)) return false;
-      *r_out = 2 * y / (1 + std::sqrt(disc));
-      return true;
-    }
+  }
+
+  // How g is inverted: identity (no coefficients), closed form (U(0,1), the division model) or
+  // Newton.
+  static constexpr int kIdentity = 0, kDivision = 1, kNewton = 2;
+  static constexpr int inverse_case(int np, int nd) {
+    return np == 0 && nd == 0 ? kIdentity : (np == 0 && nd == 1 ? kDivision : kNewton);
+  }
+  inline bool invert_division(double y, double* r_out) const {
+    const double disc = 1 - 4 * lam[0] * y * y;
+    if (!(disc > 0)) return false;
+    *r_out = 2 * y / (1 + std::sqrt(disc));
+    return true;
+  }
+  inline bool invert_newton(double y, double* r_out, int max_iter, double r_start,
+                            double accept_step) const {
     double r = y;
     if (r_start > 0) {
       r = r_start;  // caller's guess, e.g. the measured radius

@@ -42,19 +42,24 @@ std::string rational_model_codes(const std::string& sep) {
   return s;
 }
 
-int run_upgrade_solver(const std::string& name, const Points2D& x, const Points3D& X,
-                       const RadialPose1D& pose, const UpgradeOptions& opt,
-                       std::vector<RadialCamera>* out) {
+UpgradeSolverFn resolve_upgrade_solver(const std::string& name, UpgradeOptions* opt) {
   std::string code = name;
-  UpgradeOptions o = opt;
   const std::string pep = "_pep";
   if (code.size() > pep.size() && code.compare(code.size() - pep.size(), pep.size(), pep) == 0) {
     code.resize(code.size() - pep.size());
-    o.use_pep = true;
+    opt->use_pep = true;
   }
   const int id = find_rational_model(code);
   if (id < 0) throw std::invalid_argument("unknown upgrade solver " + name);
-  return kRationalModels[id].solve(x, X, pose, out, o);
+  return kRationalModels[id].solve;
+}
+
+int run_upgrade_solver(const std::string& name, const Points2D& x, const Points3D& X,
+                       const RadialPose1D& pose, const UpgradeOptions& opt,
+                       std::vector<RadialCamera>* out) {
+  UpgradeOptions o = opt;
+  const UpgradeSolverFn solve = resolve_upgrade_solver(name, &o);
+  return solve(x, X, pose, out, o);
 }
 
 }  // namespace radsfm::radial

@@ -75,9 +75,12 @@ int find_rational_model(RadialModel kind, int np, int nd);
 // The codes in catalogue order, joined by sep ("D10, D20, ..., U03").
 std::string rational_model_codes(const std::string& sep = ", ");
 
-// Runs a named upgrade solver: a catalogue code (case-insensitive), optionally with the suffix
-// "_pep" (the polynomial eigenvalue route, UpgradeOptions::use_pep). Throws
-// std::invalid_argument for an unknown name.
+// The upgrade solver of a name: a catalogue code (case-insensitive), optionally with the suffix
+// "_pep" (the polynomial eigenvalue route: sets opt->use_pep). Throws std::invalid_argument for
+// an unknown name.
+UpgradeSolverFn resolve_upgrade_solver(const std::string& name, UpgradeOptions* opt);
+
+// Runs the upgrade solver of a name (resolve_upgrade_solver).
 int run_upgrade_solver(const std::string& name, const Points2D& x, const Points3D& X,
                        const RadialPose1D& pose, const UpgradeOptions& opt,
                        std::vector<RadialCamera>* out);

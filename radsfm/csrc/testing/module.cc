@@ -57,7 +57,8 @@ void register_testing(nb::module_& m) {
         } else {
           std::vector<RadialCamera> out;
           radial::UpgradeOptions opt;
-          for (int i = 0; i < iterations; ++i) sink += radial::run_upgrade_solver(name, xx, XX, pose, opt, &out);
+          const radial::UpgradeSolverFn solve = radial::resolve_upgrade_solver(name, &opt);
+          for (int i = 0; i < iterations; ++i) sink += solve(xx, XX, pose, &out, opt);
         }
         const auto t1 = std::chrono::steady_clock::now();
         const double sec = std::chrono::duration<double>(t1 - t0).count() / std::max(iterations, 1);
