@@ -400,7 +400,7 @@ def localize_radial(points2D: Annotated[NDArray[numpy.float64], dict(order='C', 
     carries the scale.
     """
 
-def project_radial(points3D: Annotated[NDArray[numpy.float64], dict(order='C', device='cpu', writable=False)], R: Annotated[NDArray[numpy.float64], dict(order='C', device='cpu', writable=False)], t: Annotated[NDArray[numpy.float64], dict(order='C', device='cpu', writable=False)], f: float, mu: Sequence[float], lambda: Sequence[float], model: str, principal_point: Annotated[NDArray[numpy.float64], dict(order='C', device='cpu', writable=False)]) -> tuple:
+def project_radial(points3D: Annotated[NDArray[numpy.float64], dict(order='C', device='cpu', writable=False)], R: Annotated[NDArray[numpy.float64], dict(order='C', device='cpu', writable=False)], t: Annotated[NDArray[numpy.float64], dict(order='C', device='cpu', writable=False)], f: float, mu: Sequence[float], lambda_: Sequence[float], model: str, principal_point: Annotated[NDArray[numpy.float64], dict(order='C', device='cpu', writable=False)]) -> tuple:
     """
     Project world points (N,3) with a rational radial camera (cam_from_world R, t; f in
     pixels; model 'D'/'U' or e.g. 'D20'; mu, lambda in the scale-free convention of
@@ -409,7 +409,7 @@ def project_radial(points3D: Annotated[NDArray[numpy.float64], dict(order='C', d
     invertible region of the model) points get NaN.
     """
 
-def radial_normal_equations(points2D: Annotated[NDArray[numpy.float64], dict(order='C', device='cpu', writable=False)], points3D: Annotated[NDArray[numpy.float64], dict(order='C', device='cpu', writable=False)], R: Annotated[NDArray[numpy.float64], dict(order='C', device='cpu', writable=False)], t: Annotated[NDArray[numpy.float64], dict(order='C', device='cpu', writable=False)], f: float, mu: Sequence[float], lambda: Sequence[float], model: str) -> tuple:
+def radial_normal_equations(points2D: Annotated[NDArray[numpy.float64], dict(order='C', device='cpu', writable=False)], points3D: Annotated[NDArray[numpy.float64], dict(order='C', device='cpu', writable=False)], R: Annotated[NDArray[numpy.float64], dict(order='C', device='cpu', writable=False)], t: Annotated[NDArray[numpy.float64], dict(order='C', device='cpu', writable=False)], f: float, mu: Sequence[float], lambda_: Sequence[float], model: str) -> tuple:
     """
     Gauss-Newton normal equations of the localisation's refinement at a camera: (H = J^T J
     (P,P), g = J^T r (P,), cost = |r|^2, ok) over parameters (rotation-vector update dw with R <- exp(dw) R,
@@ -417,13 +417,13 @@ def radial_normal_equations(points2D: Annotated[NDArray[numpy.float64], dict(ord
     point (pixels), analytic J. ok is False (H, g, cost NaN) if a point is not projectable.
     """
 
-def distort_radius(r: Annotated[NDArray[numpy.float64], dict(order='C', device='cpu', writable=False)], mu: Sequence[float], lambda: Sequence[float], model: str) -> tuple:
+def distort_radius(r: Annotated[NDArray[numpy.float64], dict(order='C', device='cpu', writable=False)], mu: Sequence[float], lambda_: Sequence[float], model: str) -> tuple:
     """
     Pinhole radius |p| -> distorted radius |x| / f (D: r h(r); U: 1D Newton inverse of
     r h(r)). Returns (radii, valid).
     """
 
-def undistort_radius(r: Annotated[NDArray[numpy.float64], dict(order='C', device='cpu', writable=False)], mu: Sequence[float], lambda: Sequence[float], model: str) -> tuple:
+def undistort_radius(r: Annotated[NDArray[numpy.float64], dict(order='C', device='cpu', writable=False)], mu: Sequence[float], lambda_: Sequence[float], model: str) -> tuple:
     """
     Distorted radius |x| / f -> pinhole radius |p| (U: r h(r); D: 1D Newton inverse).
     Returns (radii, valid).

@@ -28,7 +28,8 @@ def _core_version() -> str:
     try:
         from radsfm import _core
 
-        return f"radsfm {__version__} (C++ core {_core.__version__} loaded)"
+        core_version = getattr(_core, "__version__", "?")
+        return f"radsfm {__version__} (C++ core {core_version} loaded)"
     except ImportError as e:  # pragma: no cover - a broken install
         return f"radsfm {__version__} (C++ core FAILED to load: {e})"
 

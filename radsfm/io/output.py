@@ -9,6 +9,7 @@ import shutil
 import uuid
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 from radsfm.errors import ModelError
 
@@ -62,7 +63,7 @@ def _signals_deferred() -> Iterator[None]:
         yield
         return
     pending: list[int] = []
-    saved = {}
+    saved: dict[Any, Any] = {}
     for sig in (signal.SIGINT, signal.SIGTERM):
         saved[sig] = signal.getsignal(sig)
         if callable(saved[sig]) or saved[sig] == signal.default_int_handler:
@@ -72,10 +73,10 @@ def _signals_deferred() -> Iterator[None]:
     finally:
         for sig, handler in saved.items():
             signal.signal(sig, handler)
-        for sig in pending[:1]:
-            handler = saved[sig]
+        for signum in pending[:1]:
+            handler = saved[signum]
             if callable(handler):
-                handler(sig, None)
+                handler(signum, None)
 
 
 @contextlib.contextmanager

@@ -231,7 +231,7 @@ void register_localize(nb::module_& m) {
         return nb::make_tuple(to_numpy(std::move(out), {n, 2}), bool_array(ok));
       },
       nb::arg("points3D"), nb::arg("R"), nb::arg("t"), nb::arg("f"), nb::arg("mu"),
-      nb::arg("lambda"), nb::arg("model"), nb::arg("principal_point"),
+      nb::arg("lambda_"), nb::arg("model"), nb::arg("principal_point"),
       "Project world points (N,3) with a rational radial camera (cam_from_world R, t; f in\n"
       "pixels; model 'D'/'U' or e.g. 'D20'; mu, lambda in the scale-free convention of\n"
       "localize_radial).\n"
@@ -268,7 +268,7 @@ void register_localize(nb::module_& m) {
                               ok);
       },
       nb::arg("points2D"), nb::arg("points3D"), nb::arg("R"), nb::arg("t"), nb::arg("f"),
-      nb::arg("mu"), nb::arg("lambda"), nb::arg("model"),
+      nb::arg("mu"), nb::arg("lambda_"), nb::arg("model"),
       "Gauss-Newton normal equations of the localisation's refinement at a camera: (H = J^T J\n"
       "(P,P), g = J^T r (P,), cost = |r|^2, ok) over parameters (rotation-vector update dw with R <- exp(dw) R,\n"
       "t, f, mu, lambda), residuals r_i = f h p_i - x_i with x (N,2) centred on the principal\n"
@@ -283,7 +283,7 @@ void register_localize(nb::module_& m) {
           return radial::distort_radius(k, mu, lambda, v, o);
         });
       },
-      nb::arg("r"), nb::arg("mu"), nb::arg("lambda"), nb::arg("model"),
+      nb::arg("r"), nb::arg("mu"), nb::arg("lambda_"), nb::arg("model"),
       "Pinhole radius |p| -> distorted radius |x| / f (D: r h(r); U: 1D Newton inverse of\n"
       "r h(r)). Returns (radii, valid).");
 
@@ -296,7 +296,7 @@ void register_localize(nb::module_& m) {
           return radial::undistort_radius(k, mu, lambda, v, o);
         });
       },
-      nb::arg("r"), nb::arg("mu"), nb::arg("lambda"), nb::arg("model"),
+      nb::arg("r"), nb::arg("mu"), nb::arg("lambda_"), nb::arg("model"),
       "Distorted radius |x| / f -> pinhole radius |p| (U: r h(r); D: 1D Newton inverse).\n"
       "Returns (radii, valid).");
 
