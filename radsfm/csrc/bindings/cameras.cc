@@ -64,9 +64,9 @@ size_t check_points(const InArray& a, size_t cols, const char* name) {
     std::string shape = "(";
     for (size_t i = 0; i < a.ndim(); ++i) shape += (i ? ", " : "") + std::to_string(a.shape(i));
     shape += a.ndim() == 1 ? ",)" : ")";
-    throw nb::value_error((std::string(name) + " must have shape (N, " + std::to_string(cols) +
-                           "), got " + shape)
-                              .c_str());
+    throw nb::value_error(
+        (std::string(name) + " must have shape (N, " + std::to_string(cols) + "), got " + shape)
+            .c_str());
   }
   return a.shape(0);
 }
@@ -126,12 +126,10 @@ void register_cameras(nb::module_& m) {
   m.def("camera_model_supported", &camera_model_supported, nb::arg("model_id"),
         "True if the COLMAP camera model id is implemented.");
   m.def(
-      "camera_num_params",
-      [](int id) { return num_camera_params(static_cast<CameraModelId>(id)); },
+      "camera_num_params", [](int id) { return num_camera_params(static_cast<CameraModelId>(id)); },
       nb::arg("model_id"), "Number of parameters of a COLMAP camera model (-1 if unsupported).");
   m.def(
-      "camera_model_name",
-      [](int id) { return camera_model_name(static_cast<CameraModelId>(id)); },
+      "camera_model_name", [](int id) { return camera_model_name(static_cast<CameraModelId>(id)); },
       nb::arg("model_id"), "COLMAP name of a camera model id ('UNKNOWN' if unsupported).");
 
   m.def(
@@ -214,8 +212,9 @@ void register_cameras(nb::module_& m) {
         return with_jacobian(id, w, h, params, uv, 2, "uv", 0,
                              [](const Camera& cam, const double* q, double* px, double* J) {
                                Eigen::Vector2d x;
-                               if (!img_from_cam_uv_params_jacobian(cam, Eigen::Vector2d(q[0], q[1]),
-                                                                    &x, J))
+                               if (!img_from_cam_uv_params_jacobian(cam,
+                                                                    Eigen::Vector2d(q[0], q[1]), &x,
+                                                                    J))
                                  return false;
                                px[0] = x.x();
                                px[1] = x.y();

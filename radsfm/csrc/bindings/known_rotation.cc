@@ -22,8 +22,7 @@ void register_known_rotation(nb::module_& m) {
                              "Settings of known_rotation_lp_ipm (lp/known_rotation_ipm.h).")
       .def(nb::init<>())
       .def_rw("max_iterations", &lp::IpmOptions::max_iterations)
-      .def_rw("tolerance", &lp::IpmOptions::tolerance,
-              "Primal / dual residuals and relative gap.")
+      .def_rw("tolerance", &lp::IpmOptions::tolerance, "Primal / dual residuals and relative gap.")
       .def_rw("verbose", &lp::IpmOptions::verbose, "One line per iteration on stderr.")
       .def_rw("early_stop", &lp::IpmOptions::early_stop,
               "Stop as soon as the multipliers certify s* > 0 (stop_reason 2).")
@@ -37,10 +36,9 @@ void register_known_rotation(nb::module_& m) {
       [](const CArray<double>& Rd, const CArray<int64_t>& cam, const CArray<int64_t>& pt,
          const CArray<double>& A, const CArray<double>& B, const CArray<double>& H,
          const CArray<double>& c, const CArray<bool>& void_obs, int num_cameras, int num_points,
-         int gauge, double box, std::optional<int> max_iterations,
-         std::optional<double> tolerance, std::optional<bool> verbose,
-         std::optional<bool> early_stop, std::optional<int> refinement_steps,
-         const std::optional<lp::IpmOptions>& options) {
+         int gauge, double box, std::optional<int> max_iterations, std::optional<double> tolerance,
+         std::optional<bool> verbose, std::optional<bool> early_stop,
+         std::optional<int> refinement_steps, const std::optional<lp::IpmOptions>& options) {
         check_shape(Rd, {-1, -1, 3}, "Rd");
         const long m = static_cast<long>(Rd.shape(0));
         const long d = static_cast<long>(Rd.shape(1));
@@ -80,7 +78,8 @@ void register_known_rotation(nb::module_& m) {
           r = lp::solve_known_rotation_lp(data, c.data(), vo.data(), opt);
         }
         nb::dict out;
-        out["t"] = to_numpy(std::move(r.t), {static_cast<size_t>(num_cameras), static_cast<size_t>(d)});
+        out["t"] =
+            to_numpy(std::move(r.t), {static_cast<size_t>(num_cameras), static_cast<size_t>(d)});
         out["X"] = to_numpy(std::move(r.X), {static_cast<size_t>(num_points), 3});
         out["s"] = r.s;
         out["lam_obs"] = to_numpy(std::move(r.lam_obs), {static_cast<size_t>(m)});
@@ -97,8 +96,8 @@ void register_known_rotation(nb::module_& m) {
       nb::arg("c"), nb::arg("void_obs"), nb::arg("num_cameras"), nb::arg("num_points"),
       nb::arg("gauge"), nb::arg("box"), nb::arg("max_iterations") = nb::none(),
       nb::arg("tolerance") = nb::none(), nb::arg("verbose") = nb::none(),
-      nb::arg("early_stop") = nb::none(), nb::arg("refinement_steps") = nb::none(),
-      nb::kw_only(), nb::arg("options") = nb::none(),
+      nb::arg("early_stop") = nb::none(), nb::arg("refinement_steps") = nb::none(), nb::kw_only(),
+      nb::arg("options") = nb::none(),
       "Solve the known-rotation feasibility LP at one eps by the structured interior point "
       "method (Schur complement on the points); returns t, X, s, per-observation multipliers, "
       "convergence flag, iterations and final residuals. Settings: options (an IpmOptions, "

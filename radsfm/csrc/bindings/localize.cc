@@ -1,6 +1,6 @@
 // Per-image localisation with unknown focal length and rational radial distortion (paper 001):
-// LO-RANSAC over 1D radial P5P + upgrade (robust/estimators/absolute_pose_radial.h), projection with the
-// rational model (solvers/rational_model.h), the catalogue of named models
+// LO-RANSAC over 1D radial P5P + upgrade (robust/estimators/absolute_pose_radial.h), projection
+// with the rational model (solvers/rational_model.h), the catalogue of named models
 // (solvers/rational_models.h) and the RANSAC options (robust/lo_ransac.h).
 #include <nanobind/stl/optional.h>
 #include <nanobind/stl/string.h>
@@ -83,20 +83,25 @@ void register_localize(nb::module_& m) {
   nb::class_<radial::RationalModelInfo>(
       m, "RationalModelInfo",
       "A named rational radial model with a minimal upgrade solver (rational_models()).")
-      .def_prop_ro("code", [](const radial::RationalModelInfo& i) { return std::string(i.code); },
-                   "Model code, e.g. 'D20' (the model argument of localize_radial).")
-      .def_prop_ro("name", [](const radial::RationalModelInfo& i) { return std::string(i.name); },
-                   "The paper's notation, e.g. 'D(2,0)'.")
       .def_prop_ro(
-          "kind", [](const radial::RationalModelInfo& i) { return std::string(1, i.kind_letter()); },
+          "code", [](const radial::RationalModelInfo& i) { return std::string(i.code); },
+          "Model code, e.g. 'D20' (the model argument of localize_radial).")
+      .def_prop_ro(
+          "name", [](const radial::RationalModelInfo& i) { return std::string(i.name); },
+          "The paper's notation, e.g. 'D(2,0)'.")
+      .def_prop_ro(
+          "kind",
+          [](const radial::RationalModelInfo& i) { return std::string(1, i.kind_letter()); },
           "'D' (distortion model) or 'U' (undistortion model).")
-      .def_prop_ro("num_mu", [](const radial::RationalModelInfo& i) { return i.np; },
-                   "Numerator coefficients mu (np).")
-      .def_prop_ro("num_lambda", [](const radial::RationalModelInfo& i) { return i.nd; },
-                   "Denominator coefficients lambda (nd).")
-      .def_prop_ro("minimal_sample",
-                   [](const radial::RationalModelInfo& i) { return i.minimal_sample(); },
-                   "Minimal sample of the upgrade solver, 2 + num_mu + num_lambda.")
+      .def_prop_ro(
+          "num_mu", [](const radial::RationalModelInfo& i) { return i.np; },
+          "Numerator coefficients mu (np).")
+      .def_prop_ro(
+          "num_lambda", [](const radial::RationalModelInfo& i) { return i.nd; },
+          "Denominator coefficients lambda (nd).")
+      .def_prop_ro(
+          "minimal_sample", [](const radial::RationalModelInfo& i) { return i.minimal_sample(); },
+          "Minimal sample of the upgrade solver, 2 + num_mu + num_lambda.")
       .def("__repr__", [](const radial::RationalModelInfo& i) {
         return std::string("RationalModelInfo(code='") + i.code + "', name='" + i.name + "')";
       });
@@ -104,8 +109,8 @@ void register_localize(nb::module_& m) {
   m.def(
       "rational_models",
       [] {
-        return std::vector<radial::RationalModelInfo>(
-            std::begin(radial::kRationalModels), std::end(radial::kRationalModels));
+        return std::vector<radial::RationalModelInfo>(std::begin(radial::kRationalModels),
+                                                      std::end(radial::kRationalModels));
       },
       "The catalogue of named rational radial models (D10, D20, ...), in its order.");
 
@@ -161,8 +166,8 @@ void register_localize(nb::module_& m) {
         nb::dict d;
         d["success"] = res.success;
         d["R"] = mat3_np(res.camera.R);
-        d["t"] = to_numpy(std::vector<double>{res.camera.t(0), res.camera.t(1), res.camera.t(2)},
-                          {3});
+        d["t"] =
+            to_numpy(std::vector<double>{res.camera.t(0), res.camera.t(1), res.camera.t(2)}, {3});
         d["f"] = res.camera.f;
         d["mu"] = nb::cast(res.camera.mu);
         d["lambda"] = nb::cast(res.camera.lambda);
@@ -179,11 +184,10 @@ void register_localize(nb::module_& m) {
         return d;
       },
       nb::arg("points2D"), nb::arg("points3D"), nb::arg("principal_point"), nb::arg("scale"),
-      nb::arg("model"), nb::arg("max_error") = nb::none(),
-      nb::arg("min_iterations") = nb::none(), nb::arg("max_iterations") = nb::none(),
-      nb::arg("confidence") = nb::none(), nb::arg("seed") = nb::none(),
-      nb::arg("lo") = nb::none(), nb::arg("refine") = nb::none(), nb::kw_only(),
-      nb::arg("options") = nb::none(),
+      nb::arg("model"), nb::arg("max_error") = nb::none(), nb::arg("min_iterations") = nb::none(),
+      nb::arg("max_iterations") = nb::none(), nb::arg("confidence") = nb::none(),
+      nb::arg("seed") = nb::none(), nb::arg("lo") = nb::none(), nb::arg("refine") = nb::none(),
+      nb::kw_only(), nb::arg("options") = nb::none(),
       "Localise one image from 2D-3D matches with unknown focal length and rational radial\n"
       "distortion (Larsson et al. ICCV 2019): LO-RANSAC over 1D radial P5P + upgrade solver,\n"
       "MSAC on the distorted pixel reprojection error, LO = non-minimal P5P + damped upgrade +\n"
@@ -206,9 +210,9 @@ void register_localize(nb::module_& m) {
 
   m.def(
       "project_radial",
-      [](const CArray<double>& points3D, const CArray<double>& R, const CArray<double>& t,
-         double f, const std::vector<double>& mu, const std::vector<double>& lambda,
-         const std::string& model, const CArray<double>& principal_point) {
+      [](const CArray<double>& points3D, const CArray<double>& R, const CArray<double>& t, double f,
+         const std::vector<double>& mu, const std::vector<double>& lambda, const std::string& model,
+         const CArray<double>& principal_point) {
         const auto X = read_points3(points3D, "points3D");
         if (principal_point.size() != 2)
           throw std::invalid_argument("principal_point must have 2 values");
@@ -222,8 +226,10 @@ void register_localize(nb::module_& m) {
           Eigen::Vector2d x;
           for (size_t i = 0; i < n; ++i) {
             ok[i] = radial::project_world_point(cam, X[i], &x);
-            if (!ok[i]) x.setConstant(std::numeric_limits<double>::quiet_NaN());
-            else x += pp;
+            if (!ok[i])
+              x.setConstant(std::numeric_limits<double>::quiet_NaN());
+            else
+              x += pp;
             out[2 * i] = x(0);
             out[2 * i + 1] = x(1);
           }
@@ -270,7 +276,8 @@ void register_localize(nb::module_& m) {
       nb::arg("points2D"), nb::arg("points3D"), nb::arg("R"), nb::arg("t"), nb::arg("f"),
       nb::arg("mu"), nb::arg("lambda"), nb::arg("model"),
       "Gauss-Newton normal equations of the localisation's refinement at a camera: (H = J^T J\n"
-      "(P,P), g = J^T r (P,), cost = |r|^2, ok) over parameters (rotation-vector update dw with R <- exp(dw) R,\n"
+      "(P,P), g = J^T r (P,), cost = |r|^2, ok) over parameters (rotation-vector update dw with R "
+      "<- exp(dw) R,\n"
       "t, f, mu, lambda), residuals r_i = f h p_i - x_i with x (N,2) centred on the principal\n"
       "point (pixels), analytic J. ok is False (H, g, cost NaN) if a point is not projectable.");
 
@@ -300,9 +307,9 @@ void register_localize(nb::module_& m) {
       "Distorted radius |x| / f -> pinhole radius |p| (U: r h(r); D: 1D Newton inverse).\n"
       "Returns (radii, valid).");
 
-  m.def("ransac_required_iterations", &robust::ransac_required_iterations,
-        nb::arg("inlier_ratio"), nb::arg("sample_size"), nb::arg("confidence"),
-        nb::arg("min_iterations") = 0, nb::arg("max_iterations") = 1000000,
+  m.def("ransac_required_iterations", &robust::ransac_required_iterations, nb::arg("inlier_ratio"),
+        nb::arg("sample_size"), nb::arg("confidence"), nb::arg("min_iterations") = 0,
+        nb::arg("max_iterations") = 1000000,
         "Adaptive RANSAC iteration count ceil(log(1 - confidence) / log(1 - w^s)), clamped.");
 }
 

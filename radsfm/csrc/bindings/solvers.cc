@@ -7,11 +7,11 @@
 #include <limits>
 
 #include "bindings/common.h"
-#include "solvers/rational_models.h"
 #include "misc/sturm.h"
 #include "solvers/p5p_radial_1d.h"
 #include "solvers/pep.h"
 #include "solvers/radial_upgrade.h"
+#include "solvers/rational_models.h"
 
 namespace radsfm::bindings {
 namespace {
@@ -127,9 +127,8 @@ void register_solvers(nb::module_& m) {
 
   m.def(
       "radial_upgrade_generic",
-      [](const std::string& model, int np, int nd, const CArray<double>& x,
-         const CArray<double>& X, const CArray<double>& R, const CArray<double>& t,
-         double damping, int polish) {
+      [](const std::string& model, int np, int nd, const CArray<double>& x, const CArray<double>& X,
+         const CArray<double>& R, const CArray<double>& t, double damping, int polish) {
         const Points2D xx = read_points2(x, "x");
         const Points3D XX = read_points3(X, "X");
         if (xx.size() != XX.size()) throw std::invalid_argument("x and X differ in length");

@@ -3,7 +3,6 @@
 #include <nanobind/stl/string.h>
 #include <nanobind/stl/vector.h>
 
-
 #include "bindings/common.h"
 #include "misc/univariate.h"
 #include "triangulation/itd.h"
@@ -34,7 +33,8 @@ ViewSet make_views(const CArray<int32_t>& model_ids, const CArray<int32_t>& widt
     cam.model_id = static_cast<CameraModelId>(id);
     cam.width = widths.data()[c];
     cam.height = heights.data()[c];
-    for (int k = 0; k < kMaxCameraParams; ++k) cam.params[k] = params.data()[c * kMaxCameraParams + k];
+    for (int k = 0; k < kMaxCameraParams; ++k)
+      cam.params[k] = params.data()[c * kMaxCameraParams + k];
     v.cameras.push_back(cam);
   }
   for (long i = 0; i < ni; ++i) {
@@ -87,10 +87,15 @@ void register_triangulation(nb::module_& m) {
                                                               : "halley";
           },
           [](ITDOptions& o, const std::string& s) {
-            if (s == "halley") o.lambda_solver = LambdaSolver::kHalley;
-            else if (s == "newton") o.lambda_solver = LambdaSolver::kNewton;
-            else if (s == "quartic") o.lambda_solver = LambdaSolver::kQuartic;
-            else throw std::invalid_argument("itd.lambda_solver must be 'halley', 'newton' or 'quartic'");
+            if (s == "halley")
+              o.lambda_solver = LambdaSolver::kHalley;
+            else if (s == "newton")
+              o.lambda_solver = LambdaSolver::kNewton;
+            else if (s == "quartic")
+              o.lambda_solver = LambdaSolver::kQuartic;
+            else
+              throw std::invalid_argument(
+                  "itd.lambda_solver must be 'halley', 'newton' or 'quartic'");
           })
       .def_rw("max_newton_iterations", &ITDOptions::max_newton_iterations)
       .def("check", &ITDOptions::check);
@@ -100,14 +105,19 @@ void register_triangulation(nb::module_& m) {
       .def_prop_rw(
           "method",
           [](const TrackTriangulationOptions& o) {
-            return o.method == TriangulationMethod::kITD ? "itd"
-                   : o.method == TriangulationMethod::kLindstrom ? "lindstrom" : "dlt";
+            return o.method == TriangulationMethod::kITD         ? "itd"
+                   : o.method == TriangulationMethod::kLindstrom ? "lindstrom"
+                                                                 : "dlt";
           },
           [](TrackTriangulationOptions& o, const std::string& s) {
-            if (s == "itd") o.method = TriangulationMethod::kITD;
-            else if (s == "lindstrom") o.method = TriangulationMethod::kLindstrom;
-            else if (s == "dlt") o.method = TriangulationMethod::kDLT;
-            else throw std::invalid_argument("method must be one of itd, lindstrom, dlt");
+            if (s == "itd")
+              o.method = TriangulationMethod::kITD;
+            else if (s == "lindstrom")
+              o.method = TriangulationMethod::kLindstrom;
+            else if (s == "dlt")
+              o.method = TriangulationMethod::kDLT;
+            else
+              throw std::invalid_argument("method must be one of itd, lindstrom, dlt");
           })
       .def_rw("itd", &TrackTriangulationOptions::itd)
       .def_rw("max_error_px", &TrackTriangulationOptions::max_error_px)
@@ -138,7 +148,9 @@ void register_triangulation(nb::module_& m) {
 
   m.def(
       "track_status_names",
-      [] { return std::vector<std::string>(std::begin(kTrackStatusNames), std::end(kTrackStatusNames)); },
+      [] {
+        return std::vector<std::string>(std::begin(kTrackStatusNames), std::end(kTrackStatusNames));
+      },
       "Names of the track triangulator's status codes (the status array of triangulate_tracks), "
       "indexed by the code: 0 'ok', 1 'too_short', ...");
 
@@ -198,7 +210,8 @@ void register_triangulation(nb::module_& m) {
          const CArray<double>& p2, const CArray<double>& E, const CArray<double>& px1,
          const CArray<double>& px2, const ITDOptions& opt, bool force_generic,
          const std::string& method, bool batch) {
-        const Camera c1 = make_colmap_camera(model1, w1, h1, p1), c2 = make_colmap_camera(model2, w2, h2, p2);
+        const Camera c1 = make_colmap_camera(model1, w1, h1, p1),
+                     c2 = make_colmap_camera(model2, w2, h2, p2);
         const Eigen::Matrix3d E12 = read_mat3(E, "E");
         const long n = static_cast<long>(px1.shape(0));
         check_shape(px1, {n, 2}, "px1");
@@ -227,7 +240,8 @@ void register_triangulation(nb::module_& m) {
               res = itd_cameras(c1, c2, E12, a, b, opt, force_generic);
             } else {
               res.status = lindstrom_cameras(c1, c2, E12, a, b, &res.ray1, &res.ray2)
-                               ? ITDStatus::kConverged : ITDStatus::kFailed;
+                               ? ITDStatus::kConverged
+                               : ITDStatus::kFailed;
               res.iterations = 2;
               Eigen::Vector2d q1, q2;
               if (res.status == ITDStatus::kConverged &&
@@ -293,7 +307,8 @@ void register_triangulation(nb::module_& m) {
       std::vector<RayView> v(n);
       for (long i = 0; i < n; ++i) {
         for (int r = 0; r < 9; ++r) v[i].R(r / 3, r % 3) = R.data()[9 * i + r];
-        for (int k = 0; k < 3; ++k) v[i].t(k) = t.data()[3 * i + k], v[i].ray(k) = rays.data()[3 * i + k];
+        for (int k = 0; k < 3; ++k)
+          v[i].t(k) = t.data()[3 * i + k], v[i].ray(k) = rays.data()[3 * i + k];
       }
       Eigen::Vector3d X;
       const bool ok = dlt ? triangulate_dlt(v.data(), static_cast<int>(n), &X)
@@ -304,7 +319,8 @@ void register_triangulation(nb::module_& m) {
     };
   };
   m.def("triangulate_dlt", linear(true), nb::arg("R"), nb::arg("t"), nb::arg("rays"),
-        "Linear (DLT) triangulation from cam_from_world poses and camera-frame rays; None if degenerate.");
+        "Linear (DLT) triangulation from cam_from_world poses and camera-frame rays; None if "
+        "degenerate.");
   m.def("triangulate_midpoint", linear(false), nb::arg("R"), nb::arg("t"), nb::arg("rays"),
         "Midpoint triangulation; None if degenerate.");
 

@@ -1,5 +1,6 @@
 // COLMAP camera models (see camera/models.h). Written against COLMAP 4.2.1's
-// src/colmap/sensor/models.h and verified numerically against pycolmap 4.2.1 (tests/test_cameras.py).
+// src/colmap/sensor/models.h and verified numerically against pycolmap 4.2.1
+// (tests/test_cameras.py).
 //
 // Every model is a struct with
 //   kId, kName, kNumParams, kNumFocal (1: f, cx, cy, ...; 2: fx, fy, cx, cy, ...), kFisheye,
@@ -150,11 +151,11 @@ struct Newton {
   }
 };
 
-#define RADSFM_MODEL(ID, NAME, NUM_PARAMS, NUM_FOCAL, FISHEYE)                 \
-  static constexpr CameraModelId kId = CameraModelId::ID;                     \
-  static constexpr const char* kName = NAME;                                  \
-  static constexpr int kNumParams = NUM_PARAMS;                               \
-  static constexpr int kNumFocal = NUM_FOCAL;                                 \
+#define RADSFM_MODEL(ID, NAME, NUM_PARAMS, NUM_FOCAL, FISHEYE) \
+  static constexpr CameraModelId kId = CameraModelId::ID;      \
+  static constexpr const char* kName = NAME;                   \
+  static constexpr int kNumParams = NUM_PARAMS;                \
+  static constexpr int kNumFocal = NUM_FOCAL;                  \
   static constexpr bool kFisheye = FISHEYE;
 
 // ---------------------------------------------------------------------------------------------
@@ -174,14 +175,18 @@ struct Pinhole : NoDistortion {
 struct SimpleRadial : Radial<SimpleRadial> {
   RADSFM_MODEL(kSimpleRadial, "SIMPLE_RADIAL", 4, 1, false)
   template <class T, class P>
-  RADSFM_INLINE static T radial(const P* k, const T& r2) { return 1.0 + k[0] * r2; }
+  RADSFM_INLINE static T radial(const P* k, const T& r2) {
+    return 1.0 + k[0] * r2;
+  }
 };
 
 // f, cx, cy, k1, k2
 struct RadialModel : Radial<RadialModel> {
   RADSFM_MODEL(kRadial, "RADIAL", 5, 1, false)
   template <class T, class P>
-  RADSFM_INLINE static T radial(const P* k, const T& r2) { return 1.0 + (k[0] + k[1] * r2) * r2; }
+  RADSFM_INLINE static T radial(const P* k, const T& r2) {
+    return 1.0 + (k[0] + k[1] * r2) * r2;
+  }
 };
 
 // fx, fy, cx, cy, k1, k2, p1, p2
@@ -201,8 +206,8 @@ struct OpenCV : Newton<OpenCV> {
   static void distort_jacobian(const double* k, double u, double v, double* x, double* y,
                                double* dx, double* dy) {
     const double u2 = u * u, v2 = v * v, uv = u * v, r2 = u2 + v2;
-    const double a = k[0] + k[1] * r2;      // g = 1 + a r2
-    const double b = a + k[1] * r2;         // dg/d(r2) = b
+    const double a = k[0] + k[1] * r2;  // g = 1 + a r2
+    const double b = a + k[1] * r2;     // dg/d(r2) = b
     const double g = 1.0 + a * r2;
     *x = u * g + 2.0 * k[2] * uv + k[3] * (r2 + 2.0 * u2);
     *y = v * g + 2.0 * k[3] * uv + k[2] * (r2 + 2.0 * v2);
@@ -277,14 +282,18 @@ struct FOV : Radial<FOV> {
 struct SimpleRadialFisheye : Radial<SimpleRadialFisheye> {
   RADSFM_MODEL(kSimpleRadialFisheye, "SIMPLE_RADIAL_FISHEYE", 4, 1, true)
   template <class T, class P>
-  RADSFM_INLINE static T radial(const P* k, const T& t2) { return 1.0 + k[0] * t2; }
+  RADSFM_INLINE static T radial(const P* k, const T& t2) {
+    return 1.0 + k[0] * t2;
+  }
 };
 
 // f, cx, cy, k1, k2   (fisheye)
 struct RadialFisheye : Radial<RadialFisheye> {
   RADSFM_MODEL(kRadialFisheye, "RADIAL_FISHEYE", 5, 1, true)
   template <class T, class P>
-  RADSFM_INLINE static T radial(const P* k, const T& t2) { return 1.0 + (k[0] + k[1] * t2) * t2; }
+  RADSFM_INLINE static T radial(const P* k, const T& t2) {
+    return 1.0 + (k[0] + k[1] * t2) * t2;
+  }
 };
 
 // fx, fy, cx, cy, k1, k2, p1, p2, k3, k4, sx1, sy1   (fisheye)
@@ -508,13 +517,19 @@ bool camera_model_supported(int model_id) {
 
 int num_camera_params(CameraModelId model_id) {
   int n = -1;
-  visit_model(model_id, [&](auto m) { n = decltype(m)::kNumParams; return true; });
+  visit_model(model_id, [&](auto m) {
+    n = decltype(m)::kNumParams;
+    return true;
+  });
   return n;
 }
 
 std::string camera_model_name(CameraModelId model_id) {
   const char* name = "UNKNOWN";
-  visit_model(model_id, [&](auto m) { name = decltype(m)::kName; return true; });
+  visit_model(model_id, [&](auto m) {
+    name = decltype(m)::kName;
+    return true;
+  });
   return name;
 }
 
@@ -642,8 +657,8 @@ void img_from_cam_uv_batch(const Camera& cam, const double* uv, std::size_t n, d
     using M = decltype(m);
     for (std::size_t i = 0; i < n; ++i) {
       double x = NAN, y = NAN;
-      const bool ok = project<M>(p, uv[2 * i], uv[2 * i + 1], &x, &y) && std::isfinite(x) &&
-                      std::isfinite(y);
+      const bool ok =
+          project<M>(p, uv[2 * i], uv[2 * i + 1], &x, &y) && std::isfinite(x) && std::isfinite(y);
       pixels[2 * i] = ok ? x : NAN;
       pixels[2 * i + 1] = ok ? y : NAN;
       if (valid) valid[i] = ok;

@@ -6,10 +6,12 @@
 //   * params in COLMAP's order for the model (e.g. OPENCV: fx, fy, cx, cy, k1, k2, p1, p2).
 //
 // Two levels:
-//   img_from_cam_uv / cam_from_img_uv  work on normalised coordinates uv (perspective + distortion);
-//                                       for the fisheye models uv is still (x/z, y/z), as COLMAP.
+//   img_from_cam_uv / cam_from_img_uv  work on normalised coordinates uv (perspective and
+//                                       distortion); for the fisheye models uv is still
+//                                       (x/z, y/z), as COLMAP.
 //   img_from_cam                        projects a 3D camera-frame point, rejects z <= kMinDepth.
-// Jacobians are exact (analytic or forward-mode automatic differentiation), never finite differences.
+// Jacobians are exact (analytic or forward-mode automatic differentiation), never finite
+// differences.
 #pragma once
 
 #include <Eigen/Core>
@@ -56,7 +58,8 @@ bool camera_model_supported(int model_id);
 int num_camera_params(CameraModelId model_id);
 // COLMAP's model name ("OPENCV", ...), "UNKNOWN" if unsupported.
 std::string camera_model_name(CameraModelId model_id);
-// Focal lengths (fx, fy) and principal point (cx, cy) of a camera (fx == fy for single-focal models).
+// Focal lengths (fx, fy) and principal point (cx, cy) of a camera (fx == fy for single-focal
+// models).
 Eigen::Vector2d focal_lengths(const Camera& cam);
 Eigen::Vector2d principal_point(const Camera& cam);
 
@@ -66,9 +69,9 @@ bool img_from_cam_uv(const Camera& cam, const Eigen::Vector2d& uv, Eigen::Vector
                      Eigen::Matrix2d* J = nullptr);
 
 // Pixel -> normalised coordinates uv (COLMAP's CamFromImg: closed form where there is one, else the
-// same iterative undistortion as COLMAP, to convergence). J (optional) = d uv / d pixel, the inverse
-// of the forward Jacobian at the solution. Returns false if the undistortion fails (no convergence,
-// outside the model's domain, non-finite).
+// same iterative undistortion as COLMAP, to convergence). J (optional) = d uv / d pixel, the
+// inverse of the forward Jacobian at the solution. Returns false if the undistortion fails (no
+// convergence, outside the model's domain, non-finite).
 bool cam_from_img_uv(const Camera& cam, const Eigen::Vector2d& px, Eigen::Vector2d* uv,
                      Eigen::Matrix2d* J = nullptr);
 

@@ -3,9 +3,9 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
-#include <unordered_map>
 #include <fstream>
 #include <stdexcept>
+#include <unordered_map>
 
 namespace radsfm {
 namespace {

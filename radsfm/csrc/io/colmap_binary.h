@@ -1,8 +1,9 @@
 // Bulk readers of COLMAP's binary model files (images.bin, points3D.bin) into flat arrays, so that
 // millions of observations reach the core without a per-observation Python loop. Format as written
 // by COLMAP 3.x and 4.x (little endian):
-//   images.bin:   u64 n; per image: u32 image_id, f64 qvec[4] (w,x,y,z), f64 tvec[3], u32 camera_id,
-//                 name '\0'-terminated, u64 num_points2D, num_points2D x (f64 x, f64 y, u64 point3D_id)
+//   images.bin:   u64 n; per image: u32 image_id, f64 qvec[4] (w,x,y,z), f64 tvec[3],
+//                 u32 camera_id, name '\0'-terminated, u64 num_points2D,
+//                 num_points2D x (f64 x, f64 y, u64 point3D_id)
 //   points3D.bin: u64 n; per point: u64 point3D_id, f64 xyz[3], u8 rgb[3], f64 error,
 //                 u64 track_length, track_length x (u32 image_id, u32 point2D_idx)
 // Truncated or inconsistent files throw std::runtime_error naming the file and the record.
@@ -16,19 +17,19 @@ namespace radsfm {
 
 struct ImagesBin {
   std::vector<uint32_t> image_ids, camera_ids;
-  std::vector<double> qvec, tvec;        // 4 / 3 per image
+  std::vector<double> qvec, tvec;  // 4 / 3 per image
   std::vector<std::string> names;
-  std::vector<int64_t> points2D_offsets; // num_images + 1
-  std::vector<double> xy;                // 2 per point2D
-  std::vector<int64_t> point3D_ids;      // per point2D, -1 if none
+  std::vector<int64_t> points2D_offsets;  // num_images + 1
+  std::vector<double> xy;                 // 2 per point2D
+  std::vector<int64_t> point3D_ids;       // per point2D, -1 if none
 };
 
 struct Points3DBin {
   std::vector<int64_t> point3D_ids;
-  std::vector<double> xyz;               // 3 per point
-  std::vector<uint8_t> rgb;              // 3 per point
+  std::vector<double> xyz;   // 3 per point
+  std::vector<uint8_t> rgb;  // 3 per point
   std::vector<double> error;
-  std::vector<int64_t> track_offsets;    // num_points + 1
+  std::vector<int64_t> track_offsets;  // num_points + 1
   std::vector<uint32_t> track_image_ids, track_point2D_idxs;
 };
 

@@ -9,8 +9,8 @@
 #include <Eigen/Core>
 #include <Eigen/LU>
 #include <algorithm>
-#include <cstdio>
 #include <cmath>
+#include <cstdio>
 #include <limits>
 #include <stdexcept>
 
@@ -100,8 +100,8 @@ class Solver {
       // Multipliers summing to the cost of s: its dual residual starts at ~0.
       lam[r] = 0.5 / std::max(ncone, 1);
     }
-    BoxPair bx{VectorXd::Constant(3 * nj_, U_), VectorXd::Constant(3 * nj_, U_),
-               maskX_ / U_, maskX_ / U_};
+    BoxPair bx{VectorXd::Constant(3 * nj_, U_), VectorXd::Constant(3 * nj_, U_), maskX_ / U_,
+               maskX_ / U_};
     BoxPair bt{VectorXd::Constant(D * ni_, U_), VectorXd::Constant(D * ni_, U_),
                VectorXd::Constant(D * ni_, 1.0 / U_), VectorXd::Constant(D * ni_, 1.0 / U_)};
     double ws = std::max(1.0 + s, 1.0), ls = 0.5;
@@ -155,11 +155,12 @@ class Solver {
       rp_norm = std::max({rp.lpNorm<Eigen::Infinity>(), rpXp.lpNorm<Eigen::Infinity>(),
                           rpXm.lpNorm<Eigen::Infinity>(), rptp.lpNorm<Eigen::Infinity>(),
                           rptm.lpNorm<Eigen::Infinity>(), std::abs(rps)});
-      rd_norm = std::max({rdX.lpNorm<Eigen::Infinity>(), rdt.lpNorm<Eigen::Infinity>(),
-                          std::abs(rds)});
+      rd_norm =
+          std::max({rdX.lpNorm<Eigen::Infinity>(), rdt.lpNorm<Eigen::Infinity>(), std::abs(rds)});
       double hl = 0.0;
       for (int r = 0; r < nr_; ++r) hl += h_[r] * lam[r];
-      const double dual_obj = -hl - U_ * (bx.lp.sum() + bx.lm.sum() + bt.lp.sum() + bt.lm.sum()) - ls;
+      const double dual_obj =
+          -hl - U_ * (bx.lp.sum() + bx.lm.sum() + bt.lp.sum() + bt.lm.sum()) - ls;
       gap = std::abs(s - dual_obj) / (1.0 + std::abs(s));
       const double tol = opt_.tolerance;
       if (!std::isfinite(rp_norm) || !std::isfinite(rd_norm) || !std::isfinite(mu)) break;
@@ -231,10 +232,10 @@ class Solver {
           eX = (rX - eX).cwiseProduct(maskX_);
           et = rt - et;
           es = rs - es;
-          const double rnorm = std::max({rX.lpNorm<Eigen::Infinity>(),
-                                         rt.lpNorm<Eigen::Infinity>(), std::abs(rs)});
-          const double enorm = std::max({eX.lpNorm<Eigen::Infinity>(),
-                                         et.lpNorm<Eigen::Infinity>(), std::abs(es)});
+          const double rnorm =
+              std::max({rX.lpNorm<Eigen::Infinity>(), rt.lpNorm<Eigen::Infinity>(), std::abs(rs)});
+          const double enorm =
+              std::max({eX.lpNorm<Eigen::Infinity>(), et.lpNorm<Eigen::Infinity>(), std::abs(es)});
           if (ref > 0 && enorm <= 1e-13 * (1.0 + rnorm)) break;  // accurate enough
           VectorXd cX, ct;
           double cs;
@@ -276,35 +277,40 @@ class Solver {
         if (dd.dls < 0) ad = std::min(ad, -ls / dd.dls);
       };
       // Predictor (affine scaling): rc = -w lam.
-      const Dir aff = direction(-w.cwiseProduct(lam), -bx.wp.cwiseProduct(bx.lp),
-                                -bx.wm.cwiseProduct(bx.lm), -bt.wp.cwiseProduct(bt.lp),
-                                -bt.wm.cwiseProduct(bt.lm), -ws * ls);
+      const Dir aff =
+          direction(-w.cwiseProduct(lam), -bx.wp.cwiseProduct(bx.lp), -bx.wm.cwiseProduct(bx.lm),
+                    -bt.wp.cwiseProduct(bt.lp), -bt.wm.cwiseProduct(bt.lm), -ws * ls);
       double ap, ad;
       max_steps(aff, ap, ad);
       ap = std::min(ap, 1.0);
       ad = std::min(ad, 1.0);
-      const double comp_aff =
-          (w + ap * aff.dw).dot(lam + ad * aff.dl) +
-          (bx.wp + ap * aff.dwXp).dot(bx.lp + ad * aff.dlXp) +
-          (bx.wm + ap * aff.dwXm).dot(bx.lm + ad * aff.dlXm) +
-          (bt.wp + ap * aff.dwtp).dot(bt.lp + ad * aff.dltp) +
-          (bt.wm + ap * aff.dwtm).dot(bt.lm + ad * aff.dltm) + (ws + ap * aff.dws) * (ls + ad * aff.dls);
+      const double comp_aff = (w + ap * aff.dw).dot(lam + ad * aff.dl) +
+                              (bx.wp + ap * aff.dwXp).dot(bx.lp + ad * aff.dlXp) +
+                              (bx.wm + ap * aff.dwXm).dot(bx.lm + ad * aff.dlXm) +
+                              (bt.wp + ap * aff.dwtp).dot(bt.lp + ad * aff.dltp) +
+                              (bt.wm + ap * aff.dwtm).dot(bt.lm + ad * aff.dltm) +
+                              (ws + ap * aff.dws) * (ls + ad * aff.dls);
       const double sigma = std::pow(std::max(comp_aff, 0.0) / comp, 3);
       const double sm = sigma * mu;
       // Corrector: rc = -w lam - dw_aff dl_aff + sigma mu.
-      const Dir dir = direction(
-          (-w.cwiseProduct(lam) - aff.dw.cwiseProduct(aff.dl)).array() + sm,
-          ((-bx.wp.cwiseProduct(bx.lp) - aff.dwXp.cwiseProduct(aff.dlXp)).array() + sm).matrix().cwiseProduct(maskX_),
-          ((-bx.wm.cwiseProduct(bx.lm) - aff.dwXm.cwiseProduct(aff.dlXm)).array() + sm).matrix().cwiseProduct(maskX_),
-          (-bt.wp.cwiseProduct(bt.lp) - aff.dwtp.cwiseProduct(aff.dltp)).array() + sm,
-          (-bt.wm.cwiseProduct(bt.lm) - aff.dwtm.cwiseProduct(aff.dltm)).array() + sm,
-          -ws * ls - aff.dws * aff.dls + sm);
+      const Dir dir =
+          direction((-w.cwiseProduct(lam) - aff.dw.cwiseProduct(aff.dl)).array() + sm,
+                    ((-bx.wp.cwiseProduct(bx.lp) - aff.dwXp.cwiseProduct(aff.dlXp)).array() + sm)
+                        .matrix()
+                        .cwiseProduct(maskX_),
+                    ((-bx.wm.cwiseProduct(bx.lm) - aff.dwXm.cwiseProduct(aff.dlXm)).array() + sm)
+                        .matrix()
+                        .cwiseProduct(maskX_),
+                    (-bt.wp.cwiseProduct(bt.lp) - aff.dwtp.cwiseProduct(aff.dltp)).array() + sm,
+                    (-bt.wm.cwiseProduct(bt.lm) - aff.dwtm.cwiseProduct(aff.dltm)).array() + sm,
+                    -ws * ls - aff.dws * aff.dls + sm);
       max_steps(dir, ap, ad);
       ap = std::min(1.0, 0.995 * ap);
       ad = std::min(1.0, 0.995 * ad);
       ap = ad = std::min(ap, ad);  // one step length: separate ones stalled the dual here
       if (opt_.verbose)
-        std::fprintf(stderr, "it %d mu %.3g rp %.3g rd %.3g gap %.3g s %.9g sigma %.3g ap %.3g ad %.3g\n",
+        std::fprintf(stderr,
+                     "it %d mu %.3g rp %.3g rd %.3g gap %.3g s %.9g sigma %.3g ap %.3g ad %.3g\n",
                      it, mu, rp_norm, rd_norm, gap, s, sigma, ap, ad);
       X += ap * dir.dX;
       t += ap * dir.dt;
@@ -353,8 +359,8 @@ class Solver {
   // y0 = argmin |G y - h| and lam0 = argmin |lam| s.t. G^T lam = -c (both through
   // N = G^T G, one factorisation), then w = h - G y0 and lam0 shifted to be positive and
   // balanced.
-  bool mehrotra_start(VectorXd& X, VectorXd& t, double& s, VectorXd& w, VectorXd& lam,
-                      BoxPair& bx, BoxPair& bt, double& ws, double& ls) {
+  bool mehrotra_start(VectorXd& X, VectorXd& t, double& s, VectorXd& w, VectorXd& lam, BoxPair& bx,
+                      BoxPair& bt, double& ws, double& ls) {
     const VectorXd ones = VectorXd::Ones(nr_);
     if (!factorise(ones, 2.0 * maskX_, VectorXd::Constant(D * ni_, 2.0), 1.0)) return false;
     // y0: N y0 = G^T h (the box rows' +U and -U cancel; the slack bound row gives -1 on s).
@@ -387,8 +393,8 @@ class Solver {
     ls = zs;
     // Shifts: every slack and multiplier positive, then balanced complementarity. (The gauge
     // point's box entries are exactly U and 0 here: they never set the minimum below 0.)
-    const double mw = std::min({w.minCoeff(), bx.wp.minCoeff(), bx.wm.minCoeff(),
-                                bt.wp.minCoeff(), bt.wm.minCoeff(), ws, 0.0});
+    const double mw = std::min({w.minCoeff(), bx.wp.minCoeff(), bx.wm.minCoeff(), bt.wp.minCoeff(),
+                                bt.wm.minCoeff(), ws, 0.0});
     const double ml = std::min({lam.minCoeff(), bx.lp.minCoeff(), bx.lm.minCoeff(),
                                 bt.lp.minCoeff(), bt.lm.minCoeff(), ls, 0.0});
     const double dw = std::max(-1.5 * mw, 0.0) + 1e-8, dl = std::max(-1.5 * ml, 0.0) + 1e-8;
@@ -408,8 +414,8 @@ class Solver {
     bx.lm = bx.lm.cwiseProduct(maskX_);
     const double wl = w.dot(lam) + bx.wp.dot(bx.lp) + bx.wm.dot(bx.lm) + bt.wp.dot(bt.lp) +
                       bt.wm.dot(bt.lm) + ws * ls;
-    const double sum_w = w.sum() + bx.wp.dot(maskX_) + bx.wm.dot(maskX_) + bt.wp.sum() +
-                         bt.wm.sum() + ws;
+    const double sum_w =
+        w.sum() + bx.wp.dot(maskX_) + bx.wm.dot(maskX_) + bt.wp.sum() + bt.wm.sum() + ws;
     const double sum_l = lam.sum() + bx.lp.sum() + bx.lm.sum() + bt.lp.sum() + bt.lm.sum() + ls;
     const double dw2 = 0.5 * wl / sum_l, dl2 = 0.5 * wl / sum_w;
     w.array() += dw2;
@@ -461,8 +467,8 @@ class Solver {
 
   // (oX, ot, os) = N (dX, dt, ds) with N = G^T diag(Dr) G + diag(box) + Ds e_s e_s^T.
   void apply_normal(const VectorXd& Dr, const VectorXd& boxX, const VectorXd& boxt, double Ds,
-                    const VectorXd& dX, const VectorXd& dt, double ds, VectorXd& oX,
-                    VectorXd& ot, double& os) const {
+                    const VectorXd& dX, const VectorXd& dt, double ds, VectorXd& oX, VectorXd& ot,
+                    double& os) const {
     VectorXd Gd(nr_);
     std::vector<VecD> v(m_);
     apply_G(dX, dt, ds, v, Gd);
@@ -571,8 +577,8 @@ class Solver {
     return llt_.info() == Eigen::Success;
   }
 
-  void solve_normal(const VectorXd& rX, const VectorXd& rt, double rs, VectorXd& dX,
-                    VectorXd& dt, double& ds) const {
+  void solve_normal(const VectorXd& rX, const VectorXd& rt, double rs, VectorXd& dX, VectorXd& dt,
+                    double& ds) const {
     VectorXd ru(nu_);
     ru.head(D * ni_) = rt;
     ru[nu_ - 1] = rs;
@@ -620,8 +626,7 @@ class Solver {
 }  // namespace
 
 IpmResult solve_known_rotation_lp(const KnownRotationLPData& data, const double* c,
-                                  const uint8_t* void_obs,
-                                  const IpmOptions& options) {
+                                  const uint8_t* void_obs, const IpmOptions& options) {
   const size_t m = data.cam.size();
   if (data.pt.size() != m || data.Rd.size() != m * data.d * 3 ||
       data.A.size() != m * data.nc * data.d || data.B.size() != data.A.size() ||

@@ -55,8 +55,8 @@ struct IpmOptions {
 };
 
 struct IpmResult {
-  std::vector<double> t;        // (I, d)
-  std::vector<double> X;        // (J, 3)
+  std::vector<double> t;  // (I, d)
+  std::vector<double> X;  // (J, 3)
   double s = 0.0;
   std::vector<double> lam_obs;  // (m): sum of each observation's row multipliers
   bool converged = false;
@@ -71,7 +71,6 @@ struct IpmResult {
 // c: (m) cone constants at eps; void_obs: (m) 1 where the observation has no cone rows
 // (eps >= |x|).
 IpmResult solve_known_rotation_lp(const KnownRotationLPData& data, const double* c,
-                                  const uint8_t* void_obs,
-                                  const IpmOptions& options);
+                                  const uint8_t* void_obs, const IpmOptions& options);
 
 }  // namespace radsfm::lp

@@ -19,7 +19,7 @@ namespace radsfm {
 
 template <int N>
 struct Dual {
-  double a = 0.0;   // value
+  double a = 0.0;    // value
   double v[N] = {};  // partial derivatives
 
   Dual() = default;
@@ -31,16 +31,39 @@ struct Dual {
     return d;
   }
 
-  Dual& operator+=(const Dual& o) { a += o.a; for (int i = 0; i < N; ++i) v[i] += o.v[i]; return *this; }
-  Dual& operator-=(const Dual& o) { a -= o.a; for (int i = 0; i < N; ++i) v[i] -= o.v[i]; return *this; }
+  Dual& operator+=(const Dual& o) {
+    a += o.a;
+    for (int i = 0; i < N; ++i) v[i] += o.v[i];
+    return *this;
+  }
+  Dual& operator-=(const Dual& o) {
+    a -= o.a;
+    for (int i = 0; i < N; ++i) v[i] -= o.v[i];
+    return *this;
+  }
   Dual& operator*=(const Dual& o) { return *this = *this * o; }
   Dual& operator/=(const Dual& o) { return *this = *this / o; }
-  Dual& operator+=(double s) { a += s; return *this; }
-  Dual& operator-=(double s) { a -= s; return *this; }
-  Dual& operator*=(double s) { a *= s; for (int i = 0; i < N; ++i) v[i] *= s; return *this; }
+  Dual& operator+=(double s) {
+    a += s;
+    return *this;
+  }
+  Dual& operator-=(double s) {
+    a -= s;
+    return *this;
+  }
+  Dual& operator*=(double s) {
+    a *= s;
+    for (int i = 0; i < N; ++i) v[i] *= s;
+    return *this;
+  }
   Dual& operator/=(double s) { return *this *= (1.0 / s); }
 
-  friend Dual operator-(const Dual& x) { Dual r; r.a = -x.a; for (int i = 0; i < N; ++i) r.v[i] = -x.v[i]; return r; }
+  friend Dual operator-(const Dual& x) {
+    Dual r;
+    r.a = -x.a;
+    for (int i = 0; i < N; ++i) r.v[i] = -x.v[i];
+    return r;
+  }
   friend Dual operator+(const Dual& x) { return x; }
 
   friend Dual operator+(Dual x, const Dual& y) { return x += y; }
@@ -48,7 +71,11 @@ struct Dual {
   friend Dual operator+(Dual x, double s) { return x += s; }
   friend Dual operator+(double s, Dual x) { return x += s; }
   friend Dual operator-(Dual x, double s) { return x -= s; }
-  friend Dual operator-(double s, const Dual& x) { Dual r = -x; r.a += s; return r; }
+  friend Dual operator-(double s, const Dual& x) {
+    Dual r = -x;
+    r.a += s;
+    return r;
+  }
   friend Dual operator*(const Dual& x, const Dual& y) {
     Dual r;
     r.a = x.a * y.a;
@@ -94,9 +121,15 @@ struct Dual {
     return r;
   }
 
-  friend Dual sqrt(const Dual& x) { const double s = std::sqrt(x.a); return chain(x, s, 0.5 / s); }
+  friend Dual sqrt(const Dual& x) {
+    const double s = std::sqrt(x.a);
+    return chain(x, s, 0.5 / s);
+  }
   friend Dual atan(const Dual& x) { return chain(x, std::atan(x.a), 1.0 / (1.0 + x.a * x.a)); }
-  friend Dual tan(const Dual& x) { const double t = std::tan(x.a); return chain(x, t, 1.0 + t * t); }
+  friend Dual tan(const Dual& x) {
+    const double t = std::tan(x.a);
+    return chain(x, t, 1.0 + t * t);
+  }
   friend Dual sin(const Dual& x) { return chain(x, std::sin(x.a), std::cos(x.a)); }
   friend Dual cos(const Dual& x) { return chain(x, std::cos(x.a), -std::sin(x.a)); }
   friend Dual abs(const Dual& x) { return x.a < 0 ? -x : x; }
@@ -118,6 +151,8 @@ struct Dual {
 // Value of a double or a dual number.
 inline double value_of(double x) { return x; }
 template <int N>
-inline double value_of(const Dual<N>& x) { return x.a; }
+inline double value_of(const Dual<N>& x) {
+  return x.a;
+}
 
 }  // namespace radsfm

@@ -1,5 +1,5 @@
-// Small, fast, seedable RNG (SplitMix64) for per-track sampling: one generator per track seeded from
-// (seed, track index), so results do not depend on threading.
+// Small, fast, seedable RNG (SplitMix64) for per-track sampling: one generator per track seeded
+// from (seed, track index), so results do not depend on threading.
 #pragma once
 
 #include <cstdint>

@@ -20,8 +20,8 @@ namespace radsfm {
 
 constexpr int kSturmMaxDegree = 64;
 
-// Real roots of p in the half-open interval (lo, hi]. Writes at most `degree` roots and returns their
-// number (0 for a constant or identically zero polynomial, or degree > kSturmMaxDegree).
+// Real roots of p in the half-open interval (lo, hi]. Writes at most `degree` roots and returns
+// their number (0 for a constant or identically zero polynomial, or degree > kSturmMaxDegree).
 int sturm_real_roots(const double* c, int degree, double lo, double hi, double* roots);
 
 // All real roots (interval given by the Cauchy bound 1 + max|c_k / c_0|).

@@ -95,8 +95,7 @@ int solve_cubic_real(double a, double b, double c, double d, double roots[3]) {
 }
 
 int solve_quartic_real(double a, double b, double c, double d, double e, double roots[4]) {
-  const double scale =
-      std::max({std::abs(a), std::abs(b), std::abs(c), std::abs(d), std::abs(e)});
+  const double scale = std::max({std::abs(a), std::abs(b), std::abs(c), std::abs(d), std::abs(e)});
   if (scale == 0.0) return 0;
   if (std::abs(a) <= kLeadingTol * scale) return solve_cubic_real(b, c, d, e, roots);
   // Monic, then depressed by x = y - B/4: y^4 + p y^2 + q y + r = 0.
@@ -112,7 +111,8 @@ int solve_quartic_real(double a, double b, double c, double d, double e, double 
     n = solve_biquadratic(p, r, y);  // q = 0: z = y^2
   } else {
     // Ferrari: y^4 + p y^2 + q y + r = (y^2 + m)^2 - (2m - p) y^2 + q y + (r - m^2) ... pick m with
-    // 2m - p > 0 making the right side a perfect square: resolvent 8m^3 - 4p m^2 - 8r m + 4pr - q^2.
+    // 2m - p > 0 making the right side a perfect square: resolvent 8m^3 - 4p m^2 - 8r m + 4pr -
+    // q^2.
     double m_roots[3];
     const int nm = solve_cubic_real(8.0, -4.0 * p, -8.0 * r, 4.0 * p * r - q * q, m_roots);
     double m = -1e300;

@@ -1,9 +1,10 @@
 // Real roots of univariate polynomials of degree <= 4, in closed form, plus Newton polishing.
 //
 // Coefficients are given highest degree first: c[0] x^n + c[1] x^(n-1) + ... + c[n].
-// A leading coefficient that is negligible relative to the others (|c0| <= 1e-14 max|c|) is dropped,
-// so a quartic whose x^4 term vanishes (e.g. ITD's (15) with zero distortion) falls back to the cubic.
-// Each function writes the real roots into `roots` (unsorted) and returns their number.
+// A leading coefficient that is negligible relative to the others (|c0| <= 1e-14 max|c|) is
+// dropped, so a quartic whose x^4 term vanishes (e.g. ITD's (15) with zero distortion) falls back
+// to the cubic. Each function writes the real roots into `roots` (unsorted) and returns their
+// number.
 #pragma once
 
 namespace radsfm {

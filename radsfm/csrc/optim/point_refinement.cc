@@ -31,9 +31,9 @@ double evaluate(const ViewSet& views, const int* obs_image, const Eigen::Vector2
 
 }  // namespace
 
-bool refine_point(const ViewSet& views, const int* obs_image, const Eigen::Vector2d* obs_xy,
-                  int n, const PointRefinementOptions& options, Eigen::Vector3d* X,
-                  double* final_cost, int* iterations) {
+bool refine_point(const ViewSet& views, const int* obs_image, const Eigen::Vector2d* obs_xy, int n,
+                  const PointRefinementOptions& options, Eigen::Vector3d* X, double* final_cost,
+                  int* iterations) {
   Eigen::Matrix3d JtJ;
   Eigen::Vector3d Jtr;
   double cost = evaluate(views, obs_image, obs_xy, n, *X, &JtJ, &Jtr);

@@ -18,8 +18,8 @@ struct PointRefinementOptions {
 };
 
 // obs_image[i], obs_xy[i] for the n observations to use.
-bool refine_point(const ViewSet& views, const int* obs_image, const Eigen::Vector2d* obs_xy,
-                  int n, const PointRefinementOptions& options, Eigen::Vector3d* X,
+bool refine_point(const ViewSet& views, const int* obs_image, const Eigen::Vector2d* obs_xy, int n,
+                  const PointRefinementOptions& options, Eigen::Vector3d* X,
                   double* final_cost = nullptr, int* iterations = nullptr);
 
 }  // namespace radsfm

@@ -44,13 +44,13 @@
 namespace radsfm::robust {
 
 struct RansacOptions {
-  double max_error = 12.0;     // inlier threshold, in the estimator's error units (pixels)
+  double max_error = 12.0;  // inlier threshold, in the estimator's error units (pixels)
   int min_iterations = 100;
   int max_iterations = 10000;
   double confidence = 0.9999;  // for the adaptive stopping rule above
   uint64_t seed = 0;
-  bool lo = true;              // local optimisation on every new best model
-  int lo_max_rounds = 4;       // inliers -> refine -> rescore rounds per LO run (while improving)
+  bool lo = true;         // local optimisation on every new best model
+  int lo_max_rounds = 4;  // inliers -> refine -> rescore rounds per LO run (while improving)
   bool final_refinement = true;
 
   void check() const {
@@ -72,8 +72,8 @@ struct RansacStats {
   int num_inliers = 0;      // of the returned model
   double inlier_ratio = 0;  // num_inliers / num_data
   double best_score = std::numeric_limits<double>::infinity();  // MSAC score of the returned model
-  int lo_runs = 0;          // refine_model calls during the loop (LO)
-  int refinements = 0;      // refine_model calls of the final refinement
+  int lo_runs = 0;      // refine_model calls during the loop (LO)
+  int refinements = 0;  // refine_model calls of the final refinement
   long models_evaluated = 0;
 };
 
@@ -118,8 +118,8 @@ void local_optimization(Estimator& est, const RansacOptions& opt, Model* model, 
     est.refine_model(idx, &cand);
     ++*refine_calls;
     int ni = 0;
-    const double s = est.score_model(cand, opt.max_error, std::numeric_limits<double>::infinity(),
-                                     &ni);
+    const double s =
+        est.score_model(cand, opt.max_error, std::numeric_limits<double>::infinity(), &ni);
     if (!(s < *score)) return;
     *model = cand;
     *score = s;
@@ -167,8 +167,7 @@ RansacStats lo_ransac(Estimator& est, const RansacOptions& opt, Model* best_mode
         detail::local_optimization(est, opt, best_model, &best_score, &best_inliers,
                                    &stats.lo_runs);
       required = ransac_required_iterations(static_cast<double>(best_inliers) / n, s,
-                                            opt.confidence, opt.min_iterations,
-                                            opt.max_iterations);
+                                            opt.confidence, opt.min_iterations, opt.max_iterations);
     }
   }
   stats.iterations = iter;

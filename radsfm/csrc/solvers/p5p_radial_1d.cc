@@ -10,8 +10,8 @@
 namespace radsfm::radial {
 namespace {
 
-constexpr double kPlanarTol = 1e-8;  // sqrt(lambda_min / lambda_max) of the point scatter
-constexpr double kRankTol = 1e-10;   // relative: smallest over largest pivot (elimination, QR)
+constexpr double kPlanarTol = 1e-8;      // sqrt(lambda_min / lambda_max) of the point scatter
+constexpr double kRankTol = 1e-10;       // relative: smallest over largest pivot (elimination, QR)
 constexpr double kRefineRelTol = 1e-12;  // relative cost decrease that ends the refinement
 
 // Normalised world frame: Y_i = Rp (X_i - c) / sigma. Rp maps the best-fit plane to Z = 0.
@@ -52,8 +52,9 @@ Frame make_frame(const Points3D& X, int n) {
 // From an (approximate) 2x4 matrix P = [r1 t1; r2 t2] in the normalised frame: orthonormalise the
 // rotation rows (polar factor, applied to t as well), fix the sign by the positive radial scale.
 // Returns false if the scale is not positive for all points and `require_positive` is set.
-bool finish_pose(Eigen::Matrix<double, 2, 4> P, const Points2D& x, const std::vector<Eigen::Vector3d>& Y,
-                 bool require_positive, Eigen::Matrix3d* R, Eigen::Vector2d* t) {
+bool finish_pose(Eigen::Matrix<double, 2, 4> P, const Points2D& x,
+                 const std::vector<Eigen::Vector3d>& Y, bool require_positive, Eigen::Matrix3d* R,
+                 Eigen::Vector2d* t) {
   const Eigen::Matrix<double, 2, 3> M = P.leftCols<3>();
   const Eigen::Matrix2d MMt = M * M.transpose();
   Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> es(MMt);
@@ -125,7 +126,8 @@ int intersect_conics(const Eigen::Matrix3d& Q1, const Eigen::Matrix3d& Q2, Eigen
   // As quadratics in a: P = p2 a^2 + p1(b) a + p0(b), Q likewise. Polynomials in b, ascending.
   const double p2 = Q1(0, 0), q2 = Q2(0, 0);
   const double p1[2] = {2 * Q1(0, 2), 2 * Q1(0, 1)}, q1[2] = {2 * Q2(0, 2), 2 * Q2(0, 1)};
-  const double p0[3] = {Q1(2, 2), 2 * Q1(1, 2), Q1(1, 1)}, q0[3] = {Q2(2, 2), 2 * Q2(1, 2), Q2(1, 1)};
+  const double p0[3] = {Q1(2, 2), 2 * Q1(1, 2), Q1(1, 1)},
+               q0[3] = {Q2(2, 2), 2 * Q2(1, 2), Q2(1, 1)};
   double E[3], F[2], G[4] = {0, 0, 0, 0};
   for (int i = 0; i < 3; ++i) E[i] = p2 * q0[i] - q2 * p0[i];
   for (int i = 0; i < 2; ++i) F[i] = p2 * q1[i] - q2 * p1[i];
@@ -153,7 +155,8 @@ int intersect_conics(const Eigen::Matrix3d& Q1, const Eigen::Matrix3d& Q2, Eigen
       a = -Eb / Fb;
     } else {
       double as[2];
-      const int na = solve_quadratic_real(p2, p1[0] + p1[1] * b, p0[0] + b * (p0[1] + b * p0[2]), as);
+      const int na =
+          solve_quadratic_real(p2, p1[0] + p1[1] * b, p0[0] + b * (p0[1] + b * p0[2]), as);
       if (na == 0) continue;
       a = as[0];
       if (na == 2 && std::abs(evalP(as[1], b, Q2)) < std::abs(evalP(as[0], b, Q2))) a = as[1];
@@ -305,8 +308,8 @@ int solve_impl(const Points2D& x_in, const Points3D& X_in, int n, bool minimal, 
     Eigen::Matrix<double, 8, 3> N;
     if (minimal) {
       Eigen::Matrix<double, 5, 8> A;
-      for (int i = 0; i < 5; ++i) A.row(i) << -x[i](1) * Y[i].transpose(), -x[i](1),
-                                              x[i](0) * Y[i].transpose(), x[i](0);
+      for (int i = 0; i < 5; ++i)
+        A.row(i) << -x[i](1) * Y[i].transpose(), -x[i](1), x[i](0) * Y[i].transpose(), x[i](0);
       if (!null_space_5x8(A, &N)) return 0;
     } else {
       Eigen::Matrix<double, 8, 8> AtA = Eigen::Matrix<double, 8, 8>::Zero();

@@ -74,7 +74,7 @@ int solve_pep_real(const std::vector<Eigen::MatrixXd>& A, std::vector<double>* t
   for (int j = 0; j < K; ++j) (m[j] == 0 ? jc : jn).push_back(j);
   const int q = K - static_cast<int>(jc.size());
   if (q == 0) return 0;  // constant non-singular (or singular) matrix: no isolated eigenvalue
-  Eigen::MatrixXd W;  // q x K
+  Eigen::MatrixXd W;     // q x K
   if (!jc.empty()) {
     Eigen::MatrixXd C(K, jc.size());
     for (size_t i = 0; i < jc.size(); ++i) C.col(i) = B[0].col(jc[i]);

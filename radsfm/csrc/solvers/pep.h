@@ -60,7 +60,7 @@ struct PepStats {
 // corresponding unit null vectors to *v. Returns the number of real solutions (0 on degenerate
 // input: empty / non-square / inconsistent sizes, identically singular A(t)).
 int solve_pep_real(const std::vector<Eigen::MatrixXd>& A, std::vector<double>* t,
-                   std::vector<Eigen::VectorXd>* v = nullptr,
-                   const PepOptions& opt = PepOptions(), PepStats* stats = nullptr);
+                   std::vector<Eigen::VectorXd>* v = nullptr, const PepOptions& opt = PepOptions(),
+                   PepStats* stats = nullptr);
 
 }  // namespace radsfm

@@ -7,7 +7,8 @@
 //     scale chosen by the caller (e.g. the image half-diagonal). Focal lengths, poses and
 //     distortion parameters are returned in these normalised image units.
 //   * Rational radial model of the paper's eq. (4):
-//         h(r) = (1 + mu_1 r^2 + ... + mu_np r^(2 np)) / (1 + lambda_1 r^2 + ... + lambda_nd r^(2 nd)).
+//         h(r) = (1 + mu_1 r^2 + ... + mu_np r^(2 np)) / (1 + lambda_1 r^2 + ... + lambda_nd r^(2
+//         nd)).
 //     D(np, nd), distortion model, eq. (2) with K = diag(f, f, 1):
 //         x = f * h(|p|) * p,            p = (X_cam.x, X_cam.y) / X_cam.z   (pinhole projection).
 //     U(np, nd), undistortion model, eq. (3):

@@ -41,10 +41,11 @@ struct Prepared {
 bool prepare(const Points2D& x, const Points3D& X, const RadialPose1D& pose, Prepared* P) {
   P->pts.clear();
   UpgradeFrame F;
-  const bool ok = prepare_upgrade_points(
-      x, X, pose, &F, [&](double s, double beta, const Eigen::Vector2d& q, double z) {
-        P->pts.push_back({s, beta, q.norm(), z});
-      });
+  const bool ok =
+      prepare_upgrade_points(x, X, pose, &F,
+                             [&](double s, double beta, const Eigen::Vector2d& q, double z) {
+                               P->pts.push_back({s, beta, q.norm(), z});
+                             });
   P->zmin = F.zmin;
   P->zbar = F.zbar;
   P->sigma = F.sigma;
@@ -330,8 +331,9 @@ int upgrade_rational(RadialModel model, int np, int nd, const Points2D& x, const
                                   std::numeric_limits<double>::infinity(), roots.data());
   for (int r = 0; r < nr; ++r) {
     double tau = roots[r];
-    // Non-minimal: Gauss-Newton over all points. Minimal: the same iteration is Newton on the square
-    // system and recovers digits lost in the monomial-basis polynomial (high degree for D models).
+    // Non-minimal: Gauss-Newton over all points. Minimal: the same iteration is Newton on the
+    // square system and recovers digits lost in the monomial-basis polynomial (high degree for D
+    // models).
     if (opt.polish_iterations > 0 && (N > K || L.model == RadialModel::kDistortion))
       polish(L, P, opt.damping, N > K ? opt.polish_iterations : 2, &tau);
     bool dup = false;  // polishing can merge roots of the compressed system
@@ -360,7 +362,7 @@ int upgrade_rational_pep(RadialModel model, int np, int nd, const Points2D& x, c
   build_hidden_matrices(L, P, &A);
   PepOptions popt;
   popt.imag_tol = opt.pep_imag_tol;
-  popt.balance = false;  // see PepOptions::balance
+  popt.balance = false;                                           // see PepOptions::balance
   popt.t_min = -P.zmin - 0.05 * std::max(1.0, std::abs(P.zmin));  // polishing may move roots in
   popt.compute_vectors = false;
   std::vector<double> roots;

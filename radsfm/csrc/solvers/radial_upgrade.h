@@ -9,7 +9,8 @@
 //   U(np, nd), eq. (11) multiplied by s (mu'_k = mu_k / f^2k, lambda'_k = lambda_k / f^(2k-1)):
 //       s d (1 + sum_k mu'_k s^2k) - beta (f + sum_k lambda'_k s^2k) = 0
 //   D(np, nd), eq. (16) (mu'_k = f mu_k), n = max(2 np + 1, 2 nd):
-//       s d^n + sum_k lambda_k s rho^2k d^(n-2k) - beta f d^(n-1) - sum_k mu'_k beta rho^2k d^(n-1-2k) = 0
+//       s d^n + sum_k lambda_k s rho^2k d^(n-2k) - beta f d^(n-1) - sum_k mu'_k beta rho^2k
+//       d^(n-1-2k) = 0
 //   (eq. (16) as printed has +alpha mu; dotting (15) with x gives the minus sign used here, which
 //   only flips the sign convention of mu').
 //
@@ -80,8 +81,8 @@ int upgrade_rational_pep(RadialModel model, int np, int nd, const Points2D& x, c
                          const RadialPose1D& pose, std::vector<RadialCamera>* out,
                          const UpgradeOptions& opt = UpgradeOptions());
 
-// Linear recovery of (f, mu, lambda) for a known t3 (Sec. 4.4, eqs. (18)-(19)). Returns false if the
-// system is rank deficient or the cheirality / f > 0 checks fail.
+// Linear recovery of (f, mu, lambda) for a known t3 (Sec. 4.4, eqs. (18)-(19)). Returns false if
+// the system is rank deficient or the cheirality / f > 0 checks fail.
 bool recover_intrinsics(RadialModel model, int np, int nd, const Points2D& x, const Points3D& X,
                         const RadialPose1D& pose, double t3, double damping, RadialCamera* cam);
 

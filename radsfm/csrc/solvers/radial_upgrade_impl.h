@@ -91,7 +91,7 @@ struct Upgrade {
   using MatK = Eigen::Matrix<double, K, K>;
   using VecK = Eigen::Matrix<double, K, 1>;
   using VecT = Eigen::Matrix<double, K - 1, 1>;  // theta = (f, lambda', mu')
-  using Hidden = std::array<MatK, n + 1>;         // A(t) = sum_k t^k A_k (eqs. (12), (17))
+  using Hidden = std::array<MatK, n + 1>;        // A(t) = sum_k t^k A_k (eqs. (12), (17))
 
   struct Point {
     double z;
@@ -104,43 +104,43 @@ struct Upgrade {
 
   // The shared preparation (radial_upgrade_prepare.h) and the per-point coefficients; false on
   // the degenerate cases of radial_upgrade.h.
-  static bool prepare(const Points2D& x, const Points3D& X, const RadialPose1D& pose,
-                      Prepared* P) {
+  static bool prepare(const Points2D& x, const Points3D& X, const RadialPose1D& pose, Prepared* P) {
     P->pts.resize(static_cast<int>(std::min(x.size(), X.size())));
     int used = 0;
     UpgradeFrame F;
-    const bool ok = prepare_upgrade_points(
-        x, X, pose, &F, [&](double s, double beta, const Eigen::Vector2d& q, double z) {
-          Point& p = P->pts[used++];
-          p.z = z;
-          p.c[K - 1] = s;
-          p.c[0] = -beta;
-          if constexpr (kUndist) {
-            const double s2 = s * s;
-            double pw = 1.0;
-            for (int k = 1; k <= ND; ++k) {
-              pw *= s2;
-              p.c[k] = -beta * pw;  // lambda'_k: -beta s^2k
-            }
-            pw = s;
-            for (int k = 1; k <= NP; ++k) {
-              pw *= s2;
-              p.c[ND + k] = pw;  // mu'_k: s^(2k+1)
-            }
-          } else {
-            const double rho2 = q.squaredNorm();
-            double pw = 1.0;
-            for (int k = 1; k <= ND; ++k) {
-              pw *= rho2;
-              p.c[k] = s * pw;  // lambda_k: s rho^2k
-            }
-            pw = 1.0;
-            for (int k = 1; k <= NP; ++k) {
-              pw *= rho2;
-              p.c[ND + k] = -beta * pw;  // mu'_k: -beta rho^2k
-            }
-          }
-        });
+    const bool ok =
+        prepare_upgrade_points(x, X, pose, &F,
+                               [&](double s, double beta, const Eigen::Vector2d& q, double z) {
+                                 Point& p = P->pts[used++];
+                                 p.z = z;
+                                 p.c[K - 1] = s;
+                                 p.c[0] = -beta;
+                                 if constexpr (kUndist) {
+                                   const double s2 = s * s;
+                                   double pw = 1.0;
+                                   for (int k = 1; k <= ND; ++k) {
+                                     pw *= s2;
+                                     p.c[k] = -beta * pw;  // lambda'_k: -beta s^2k
+                                   }
+                                   pw = s;
+                                   for (int k = 1; k <= NP; ++k) {
+                                     pw *= s2;
+                                     p.c[ND + k] = pw;  // mu'_k: s^(2k+1)
+                                   }
+                                 } else {
+                                   const double rho2 = q.squaredNorm();
+                                   double pw = 1.0;
+                                   for (int k = 1; k <= ND; ++k) {
+                                     pw *= rho2;
+                                     p.c[k] = s * pw;  // lambda_k: s rho^2k
+                                   }
+                                   pw = 1.0;
+                                   for (int k = 1; k <= NP; ++k) {
+                                     pw *= rho2;
+                                     p.c[ND + k] = -beta * pw;  // mu'_k: -beta rho^2k
+                                   }
+                                 }
+                               });
     P->pts.resize(used);
     P->zmin = F.zmin;
     P->zbar = F.zbar;
@@ -150,8 +150,7 @@ struct Upgrade {
 
   // Rows of the recovery problem at t3 = tau (normalised): e = M theta - b (image units).
   template <int R>
-  static void recovery_rows(const Prepared& P, double tau,
-                            Eigen::Matrix<double, R, K - 1>* Mr,
+  static void recovery_rows(const Prepared& P, double tau, Eigen::Matrix<double, R, K - 1>* Mr,
                             Eigen::Matrix<double, R, 1>* b) {
     const int N = P.pts.size();
     if constexpr (R == Eigen::Dynamic) {
@@ -441,8 +440,7 @@ struct Upgrade {
     };
     for (int k = 0; k <= n; ++k) (*A)[k].setZero();
     if (N == K) {
-      for (int i = 0; i < K; ++i)
-        row(P.pts[i], [&](int k, int j, double v) { (*A)[k](i, j) = v; });
+      for (int i = 0; i < K; ++i) row(P.pts[i], [&](int k, int j, double v) { (*A)[k](i, j) = v; });
       return;
     }
     // U_K^T S = Sigma_K V_K^T with V, Sigma^2 the eigenvectors / eigenvalues of the Gram matrix
@@ -524,8 +522,7 @@ struct Upgrade {
     if (!(pmax > kZeroPolyTol * hadamard)) return 0;  // identically zero: degenerate sample
     double hi_first[D + 1];
     for (int k = 0; k <= dd; ++k) hi_first[k] = det[dd - k];
-    return sturm_real_roots(hi_first, dd, -P.zmin, std::numeric_limits<double>::infinity(),
-                            roots);
+    return sturm_real_roots(hi_first, dd, -P.zmin, std::numeric_limits<double>::infinity(), roots);
   }
 
   // det of the polynomial matrix E restricted to rows [row, Q) and the columns in mask (Laplace

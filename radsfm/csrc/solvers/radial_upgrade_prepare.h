@@ -46,8 +46,8 @@ inline constexpr int kInlinePoints = 16;  // points kept on the stack (minimal s
 
 // Normalisation of a prepared sample.
 struct UpgradeFrame {
-  double zmin = 0;  // min normalised z over all points (cheirality: t3 > -zmin)
-  double zbar = 0;  // mean camera-frame depth
+  double zmin = 0;   // min normalised z over all points (cheirality: t3 > -zmin)
+  double zbar = 0;   // mean camera-frame depth
   double sigma = 1;  // RMS distance of the camera-frame points to their centroid
 };
 

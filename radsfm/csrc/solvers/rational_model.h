@@ -56,7 +56,9 @@ struct RationalCoefficients<kDynamicSize, kDynamicSize> {
   int np() const { return np_; }
   int nd() const { return nd_; }
   RationalCoefficients(const std::vector<double>& m, const std::vector<double>& l)
-      : mu(m.data()), lam(l.data()), np_(static_cast<int>(m.size())),
+      : mu(m.data()),
+        lam(l.data()),
+        np_(static_cast<int>(m.size())),
         nd_(static_cast<int>(l.size())) {}
   explicit RationalCoefficients(const RadialCamera& cam)
       : RationalCoefficients(cam.mu, cam.lambda) {}
@@ -129,8 +131,8 @@ struct RationalModel : RationalCoefficients<NP, ND> {
   // at r_start if > 0, else at the fixed-point step y / h(y) (closer than y for strong
   // distortion). False if no such root was found (e.g. y beyond the fold of a non-monotone model)
   // or if g' <= 0 at the root.
-  inline bool invert_g(double y, double* r_out, int max_iter = kFullIterations,
-                       double r_start = 0, double accept_step = kAcceptStep) const {
+  inline bool invert_g(double y, double* r_out, int max_iter = kFullIterations, double r_start = 0,
+                       double accept_step = kAcceptStep) const {
     if (!(y >= 0) || !std::isfinite(y)) return false;
     if (y == 0) {
       *r_out = 0;

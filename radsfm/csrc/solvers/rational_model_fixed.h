@@ -13,8 +13,8 @@
 #include <cmath>
 #include <limits>
 
-#include "solvers/rational_model.h"
 #include "solvers/radial_types.h"
+#include "solvers/rational_model.h"
 
 namespace radsfm::radial {
 
@@ -69,8 +69,8 @@ struct FixedRadialCamera {
       // iteration: the projection is then exact to ~1e-12 normalised units (1e-9 px).
       double rho;
       if (!(r > 0)) return std::min(xm.squaredNorm(), thr2);
-      if (!model.invert_g(r, &rho, FixedRationalModel<M, NP, ND>::kScoringIterations,
-                          xm.norm() / f, kScoringAcceptStep))
+      if (!model.invert_g(r, &rho, FixedRationalModel<M, NP, ND>::kScoringIterations, xm.norm() / f,
+                          kScoringAcceptStep))
         return thr2;
       return std::min((((f * rho) / r) * p - xm).squaredNorm(), thr2);
     } else {

@@ -32,8 +32,8 @@ struct RationalModelInfo {
   const char* code;  // "D20": kind letter, np digit, nd digit
   const char* name;  // the paper's notation, "D(2,0)"
   RadialModel kind;
-  int np;            // numerator coefficients mu
-  int nd;            // denominator coefficients lambda
+  int np;  // numerator coefficients mu
+  int nd;  // denominator coefficients lambda
   UpgradeSolverFn solve;
   // Localisation: LM and the LO non-minimal fits stay on the runtime-sized, damped and polished
   // path in every LO round (D(3,3): six poorly identifiable coefficients).

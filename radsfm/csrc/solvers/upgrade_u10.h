@@ -7,7 +7,8 @@
 // Minimal: 3 points. Hiding t3, A(t3) [f; mu'; 1] = 0 is 3x3 (eq. (12)); the f column is constant
 // and eliminated, leaving a 2x2 matrix linear in t3 whose determinant is a quadratic: at most 2
 // solutions (Table 1). Roots with t3 > -min z (cheirality) are found by Sturm bracketing; f and mu'
-// are then recovered linearly (Sec. 4.4), optionally damped (eq. (19)). N > 3: see radial_upgrade.h.
+// are then recovered linearly (Sec. 4.4), optionally damped (eq. (19)). N > 3: see
+// radial_upgrade.h.
 //
 // Degenerate: fronto-parallel plane (Sec. 4.3), < 3 points with |x| > 0, rank-deficient recovery.
 // Solutions with f <= 0 or points behind the camera are dropped.

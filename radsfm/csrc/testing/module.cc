@@ -9,10 +9,10 @@
 #include <chrono>
 
 #include "bindings/common.h"
-#include "solvers/rational_models.h"
 #include "robust/lo_ransac.h"
 #include "solvers/p5p_radial_1d.h"
 #include "solvers/radial_upgrade.h"
+#include "solvers/rational_models.h"
 #include "testing/line_estimator.h"
 #include "triangulation/itd.h"
 #include "triangulation/lindstrom.h"
@@ -66,7 +66,8 @@ void register_testing(nb::module_& m) {
       },
       nb::arg("solver"), nb::arg("x"), nb::arg("X"), nb::arg("R"), nb::arg("t"),
       nb::arg("iterations") = 10000,
-      "Seconds per call of a solver ('p5p' or a solver name of _core.radial_upgrade) in a C++ loop, and the total "
+      "Seconds per call of a solver ('p5p' or a solver name of _core.radial_upgrade) in a C++ "
+      "loop, and the total "
       "number of solutions returned.");
 
   m.def(

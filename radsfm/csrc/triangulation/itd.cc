@@ -101,19 +101,18 @@ ITDResult run_itd(const U1& m1, const U2& m2, const Eigen::Matrix3d& F, const Ei
   bool found = false;
   int k = 1;
   for (; k <= opt.max_iterations; ++k) {
-    const Eigen::Vector2d n1 = D1 * (F * u2);                // (16)
-    const Eigen::Vector2d n2 = D2 * (F.transpose() * u1);    // (17)
+    const Eigen::Vector2d n1 = D1 * (F * u2);              // (16)
+    const Eigen::Vector2d n2 = D2 * (F.transpose() * u1);  // (17)
     const double nn = n1.squaredNorm() + n2.squaredNorm();
-    if (!(nn > 0.0) || !std::isfinite(nn)) break;            // F = 0 or degenerate gradients
+    if (!(nn > 0.0) || !std::isfinite(nn)) break;  // F = 0 or degenerate gradients
     double lam_k;
     if (!solve_lambda(x1, n1, x2, n2, lam, &lam_k)) break;
-    const double err = lam_k * lam_k * nn;                   // (18) = (14)
+    const double err = lam_k * lam_k * nn;  // (18) = (14)
     const Eigen::Vector2d xn1 = x1 - lam_k * n1, xn2 = x2 - lam_k * n2;
     Eigen::Vector3d un1, un2;
     Mat23 Dn1, Dn2;
     if (!m1.eval(xn1, &un1, &Dn1) || !m2.eval(xn2, &un2, &Dn2)) break;
-    const bool converged =
-        (k > 1 && std::abs(err - err_prev) <= opt.eps1 * err) || err < opt.eps2;
+    const bool converged = (k > 1 && std::abs(err - err_prev) <= opt.eps1 * err) || err < opt.eps2;
     if (err <= best) {
       best = err, best1 = xn1, best2 = xn2, bu1 = un1, bu2 = un2;
       xk1 = xn1, xk2 = xn2, u1 = un1, u2 = un2, D1 = Dn1, D2 = Dn2, lam = lam_k;
@@ -142,8 +141,7 @@ ITDResult run_itd(const U1& m1, const U2& m2, const Eigen::Matrix3d& F, const Ei
 
 // Division-model parameters (a, b in (7) for centred pixels) and the principal point of a camera,
 // for the models itd_division handles.
-bool division_params(const Camera& cam, double* fx, double* fy, double* cx, double* cy,
-                     double* k) {
+bool division_params(const Camera& cam, double* fx, double* fy, double* cx, double* cy, double* k) {
   const double* p = cam.params.data();
   switch (cam.model_id) {
     case CameraModelId::kSimplePinhole:
@@ -230,7 +228,8 @@ ITDResult itd_division(const Eigen::Matrix3d& F, const Eigen::Vector2d& x1,
   bool found = false;
   for (; k <= options.max_iterations; ++k) {
     // (16), (17): n = D(x^{k-1}) F u(x^{k-1}_other) with D = [[1, 0, 2 a x], [0, 1, 2 b y]].
-    const Eigen::Vector2d n1(Fu2(0) + 2.0 * a1 * xk1(0) * Fu2(2), Fu2(1) + 2.0 * b1 * xk1(1) * Fu2(2));
+    const Eigen::Vector2d n1(Fu2(0) + 2.0 * a1 * xk1(0) * Fu2(2),
+                             Fu2(1) + 2.0 * b1 * xk1(1) * Fu2(2));
     const Eigen::Vector2d n2(Ftu1(0) + 2.0 * a2 * xk2(0) * Ftu1(2),
                              Ftu1(1) + 2.0 * b2 * xk2(1) * Ftu1(2));
     const double nn = n1.squaredNorm() + n2.squaredNorm();
@@ -257,7 +256,8 @@ ITDResult itd_division(const Eigen::Matrix3d& F, const Eigen::Vector2d& x1,
       // (15) from a new linearisation), so a step is accepted once it is below 1e-2 |lambda|: one
       // cubic step from a warm start at relative distance e leaves ~e^3. The final lambda is
       // polished below, so the returned points satisfy (15) to round-off.
-      if (!halley(c0, c1, c2, c3, c4, nn, 1e-2, options.max_newton_iterations, &lam, &last_rel, newton))
+      if (!halley(c0, c1, c2, c3, c4, nn, 1e-2, options.max_newton_iterations, &lam, &last_rel,
+                  newton))
         return res;
     }
     if (!std::isfinite(lam)) return res;
@@ -270,8 +270,8 @@ ITDResult itd_division(const Eigen::Matrix3d& F, const Eigen::Vector2d& x1,
     if ((k > 1 && std::abs(err - err_prev) <= options.eps1 * err) || err < options.eps2) {
       found = true;
       if (!quartic && last_rel > 1e-6) {  // polish the final lambda of (15)
-        if (!halley(c0, c1, c2, c3, c4, nn, 1e-12, options.max_newton_iterations, &lam,
-                    &last_rel, newton))
+        if (!halley(c0, c1, c2, c3, c4, nn, 1e-12, options.max_newton_iterations, &lam, &last_rel,
+                    newton))
           return res;
         res.cost = lam * lam * nn;
         xk1 = x1 - lam * n1;
@@ -435,8 +435,8 @@ void itd_division_batch(const DivisionInstance* instances, int n, const ITDOptio
         }
         iters[l] = k;
         if (k == 1 && last_rel[l] > 1e-2) {  // rare: the first solve needs more steps
-          if (!halley(c0[l], C1[l], C2[l], C3[l], C4[l], nn[l], 1e-2,
-                      options.max_newton_iterations, &lam[l], &last_rel[l], newton)) {
+          if (!halley(c0[l], C1[l], C2[l], C3[l], C4[l], nn[l], 1e-2, options.max_newton_iterations,
+                      &lam[l], &last_rel[l], newton)) {
             failed[l] = true, alive[l] = false;
             continue;
           }
@@ -492,8 +492,8 @@ struct DivisionScaling {
 };
 
 bool division_instance(const Camera& cam1, const Camera& cam2, const Eigen::Matrix3d& E12,
-                       const Eigen::Vector2d& px1, const Eigen::Vector2d& px2,
-                       DivisionInstance* d, DivisionScaling* sc) {
+                       const Eigen::Vector2d& px1, const Eigen::Vector2d& px2, DivisionInstance* d,
+                       DivisionScaling* sc) {
   double fx1, fy1, k1, fx2, fy2, k2;
   if (!division_params(cam1, &fx1, &fy1, &sc->cx1, &sc->cy1, &k1) ||
       !division_params(cam2, &fx2, &fy2, &sc->cx2, &sc->cy2, &k2))
@@ -557,8 +557,7 @@ void itd_cameras_batch(const Camera& cam1, const Camera& cam2, const Eigen::Matr
                        const ITDOptions& options, ITDResult* out, bool force_generic) {
   DivisionInstance d0;
   DivisionScaling sc;
-  if (force_generic || n == 0 ||
-      !division_instance(cam1, cam2, E12, px1[0], px2[0], &d0, &sc)) {
+  if (force_generic || n == 0 || !division_instance(cam1, cam2, E12, px1[0], px2[0], &d0, &sc)) {
     for (int i = 0; i < n; ++i)
       out[i] = itd_cameras(cam1, cam2, E12, px1[i], px2[i], options, force_generic);
     return;

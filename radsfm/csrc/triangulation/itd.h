@@ -14,17 +14,18 @@
 // D(x) is the 2x3 gradient of u (row r = d u / d x_r).
 //
 // itd_division: the one-parameter division model (7), u(x) = [x, y, 1 + k (x^2 + y^2)], extended to
-//   u(x) = [x, y, 1 + a x^2 + b y^2] so that COLMAP's DIVISION model (fx != fy) is exact too; then (15)
-//   is a quartic in lambda, solved in closed form (smallest-|lambda| real root) or by Newton from
-//   lambda = 0 (Sec. 2.3). With a = b = 0 (pinhole) it is a quadratic and ITD is Lindstrom-optimal.
-//   Coordinates: centred on the principal point, any common scale for both views (the caller picks
-//   one near 1/f for conditioning; a common scale leaves the minimiser unchanged).
+//   u(x) = [x, y, 1 + a x^2 + b y^2] so that COLMAP's DIVISION model (fx != fy) is exact too; then
+//   (15) is a quartic in lambda, solved in closed form (smallest-|lambda| real root) or by Newton
+//   from lambda = 0 (Sec. 2.3). With a = b = 0 (pinhole) it is a quadratic and ITD is
+//   Lindstrom-optimal. Coordinates: centred on the principal point, any common scale for both views
+//   (the caller picks one near 1/f for conditioning; a common scale leaves the minimiser
+//   unchanged).
 //
 // itd_generic: any model with an undistortion u(x) = [cam_from_img(x), 1] and its Jacobian (beyond
 //   the paper): (5)-(17) unchanged, lambda by Newton on (15) with u evaluated exactly at each step.
 //
-// Degenerate cases: F = 0 (zero baseline) or n1 = n2 = 0 gives status kFailed; measured points already
-// on the constraint give zero cost after one iteration (kConverged).
+// Degenerate cases: F = 0 (zero baseline) or n1 = n2 = 0 gives status kFailed; measured points
+// already on the constraint give zero cost after one iteration (kConverged).
 #pragma once
 
 #include <Eigen/Core>

@@ -8,9 +8,9 @@ bool lindstrom_niter2(const Eigen::Matrix3d& F, const Eigen::Vector2d& x1,
                       const Eigen::Vector2d& x2, Eigen::Vector2d* x1_corr,
                       Eigen::Vector2d* x2_corr) {
   const Eigen::Vector3d h1(x1(0), x1(1), 1.0), h2(x2(0), x2(1), 1.0);
-  const Eigen::Matrix2d Ft = F.topLeftCorner<2, 2>();  // S F S^T
-  Eigen::Vector2d n1 = (F * h2).head<2>();             // S F x2
-  Eigen::Vector2d n2 = (F.transpose() * h1).head<2>(); // S F^T x1
+  const Eigen::Matrix2d Ft = F.topLeftCorner<2, 2>();   // S F S^T
+  Eigen::Vector2d n1 = (F * h2).head<2>();              // S F x2
+  Eigen::Vector2d n2 = (F.transpose() * h1).head<2>();  // S F^T x1
   const double a = n1.dot(Ft * n2);
   const double b = 0.5 * (n1.squaredNorm() + n2.squaredNorm());
   const double c = h1.dot(F * h2);

@@ -1,8 +1,8 @@
 // Linear (DLT) and midpoint triangulation from normalised rays, any number of views.
 // Hartley & Zisserman, Multiple View Geometry, Sec. 12.2 (DLT) and the midpoint method.
 //
-// Views are cam_from_world poses (R, t); rays are normalised camera-frame directions [u, v, 1] (or any
-// scaling). DLT solves the homogeneous 2n x 4 system by SVD (smallest right singular vector);
+// Views are cam_from_world poses (R, t); rays are normalised camera-frame directions [u, v, 1] (or
+// any scaling). DLT solves the homogeneous 2n x 4 system by SVD (smallest right singular vector);
 // midpoint minimises the sum of squared distances to the rays (3x3 normal equations).
 // Degenerate: fewer than two views, parallel rays (zero baseline or zero angle), or a point at
 // infinity return false.
@@ -14,8 +14,8 @@
 namespace radsfm {
 
 struct RayView {
-  Eigen::Matrix3d R;  // cam_from_world rotation
-  Eigen::Vector3d t;  // cam_from_world translation
+  Eigen::Matrix3d R;    // cam_from_world rotation
+  Eigen::Vector3d t;    // cam_from_world translation
   Eigen::Vector3d ray;  // camera-frame direction of the observation
 };
 

@@ -74,7 +74,6 @@ bool angle_below(const Eigen::Vector3d& X, const Eigen::Vector3d& C1, const Eige
   return !(nn > 0.0) || (d > 0.0 && d * d > cos_min * cos_min * nn);
 }
 
-
 bool in_front(const ViewSet& views, int image, const Eigen::Vector3d& X) {
   return (views.R[image] * X + views.t[image])(2) > kMinDepth;
 }
@@ -124,9 +123,9 @@ struct Worker {
     RayView v2{views.R[im2], views.t[im2], Eigen::Vector3d::Zero()};
     switch (opt.method) {
       case TriangulationMethod::kITD:
-        return itd_point(
-            itd_cameras(c1, c2, views.essential(im1, im2), x1, x2, opt.itd, opt.force_generic_itd),
-            im1, im2, X);
+        return itd_point(itd_cameras(c1, c2, views.essential(im1, im2), x1, x2, opt.itd,
+                                     opt.force_generic_itd),
+                         im1, im2, X);
       case TriangulationMethod::kLindstrom:
         if (!lindstrom_cameras(c1, c2, views.essential(im1, im2), x1, x2, &v1.ray, &v2.ray))
           return false;
@@ -348,7 +347,8 @@ struct Worker {
       // Hypotheses with the same inlier set refine to the same point: refine each set once.
       uint64_t set_hash = 1469598103934665603ULL;
       for (int k = 0; k < n; ++k)
-        if (cand_err[k] < thr) set_hash = (set_hash ^ static_cast<uint64_t>(k + 1)) * 1099511628211ULL;
+        if (cand_err[k] < thr)
+          set_hash = (set_hash ^ static_cast<uint64_t>(k + 1)) * 1099511628211ULL;
       if (std::find(seen_sets.begin(), seen_sets.end(), set_hash) != seen_sets.end()) continue;
       seen_sets.push_back(set_hash);
       if (opt.refine && !refine_inliers(img, xy, n, lo_refinement, &Xh, &cand_err)) {
@@ -420,8 +420,8 @@ TrackTriangulationStats triangulate_tracks(const ViewSet& views, const TrackSet&
     for (int64_t k = begin + b; k < begin + e; ++k) {
       const int64_t o0 = tracks.offsets[k], o1 = tracks.offsets[k + 1];
       Eigen::Vector3d X;
-      const TrackStatus st = w.run(k, tracks.obs_image + o0, xy_all + o0,
-                                   static_cast<int>(o1 - o0), &X, out.inlier + o0, out.error + o0);
+      const TrackStatus st = w.run(k, tracks.obs_image + o0, xy_all + o0, static_cast<int>(o1 - o0),
+                                   &X, out.inlier + o0, out.error + o0);
       out.status[k] = static_cast<int8_t>(st);
       for (int c = 0; c < 3; ++c) out.xyz[3 * k + c] = X(c);
     }
@@ -438,9 +438,8 @@ void track_reprojection_errors(const ViewSet& views, const TrackSet& tracks, con
     for (int64_t k = b; k < e; ++k) {
       const Eigen::Vector3d X(xyz[3 * k], xyz[3 * k + 1], xyz[3 * k + 2]);
       for (int64_t o = tracks.offsets[k]; o < tracks.offsets[k + 1]; ++o)
-        errors[o] = X.allFinite()
-                        ? views.reprojection_error(tracks.obs_image[o], X, xy_all[o])
-                        : std::numeric_limits<double>::quiet_NaN();
+        errors[o] = X.allFinite() ? views.reprojection_error(tracks.obs_image[o], X, xy_all[o])
+                                  : std::numeric_limits<double>::quiet_NaN();
     }
   });
 }

@@ -4,20 +4,20 @@
 //  1. two-view hypotheses over pairs of views (all pairs when n(n-1)/2 <= max_pairs, otherwise
 //     distinct pairs drawn with a per-track RNG seeded from (seed, track index), so the result does
 //     not depend on the thread count, biased to wide baselines, evaluated until max_pairs valid
-//     hypotheses or RANSAC's stopping bound for the best inlier ratio so far is met): ITD (paper 000), Lindstrom's niter2 on undistorted
-//     points, or DLT; each must be in front of both cameras with a triangulation angle >=
-//     min_tri_angle_deg;
+//     hypotheses or RANSAC's stopping bound for the best inlier ratio so far is met): ITD (paper
+//     000), Lindstrom's niter2 on undistorted points, or DLT; each must be in front of both cameras
+//     with a triangulation angle >= min_tri_angle_deg;
 //  2. MSAC score of each hypothesis on all the track's observations, by the distorted reprojection
 //     error in pixels: sum_i min(e_i^2, max_error^2);
 //  3. local optimisation: the lo_candidates best hypotheses have their inliers (e_i < max_error, in
-//     front) refined by Levenberg-Marquardt on the distorted reprojection error, inliers re-selected
-//     and the point re-refined until the set is stable (at most 3 rounds), then re-scored by MSAC;
-//     (lo_iterations LM steps each), the best refined point wins and is refined to convergence:
-//     most inliers, then lowest MSAC score (prefer_inliers, COLMAP's
-//     support measure; it keeps more observations per point and measured a lower 3D error than
-//     ranking by MSAC alone when the distortion is slightly wrong), or lowest MSAC score;
-//  4. a track is kept when >= 2 inliers remain with a triangulation angle >= min_tri_angle_deg among
-//     them; the other observations are outliers (to detach). Failed tracks carry a status.
+//     front) refined by Levenberg-Marquardt on the distorted reprojection error, inliers
+//     re-selected and the point re-refined until the set is stable (at most 3 rounds), then
+//     re-scored by MSAC; (lo_iterations LM steps each), the best refined point wins and is refined
+//     to convergence: most inliers, then lowest MSAC score (prefer_inliers, COLMAP's support
+//     measure; it keeps more observations per point and measured a lower 3D error than ranking by
+//     MSAC alone when the distortion is slightly wrong), or lowest MSAC score;
+//  4. a track is kept when >= 2 inliers remain with a triangulation angle >= min_tri_angle_deg
+//     among them; the other observations are outliers (to detach). Failed tracks carry a status.
 #pragma once
 
 #include <Eigen/Core>
@@ -68,9 +68,9 @@ struct TrackTriangulationOptions {
   int lo_iterations = 3;           // LM iterations per candidate in the local optimisation
   bool force_generic_itd = false;  // use generic ITD even for division/pinhole cameras (tests)
   uint64_t seed = 0;
-  int num_threads = 0;             // 0 = all hardware threads
+  int num_threads = 0;  // 0 = all hardware threads
   PointRefinementOptions refinement;
-  void check() const;              // throws std::invalid_argument naming the option
+  void check() const;  // throws std::invalid_argument naming the option
 };
 
 struct TrackTriangulationStats {
@@ -92,10 +92,10 @@ struct TrackSet {
 };
 
 struct TrackTriangulationOutput {
-  double* xyz = nullptr;        // 3 per track (NaN for failed tracks)
-  int8_t* status = nullptr;     // 1 per track
-  uint8_t* inlier = nullptr;    // 1 per observation
-  double* error = nullptr;      // 1 per observation: reprojection error of the new point (px)
+  double* xyz = nullptr;      // 3 per track (NaN for failed tracks)
+  int8_t* status = nullptr;   // 1 per track
+  uint8_t* inlier = nullptr;  // 1 per observation
+  double* error = nullptr;    // 1 per observation: reprojection error of the new point (px)
 };
 
 // Triangulates tracks [begin, end) of `tracks`; multi-threaded over tracks.

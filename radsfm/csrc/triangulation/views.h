@@ -10,10 +10,10 @@
 namespace radsfm {
 
 struct ViewSet {
-  std::vector<Camera> cameras;        // distinct cameras
-  std::vector<int> image_camera;      // image index -> index into cameras
-  std::vector<Eigen::Matrix3d> R;     // image index -> cam_from_world rotation
-  std::vector<Eigen::Vector3d> t;     // image index -> cam_from_world translation
+  std::vector<Camera> cameras;     // distinct cameras
+  std::vector<int> image_camera;   // image index -> index into cameras
+  std::vector<Eigen::Matrix3d> R;  // image index -> cam_from_world rotation
+  std::vector<Eigen::Vector3d> t;  // image index -> cam_from_world translation
 
   int num_images() const { return static_cast<int>(image_camera.size()); }
   const Camera& camera(int image) const { return cameras[image_camera[image]]; }

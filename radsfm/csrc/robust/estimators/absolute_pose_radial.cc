@@ -27,8 +27,8 @@ namespace {
 // rotation update R <- exp([dw]x) R (dXc/ddw = -[Y]x), the translation (dXc/dt = I) and f.
 // Shared by the generic and the fixed-size Levenberg-Marquardt normal equations.
 template <typename JMat>
-inline void pose_focal_jacobian(double f, double S, double dS, const Eigen::Vector2d& p,
-                                double r, double iz, const Eigen::Vector3d& Y, JMat& J) {
+inline void pose_focal_jacobian(double f, double S, double dS, const Eigen::Vector2d& p, double r,
+                                double iz, const Eigen::Vector3d& Y, JMat& J) {
   // dx/dp = f (S I + (S_r / r) p p^T)
   Eigen::Matrix2d dxdp = f * S * Eigen::Matrix2d::Identity();
   if (r > 1e-12) dxdp += (f * dS / r) * (p * p.transpose());
@@ -41,7 +41,6 @@ inline void pose_focal_jacobian(double f, double S, double dS, const Eigen::Vect
   J.template block<2, 3>(0, 3) = dxdX;
   J.col(6) = S * p;
 }
-
 
 template <RadialModel M, int NP, int ND>
 struct ModelTag {
@@ -83,7 +82,9 @@ int model_id(const RadialCamera& cam) {
 }
 
 // D(3,3) and the like: refinement on the runtime-sized, damped and polished path.
-bool careful_refinement(int id) { return id >= 0 && radial::kRationalModels[id].careful_refinement; }
+bool careful_refinement(int id) {
+  return id >= 0 && radial::kRationalModels[id].careful_refinement;
+}
 
 }  // namespace
 
@@ -436,9 +437,7 @@ double AbsolutePoseRadialEstimator::score_model(const Model& m, double thr_px, d
     return score * scale_ * scale_;
   };
   if (id < 0) return loop(GenericCamera{m});
-  return dispatch_model(id, [&](auto tag) {
-    return loop(typename decltype(tag)::Camera(m));
-  });
+  return dispatch_model(id, [&](auto tag) { return loop(typename decltype(tag)::Camera(m)); });
 }
 
 void AbsolutePoseRadialEstimator::inliers(const Model& m, double thr_px,
@@ -461,7 +460,7 @@ void AbsolutePoseRadialEstimator::squared_errors_px(const Model& m, std::vector<
     Eigen::Vector2d xp;
     for (size_t i = 0; i < x_.size(); ++i)
       (*e2)[i] = cam.project(X_[i], &xp) ? (xp - x_[i]).squaredNorm() * scale_ * scale_
-                                          : std::numeric_limits<double>::infinity();
+                                         : std::numeric_limits<double>::infinity();
   };
   const int id = model_id(m);
   if (id < 0) return loop(GenericCamera{m});
@@ -481,8 +480,8 @@ void AbsolutePoseRadialEstimator::refine_model(const std::vector<int>& idx, Mode
   // D(3,3), whose six poorly identifiable coefficients need the damped, polished fit as LM's
   // start, keeps both polishings and runs the fits in every round.
   const bool careful = careful_refinement(spec_.id);
-  const bool same = have_last_ && m->f == last_refined_.f && m->t == last_refined_.t &&
-                    m->R == last_refined_.R;
+  const bool same =
+      have_last_ && m->f == last_refined_.f && m->t == last_refined_.t && m->R == last_refined_.R;
   const bool fresh = careful || !same;
   const bool polish = careful;
   if (refine_.nonminimal && fresh && static_cast<int>(idx.size()) > sample_size_) {
@@ -529,8 +528,8 @@ void AbsolutePoseRadialEstimator::refine_model(const std::vector<int>& idx, Mode
 
 // ---------------------------------------------------------------------------------------------
 
-RadialLocalizeResult localize_radial(const std::vector<Eigen::Vector2d>& pixels,
-                                     const Points3D& X, const Eigen::Vector2d& pp, double scale,
+RadialLocalizeResult localize_radial(const std::vector<Eigen::Vector2d>& pixels, const Points3D& X,
+                                     const Eigen::Vector2d& pp, double scale,
                                      const std::string& model, const RadialLocalizeOptions& opt) {
   RadialLocalizeResult res;
   RadialModelSpec spec;

@@ -41,10 +41,10 @@ int run_radial_upgrade(const RadialModelSpec& spec, const radial::Points2D& x,
                        const radial::UpgradeOptions& opt = radial::UpgradeOptions());
 
 struct RadialRefineOptions {
-  double damping = 1e-6;        // relative eps of eq. (19) in the non-minimal upgrade
+  double damping = 1e-6;  // relative eps of eq. (19) in the non-minimal upgrade
   int max_lm_iterations = 30;
-  bool nonminimal = true;       // non-minimal P5P + upgrade before LM
-  bool nonlinear = true;        // LM
+  bool nonminimal = true;  // non-minimal P5P + upgrade before LM
+  bool nonlinear = true;   // LM
 };
 
 // Levenberg-Marquardt on (rotation-vector update of R, t, f, mu, lambda) minimising the squared
