@@ -18,7 +18,8 @@
 //     for the best inlier ratio w (N = 0 when every observation is an inlier: the first pair that
 //     explains the whole track ends the search), at least min_pairs for sampled tracks, at most
 //     max_pairs valid hypotheses; the winner is refined once more, to convergence;
-//  5. a track is kept when >= 2 inliers remain with a triangulation angle >= min_tri_angle_deg among
+//  5. a track is kept when >= 2 inliers remain with a triangulation angle >= min_tri_angle_deg
+//  among
 //     them; the other observations are outliers (to detach). Failed tracks carry a status.
 #pragma once
 
@@ -70,9 +71,9 @@ struct TrackTriangulationOptions {
   int lo_iterations = 3;           // LM iterations per local optimisation
   bool force_generic_itd = false;  // use generic ITD even for division/pinhole cameras (tests)
   uint64_t seed = 0;
-  int num_threads = 0;             // 0 = all hardware threads
+  int num_threads = 0;  // 0 = all hardware threads
   PointRefinementOptions refinement;
-  void check() const;              // throws std::invalid_argument naming the option
+  void check() const;  // throws std::invalid_argument naming the option
 };
 
 struct TrackTriangulationStats {
@@ -94,10 +95,10 @@ struct TrackSet {
 };
 
 struct TrackTriangulationOutput {
-  double* xyz = nullptr;        // 3 per track (NaN for failed tracks)
-  int8_t* status = nullptr;     // 1 per track
-  uint8_t* inlier = nullptr;    // 1 per observation
-  double* error = nullptr;      // 1 per observation: reprojection error of the new point (px)
+  double* xyz = nullptr;      // 3 per track (NaN for failed tracks)
+  int8_t* status = nullptr;   // 1 per track
+  uint8_t* inlier = nullptr;  // 1 per observation
+  double* error = nullptr;    // 1 per observation: reprojection error of the new point (px)
 };
 
 // Triangulates tracks [begin, end) of `tracks`; multi-threaded over tracks.
