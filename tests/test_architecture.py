@@ -149,3 +149,17 @@ def test_module_length_has_a_reason(name):
         f"{path.relative_to(PACKAGE.parent)} has {n} lines (> {MAX_LINES}): split it, or state "
         f"why in its docstring ('{LONG_REASON} ...')"
     )
+
+
+CLIENT_TOP_LEVEL = {"pyproject.toml", "radsfm", "tests", "data-scripts", "configs", "README.md"}
+
+
+def test_top_level_is_the_clients_list():
+    """What git tracks at the top level: the client's list, .ci/ and dot-files only."""
+    repo = PACKAGE.parent
+    r = subprocess.run(["git", "ls-files"], cwd=repo, capture_output=True, text=True)
+    if r.returncode != 0:
+        pytest.skip("not a git checkout")
+    top = {line.split("/")[0] for line in r.stdout.splitlines() if line}
+    extra = sorted(t for t in top - CLIENT_TOP_LEVEL if not t.startswith("."))
+    assert not extra, f"outside the client's top-level layout: {extra}"
