@@ -40,6 +40,7 @@ from typing import Any
 import numpy as np
 
 from radsfm import _core, _testing
+from radsfm.datasets.root import data_root
 from radsfm.geometry import rotation_angle_deg
 from radsfm.synthetic.radial import (
     radial_instance,
@@ -109,7 +110,8 @@ CONFIDENCE = 0.9999
 CORRECT_ROT_DEG = 1.0
 CORRECT_FOCAL_REL = 0.02
 
-CHESSBOARD_DIR = Path("/work/shared/data/ros-fisheye-chessboard/mono")
+# The real fisheye chessboard set, below the data root (radsfm.datasets.root.data_root).
+CHESSBOARD_SET = Path("ros-fisheye-chessboard/mono")
 CHESSBOARD_PATTERN = (8, 6)
 # COLMAP mapper's registration test (IncrementalMapper::Options defaults)
 COLMAP_MIN_INLIERS = 30
@@ -481,9 +483,10 @@ def _skip(reason: str) -> dict[str, Any]:
     return {"skipped": True, "reason": reason}
 
 
-def chessboard(seed: int) -> dict[str, Any]:
-    if not CHESSBOARD_DIR.is_dir():
-        return _skip(f"{CHESSBOARD_DIR} is absent")
+def chessboard(seed: int, data: str | Path | None = None) -> dict[str, Any]:
+    chessboard_dir = data_root(data) / CHESSBOARD_SET
+    if not chessboard_dir.is_dir():
+        return _skip(f"{chessboard_dir} is absent (--data DIR)")
     try:
         import cv2  # noqa: F401
     except ImportError:
@@ -500,7 +503,7 @@ def chessboard(seed: int) -> dict[str, Any]:
     from radsfm.rational import IMPLEMENTED, paper_name
 
     try:
-        rec, info = chessboard_model(CHESSBOARD_DIR, pattern=CHESSBOARD_PATTERN)
+        rec, info = chessboard_model(chessboard_dir, pattern=CHESSBOARD_PATTERN)
     except Exception as e:  # the dataset module is another engineer's work in progress
         return _skip(f"chessboard_model failed: {type(e).__name__}: {e}")
     ref_cam = rec.cameras[int(next(iter(rec.images.values())).camera_id)]
@@ -625,6 +628,7 @@ def run(
     seed: int = 0,
     console=None,
     sizes_override: dict[str, Any] | None = None,
+    data: str | Path | None = None,
 ) -> dict[str, Any]:
     from rich.table import Table
 
@@ -703,7 +707,7 @@ def run(
 
     # 3. real fisheye chessboard
     if sizes.chessboard:
-        figures["chessboard"] = chessboard(seed)
+        figures["chessboard"] = chessboard(seed, data)
     else:
         figures["chessboard"] = _skip("disabled (sizes.chessboard = False)")
     cb = figures["chessboard"]

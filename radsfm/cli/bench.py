@@ -67,7 +67,7 @@ def command(name, quick, seed, data_dir, json_out, out_dir):
     elif name == "localize":
         from radsfm.bench.localize import run
 
-        figures = run(quick=quick, seed=seed, console=console)
+        figures = run(quick=quick, seed=seed, console=console, data=data_dir)
     elif name == "known-rotation":
         from radsfm.bench.known_rotation import run
 
