@@ -24,9 +24,9 @@ retriangulate:
   min_pairs: 6
   # long tracks: stop once RANSAC's bound log(1-c)/log(1-w^2) is met for the best inlier ratio w
   confidence: 0.9999
-  # Levenberg-Marquardt iterations per local-optimisation candidate (the winner is then refined to convergence)
+  # Levenberg-Marquardt iterations per local optimisation (of a new best hypothesis; the winner is then refined to convergence)
   lo_iterations: 3
-  # best MSAC hypotheses refined and re-scored per track (local optimisation, LO-RANSAC)
+  # local optimisations per track at most: each new best hypothesis (more inliers, then lower MSAC) is refined on its inliers and re-scored, once per inlier set (LO-RANSAC)
   lo_candidates: 10
   # pick among refined candidates by 'inliers' (count, then MSAC; COLMAP's support measure) or by 'msac' score alone
   select: inliers

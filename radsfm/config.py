@@ -210,12 +210,13 @@ class RetriangulateConfig(EngineOptions):
     )
     lo_iterations: int = _opt(
         _TRACK.lo_iterations,
-        "Levenberg-Marquardt iterations per local-optimisation candidate "
-        "(the winner is then refined to convergence)",
+        "Levenberg-Marquardt iterations per local optimisation (of a new best hypothesis; the "
+        "winner is then refined to convergence)",
     )
     lo_candidates: int = _opt(
         _TRACK.lo_candidates,
-        "best MSAC hypotheses refined and re-scored per track (local optimisation, LO-RANSAC)",
+        "local optimisations per track at most: each new best hypothesis (more inliers, then "
+        "lower MSAC) is refined on its inliers and re-scored, once per inlier set (LO-RANSAC)",
     )
     select: str = _opt(
         "inliers" if _TRACK.prefer_inliers else "msac",

@@ -342,14 +342,25 @@ def test_retriangulate_warns_when_every_track_fails(tmp_path):
     assert any("no track could be re-triangulated" in w for w in report["stats"]["warnings"])
 
 
-def test_known_rotation_warns_on_parallel_axes():
+def test_known_rotation_parallel_axes_are_named(tmp_path):
+    """Every camera with the same rotation (parallel optical axes): 1D radial cameras do not
+    determine the depths; the one-line error says why instead of a bare LP failure."""
     from radsfm.known_rotation.pipeline import PARALLEL_AXES_DEG, axis_spread_deg
 
-    R = np.repeat(np.eye(3)[None], 4, axis=0)
+    rec = _small_reconstruction()
+    for frame in rec.frames.values():
+        frame.rig_from_world = pycolmap.Rigid3d(
+            pycolmap.Rotation3d(), frame.rig_from_world.translation
+        )
+    model = _write_model(rec, tmp_path / "m")
+    one_line_error(
+        invoke("known-rotation", model, tmp_path / "out", "-q"), "optical axes are parallel"
+    )
+    R = np.repeat(np.eye(3)[None], 2, axis=0)
     assert axis_spread_deg(R) == 0.0 < PARALLEL_AXES_DEG
     c, s = np.cos(0.3), np.sin(0.3)
     R[1] = [[c, 0, s], [0, 1, 0], [-s, 0, c]]
-    assert axis_spread_deg(R) > 10
+    assert axis_spread_deg(R) == pytest.approx(np.degrees(0.3), rel=1e-6)  # two axes 0.3 rad apart
 
 
 @pytest.mark.parametrize("command", COMMANDS)

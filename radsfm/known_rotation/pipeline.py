@@ -193,7 +193,8 @@ def _known_rotation_sfm(
         try:
             lp = solve_known_rotation(problem, config)
         except KnownRotationError as e:
-            raise ModelError(f"known-rotation LP failed: {e}") from None
+            hint = f" ({warnings[-1]})" if spread < PARALLEL_AXES_DEG else ""
+            raise ModelError(f"known-rotation LP failed: {e}{hint}") from None
         timings["lp_total_s"] = time.perf_counter() - t0
         timings["lp_solve_s"] = lp.lp_time
     if not lp.camera_solved.any():

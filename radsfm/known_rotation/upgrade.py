@@ -73,7 +73,6 @@ def upgrade_camera(
                 continue
             e = np.where(valid, np.linalg.norm(np.nan_to_num(uv) - xy, axis=1), np.inf)
             rms = float(np.sqrt(np.mean(e[valid] ** 2)))
-            assert best_code is None or isinstance(best_code["rms"], float)
             if best_code is None or rms < best_code["rms"]:
                 best_code = {"code": code, "t": t, "f": f, "mu": mu, "lambda": lam, "rms": rms,
                              "errors": e}  # fmt: skip
