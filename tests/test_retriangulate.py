@@ -215,3 +215,25 @@ def test_real_video_model_long_tracks():
         v = p.xyz - C
         v /= np.linalg.norm(v, axis=1)[:, None]
         assert np.degrees(np.arccos(np.clip(v @ v.T, -1, 1).min())) < 1.5
+
+
+def test_outlier_free_tracks_stop_at_the_first_pair_that_explains_them():
+    """Adaptive stop for every track (LO-RANSAC, N = 0 for an inlier ratio of 1): on a model with
+    no outliers and its true distortion, almost every track takes one pair hypothesis, and the
+    points are as accurate as COLMAP's way on the same input."""
+    from radsfm.io.colmap import Model
+
+    synth = make_synthetic_model(
+        SyntheticOptions(num_images=6, num_points=400, noise_px=0.5, outlier_ratio=0.0,
+                         distortion_error=0.0, seed=4)
+    )  # fmt: skip
+    res = retriangulate(Model.from_reconstruction(synth.reconstruction),
+                        RetriangulateConfig(plots=False, ply=False))  # fmt: skip
+    tracks = res.stats["tracks_in"]
+    assert res.stats["points_out"] >= 0.95 * tracks
+    assert res.stats["hypotheses"] <= 1.1 * tracks
+    gt = synth.points3D_true
+    err = [np.linalg.norm(p.xyz - gt[i]) for i, p in res.reconstruction.points3D.items()]
+    colmap, _ = colmap_retriangulate(pycolmap.Reconstruction(synth.reconstruction))
+    ref = [np.linalg.norm(p.xyz - gt[i]) for i, p in colmap.points3D.items()]
+    assert np.median(err) <= 1.05 * np.median(ref)
