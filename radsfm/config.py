@@ -270,6 +270,9 @@ class RetriangulateConfig(EngineOptions):
         self.itd.check()
 
 
+CAMERA_SHARING = ("shared", "per-image")
+
+
 @dataclass(frozen=True)
 class LocalizeConfig(EngineOptions):
     distortion: str = _opt(
@@ -285,6 +288,15 @@ class LocalizeConfig(EngineOptions):
         "distortion: auto: score = sum of min(e^2, max_error^2) / sigma^2 + auto_penalty * "
         "(distortion params) * ln(matches), sigma from the best candidate's median inlier error; "
         "the lowest score wins (1 = BIC; 2 prefers the simpler model a bit more)",
+    )
+    cameras: str = _opt(
+        "shared",
+        "shared: the images of one input camera keep ONE camera (per-image estimates, their "
+        "consensus, then a joint refinement of all their poses and the shared focal length and "
+        "distortion); per-image: every localised image gets its own camera (paper 001)",
+    )
+    shared_rounds: int = _opt(
+        5, "cameras: shared: joint refinements with re-selected inliers, at most this many"
     )
     camera_model: str = _opt(
         "",
@@ -351,6 +363,12 @@ class LocalizeConfig(EngineOptions):
         _check_candidates(self.candidates, self.auto_penalty, "localize")
         if self.camera_model:
             check_camera_model(self.camera_model, "localize.camera_model")
+        if self.cameras not in CAMERA_SHARING:
+            raise ConfigError(
+                f"localize.cameras must be one of {', '.join(CAMERA_SHARING)}, got {self.cameras!r}"
+            )
+        if not 1 <= self.shared_rounds <= 100:
+            raise ConfigError("localize.shared_rounds must be in [1, 100]")
         if not 0 < self.max_error < float("inf"):
             raise ConfigError("localize.max_error must be a finite number > 0 px")
         if self.min_iterations < 1 or self.max_iterations < self.min_iterations:

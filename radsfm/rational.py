@@ -55,7 +55,8 @@ IMPLEMENTED: tuple[str, ...] = tuple(MODELS)
 AUTO_CANDIDATES: tuple[str, ...] = ("D10", "D20", "D30", "U01", "U10", "U02", "U03")
 AUTO_PENALTY = 2.0
 # Rayleigh median: the median of |e| for isotropic 2D Gaussian noise of per-axis std sigma.
-_RAYLEIGH_MEDIAN = math.sqrt(2.0 * math.log(2.0))
+RAYLEIGH_MEDIAN = math.sqrt(2.0 * math.log(2.0))  # median of a 2D Gaussian error norm / sigma
+_RAYLEIGH_MEDIAN = RAYLEIGH_MEDIAN
 MIN_SIGMA_PX = 0.05  # floor of the noise estimate of the auto score (noise-free data)
 
 

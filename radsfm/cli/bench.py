@@ -6,7 +6,7 @@ import click
 
 from radsfm.cli.common import user_errors
 
-BENCHMARKS = ("retriangulate", "localize", "known-rotation", "papers")
+BENCHMARKS = ("retriangulate", "localize", "localize-shared", "known-rotation", "papers")
 
 
 @click.command("bench")
@@ -48,6 +48,10 @@ def command(name, quick, seed, data_dir, json_out, out_dir):
                    per-image LO-RANSAC localisation (500 matches, 30% outliers, strong distortion)
                    against pycolmap.estimate_and_refine_absolute_pose on the same matches; the real
                    fisheye chessboard (localised / 24) against COLMAP's way.
+    localize-shared  one camera shared by many images (localize --cameras shared / per-image):
+                   synthetic RADIAL and OPENCV_FISHEYE models handed out with a 30% wrong focal
+                   against a Ceres bundle adjustment from the true poses (COLMAP's way); the real
+                   fisheye chessboard against its joint OpenCV calibration.
     known-rotation paper 002 Table 1 (L-infinity, inliers, registered 3D-RMS all/inliers; radial
                    vs pinhole with distortion (18) injected) on synthetic and real geometry;
                    LP and wall time against the number of observations.
@@ -66,6 +70,10 @@ def command(name, quick, seed, data_dir, json_out, out_dir):
         figures = run(quick=quick, seed=seed, console=console)
     elif name == "localize":
         from radsfm.bench.localize import run
+
+        figures = run(quick=quick, seed=seed, console=console, data=data_dir)
+    elif name == "localize-shared":
+        from radsfm.bench.localize_shared import run
 
         figures = run(quick=quick, seed=seed, console=console, data=data_dir)
     elif name == "known-rotation":

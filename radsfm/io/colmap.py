@@ -13,6 +13,7 @@ from __future__ import annotations
 import copy
 import struct
 import tempfile
+from collections.abc import Hashable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -379,9 +380,13 @@ def write_model(rec: pycolmap.Reconstruction, path: Path, fmt: str) -> None:
 
 
 def apply_localizations(
-    rec: pycolmap.Reconstruction, updates: dict[int, tuple[pycolmap.Camera, pycolmap.Rigid3d]]
+    rec: pycolmap.Reconstruction,
+    updates: dict[int, tuple[pycolmap.Camera, pycolmap.Rigid3d]],
+    groups: dict[int, Hashable] | None = None,
 ) -> dict[int, int]:
-    """Gives every image of ``updates`` its own new camera (trivial rig, own frame) and pose.
+    """Gives every image of ``updates`` a new camera (trivial rig, own frame) and pose; images
+    with the same ``groups`` key share one new camera and its rig (the camera of the first of
+    them in id order is used), the others get one each.
 
     pycolmap 4.2.1 finalises frames, so the rigs and frames are rebuilt together
     (``set_rigs_and_frames``): an image alone in its frame keeps the frame id; an image of a
@@ -395,7 +400,12 @@ def apply_localizations(
     rigs = [copy.copy(r) for r in rec.rigs.values()]
     new_camera: dict[int, int] = {}
     new_rig: dict[int, int] = {}
+    by_group: dict[Hashable, tuple[int, int]] = {}
     for image_id in sorted(updates):
+        key = groups[image_id] if groups and image_id in groups else ("image", image_id)
+        if key in by_group:
+            new_camera[image_id], new_rig[image_id] = by_group[key]
+            continue
         cam = copy.copy(updates[image_id][0])
         cam.camera_id = next_cam
         rec.add_camera(cam)
@@ -404,6 +414,7 @@ def apply_localizations(
         rig.add_ref_sensor(pycolmap.sensor_t(cam_type, next_cam))
         rigs.append(rig)
         new_camera[image_id], new_rig[image_id] = next_cam, next_rig
+        by_group[key] = (next_cam, next_rig)
         next_cam += 1
         next_rig += 1
 
@@ -451,3 +462,37 @@ def apply_localizations(
     for image_id, cam_id in new_camera.items():
         rec.images[image_id].camera = rec.cameras[cam_id]
     return new_camera
+
+
+def images_of_camera(rec: pycolmap.Reconstruction, camera_id: int) -> list[int]:
+    """Every image of the model (registered or not) taken with the camera, in id order."""
+    return sorted(int(i) for i, im in rec.images.items() if int(im.camera_id) == int(camera_id))
+
+
+def replace_camera_in_place(
+    rec: pycolmap.Reconstruction,
+    camera_id: int,
+    camera: pycolmap.Camera,
+    poses: dict[int, pycolmap.Rigid3d],
+) -> bool:
+    """Replaces camera ``camera_id`` (model and params; id, size kept) and sets the poses of its
+    images, when that is exact: ``poses`` covers every image of the camera and each is alone in
+    its frame with the camera as the rig's reference sensor. False (nothing changed) otherwise,
+    e.g. a multi-camera rig: then ``apply_localizations`` with a group gives a new camera."""
+    ids = images_of_camera(rec, camera_id)
+    if sorted(poses) != ids:
+        return False
+    for i in ids:
+        im = rec.images[i]
+        if not im.has_frame_id():
+            return False
+        frame = rec.frames[im.frame_id]
+        rig = rec.rigs[frame.rig_id]
+        if len(list(frame.data_ids)) != 1 or rig.num_sensors() != 1:
+            return False
+    cam = rec.cameras[camera_id]
+    cam.model = camera.model
+    cam.params = np.asarray(camera.params, dtype=np.float64)
+    for i in ids:
+        rec.frames[rec.images[i].frame_id].rig_from_world = poses[i]
+    return True

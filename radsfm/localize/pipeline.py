@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Hashable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -37,9 +37,16 @@ from radsfm.config import LocalizeConfig
 from radsfm.engine import Executor, command_executor
 from radsfm.errors import ModelError
 from radsfm.geometry import rotation_angle_deg
-from radsfm.io.colmap import Model, apply_localizations, check_model, extract_arrays
+from radsfm.io.colmap import (
+    Model,
+    apply_localizations,
+    check_model,
+    extract_arrays,
+    replace_camera_in_place,
+)
 from radsfm.localize.camera_fit import camera_for
 from radsfm.localize.degeneracy import degeneracy_warnings, focal_relative_std
+from radsfm.localize.shared import share_cameras
 from radsfm.rational import auto_scores, paper_name, parse_distortion, project
 from radsfm.report.stats import error_stats
 
@@ -61,6 +68,8 @@ class ImageLocalization:
     points2D: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))  # the matches
     points3D: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     inliers: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))  # of the chosen model
+    runs: dict[str, dict[str, Any]] = field(default_factory=dict)  # code -> successful core result
+    seed: int = 0  # the image's RANSAC seed
 
 
 @dataclass
@@ -89,20 +98,6 @@ def ransac_options(cfg: LocalizeConfig, seed: int) -> _core.RansacOptions:
 
 
 def _core_call(x, X, pp, scale, code, cfg: LocalizeConfig, seed: int) -> dict[str, Any]:
-    return _core.localize_radial(
-        x,
-        X,
-        pp,
-        float(scale),
-        code,
-        max_error=float(cfg.max_error),
-        min_iterations=int(cfg.min_iterations),
-        max_iterations=int(cfg.max_iterations),
-        confidence=float(cfg.confidence),
-        seed=int(seed),
-        lo=bool(cfg.lo),
-        refine=bool(cfg.refine),
-    )
     return _core.localize_radial(x, X, pp, float(scale), code, options=ransac_options(cfg, seed))
 
 
@@ -177,6 +172,8 @@ def localize_image(
     else:
         chosen = codes[0] if runs[codes[0]].get("success") else None
     t_solve = time.perf_counter() - t0
+    out_img.runs = {c: r for c, r in runs.items() if r.get("success")}
+    out_img.seed = seed
     rec["ransac_iterations"] = int(sum(int(r.get("iterations", 0)) for r in runs.values()))
     if chosen is None:
         msgs = "; ".join(f"{paper_name(c)}: {runs[c].get('message') or 'failed'}" for c in codes)
@@ -389,10 +386,32 @@ def localize(
     results = {i: results[i] for i in selected}
     timings["localize_s"] = time.perf_counter() - t1
 
+    shared_records: list[dict[str, Any]] = []
+    groups: dict[int, Hashable] = {}
+    if config.cameras == "shared":
+        t_sh = time.perf_counter()
+        shared_records, groups = share_cameras(src, results, items, config)
+        timings["shared_s"] = time.perf_counter() - t_sh
+
     t2 = time.perf_counter()
     rec = pycolmap.Reconstruction(src)
     updates = {i: (r.camera, r.cam_from_world) for i, r in results.items() if r.record["localized"]}
-    new_ids = apply_localizations(rec, updates)
+    new_ids: dict[int, int] = {}
+    for srec in shared_records:  # a camera whose images are all localised keeps its id
+        cid = srec["camera_id_in"]
+        mine = {i: updates[i] for i in updates if groups.get(i) == ("camera", cid)}
+        if mine and replace_camera_in_place(
+            rec, cid, next(iter(mine.values()))[0], {i: p for i, (_, p) in mine.items()}
+        ):
+            new_ids.update(dict.fromkeys(mine, cid))
+            srec["camera_id_out"], srec["in_place"] = cid, True
+            for i in mine:
+                del updates[i]
+    new_ids.update(apply_localizations(rec, updates, groups))
+    for srec in shared_records:
+        if "camera_id_out" not in srec:
+            ids = [new_ids[i] for i in new_ids if groups.get(i) == ("camera", srec["camera_id_in"])]
+            srec["camera_id_out"], srec["in_place"] = (ids[0] if ids else None), False
     for i, r in results.items():
         r.record["camera_id_out"] = new_ids.get(i, r.record["camera_id_in"])
     rec.update_point_3d_errors()
@@ -428,4 +447,7 @@ def localize(
         "engine": executor.describe(),
         "images": records,
     }
+    if config.cameras == "shared":
+        stats["cameras"] = "shared"
+        stats["shared_cameras"] = shared_records
     return LocalizationResult(rec, stats, results, timings)

@@ -1,0 +1,495 @@
+"""Shared intrinsics: the images of one input camera localised with ONE camera (shared cameras).
+
+Paper 001 localises each image on its own; a COLMAP model mostly shares a camera over many images
+(a video, a phone burst, ``single_camera``). Per input camera, from the per-image estimates of
+``localize_image`` (robust poses and inlier sets, one rational model per candidate):
+
+1. the model: ``distortion: auto`` sums every image's auto score per candidate (a joint BIC-like
+   score: all images vote together), else the requested model; each image's estimate of it is
+   converted to a COLMAP camera (``camera_for``: exact where COLMAP has the model, else refitted);
+2. the consensus start: the medoid of those estimates, by the median pixel distance at which two
+   estimates image the same ray over the inliers' radii (robust to a minority of wrong per-image
+   estimates, e.g. face-on views whose f is undetermined, paper 001 Sec. 4.3), converted once to
+   the COLMAP camera (``camera_for``: exact where COLMAP has the model, else refitted over the
+   rays of every image's inliers);
+3. images whose own camera is farther than ``max_error`` from the consensus, or whose per-image
+   solve failed, are re-localised with the consensus intrinsics fixed (COLMAP's P3P LO-RANSAC
+   through ``pycolmap.estimate_and_refine_absolute_pose``) instead of being dropped;
+4. a joint Levenberg-Marquardt over all poses and the shared focal length and distortion on all
+   inliers (``joint_refinement.refine_shared``), inliers re-selected with the joint camera, repeated
+   until the inlier sets are stable (at most ``shared_rounds``); the covariance of the intrinsics
+   (poses marginalised) is reported as their uncertainty.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import pycolmap
+
+from radsfm import _core
+from radsfm.cameras import colmap_project
+from radsfm.config import LocalizeConfig
+from radsfm.localize.camera_fit import NATURAL_CAMERA, REFIT_TARGETS, camera_for
+from radsfm.localize.joint_refinement import View, refine_shared, refined_param_indices, summary
+from radsfm.rational import MIN_SIGMA_PX, RAYLEIGH_MEDIAN, paper_name, parse_distortion
+from radsfm.report.stats import error_stats
+
+MEDOID_CANDIDATES = 30  # images tried as the consensus start (most inliers first)
+MEDOID_COMPARE = 100  # images each candidate is compared with
+RELOCALIZED = "re-localised with the shared intrinsics"
+FIT_RAYS = 2000  # inlier rays (evenly subsampled) that bound the refit's ray grid
+MEDOID_RADII = 200  # quantiles of the inliers' pixel radii the estimates are compared on
+
+
+@dataclass
+class ImageInput:
+    """What the shared stage needs of one image: its matches and its per-image estimates."""
+
+    image_id: int
+    x: np.ndarray  # (N, 2) all matches
+    X: np.ndarray  # (N, 3)
+    runs: dict[str, dict[str, Any]]  # rational code -> core result (R, t, f, mu, lambda, inliers)
+    record: dict[str, Any]  # the per-image record (auto scores, sigma)
+    seed: int
+
+
+@dataclass
+class SharedResult:
+    """The outcome for one input camera."""
+
+    camera: pycolmap.Camera | None  # the shared camera (None: nothing localised)
+    poses: dict[int, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)  # R, t
+    inliers: dict[int, np.ndarray] = field(default_factory=dict)  # per image, over all matches
+    errors: dict[int, np.ndarray] = field(default_factory=dict)  # per image, all matches (px)
+    how: dict[int, str] = field(default_factory=dict)  # "own estimate" / "re-localised"
+    record: dict[str, Any] = field(default_factory=dict)
+
+
+def _errors(camera: pycolmap.Camera, R, t, x, X) -> np.ndarray:
+    e = np.linalg.norm(colmap_project(camera, X @ np.asarray(R).T + t) - x, axis=1)
+    return np.where(np.isfinite(e), e, np.inf)
+
+
+def vote_model(images: list[ImageInput], codes: list[str], max_error: float) -> str | None:
+    """The candidate with the lowest sum of per-image auto scores; an image where a candidate
+    failed scores it as if every match were at ``max_error`` (the score's cap)."""
+    totals = dict.fromkeys(codes, 0.0)
+    voters = 0
+    for im in images:
+        auto = im.record.get("auto") or {}
+        sigma = im.record.get("auto_sigma_px")
+        if not sigma or not any("score" in a for a in auto.values()):
+            continue
+        voters += 1
+        cap = im.record["matches"] * (max_error / float(sigma)) ** 2
+        for c in codes:
+            a = auto.get(paper_name(c), {})
+            totals[c] += float(a["score"]) if "score" in a else cap
+    if not voters:
+        return None
+    return min(codes, key=lambda c: totals[c])
+
+
+@dataclass(frozen=True)
+class RadialEstimate:
+    """One image's estimate of the rational model: f and the distortion coefficients."""
+
+    f: float
+    mu: tuple[float, ...]
+    lam: tuple[float, ...]
+
+
+def model_distance_px(a: RadialEstimate, b: RadialEstimate, code: str, rho: np.ndarray) -> float:
+    """Median over the pixel radii rho of |rho_a - rho|, rho_a the radius at which estimate a
+    images the ray that estimate b sees at radius rho (both radially symmetric about the same
+    principal point, so 1D): b undistorts rho / f_b to the pinhole radius, a distorts it back
+    (``_core.undistort_radius`` / ``distort_radius``). inf when under 90% of the rays are valid
+    for both."""
+    ru, ok = _core.undistort_radius(np.ascontiguousarray(rho / b.f), list(b.mu), list(b.lam), code)
+    rd, ok2 = _core.distort_radius(np.ascontiguousarray(ru), list(a.mu), list(a.lam), code)
+    ok = np.asarray(ok, dtype=bool) & np.asarray(ok2, dtype=bool)
+    if ok.mean() < 0.9:
+        return math.inf
+    return float(np.median(np.abs(a.f * np.asarray(rd)[ok] - rho[ok])))
+
+
+def medoid(
+    estimates: dict[int, RadialEstimate], counts: dict[int, int], code: str, rho: np.ndarray
+) -> int:
+    """The estimate (key) with the smallest median distance to the others
+    (``model_distance_px``); candidates and comparators are the ones with the most inliers."""
+    ranked = sorted(estimates, key=lambda i: (-counts[i], i))
+    candidates, others = ranked[:MEDOID_CANDIDATES], ranked[:MEDOID_COMPARE]
+    if len(candidates) == 1:
+        return candidates[0]
+    best, best_score = candidates[0], math.inf
+    for a in candidates:
+        d = [model_distance_px(estimates[a], estimates[b], code, rho) for b in others if b != a]
+        score = float(np.median(d))
+        if score < best_score:
+            best, best_score = a, score
+    return best
+
+
+def relocalize_fixed(
+    camera: pycolmap.Camera, x: np.ndarray, X: np.ndarray, cfg: LocalizeConfig, seed: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """Pose of an image with the intrinsics known: COLMAP's P3P LO-RANSAC + pose refinement
+    (pycolmap). (R, t, inlier mask) or None."""
+    est = pycolmap.AbsolutePoseEstimationOptions()
+    est.estimate_focal_length = False
+    est.ransac.max_error = float(cfg.max_error)
+    est.ransac.min_num_trials = int(cfg.min_iterations)
+    est.ransac.max_num_trials = int(cfg.max_iterations)
+    est.ransac.confidence = float(cfg.confidence)
+    est.ransac.random_seed = int(seed)
+    est.ransac.num_threads = 1
+    ref = pycolmap.AbsolutePoseRefinementOptions()
+    ref.refine_focal_length = False
+    ref.refine_extra_params = False
+    cam = copy.copy(camera)
+    try:
+        r = pycolmap.estimate_and_refine_absolute_pose(
+            np.ascontiguousarray(x, dtype=np.float64),
+            np.ascontiguousarray(X, dtype=np.float64),
+            cam,
+            est,
+            ref,
+        )
+    except (RuntimeError, ValueError):
+        return None
+    if r is None:
+        return None
+    pose = r["cam_from_world"]
+    return (
+        np.asarray(pose.rotation.matrix(), dtype=np.float64),
+        np.asarray(pose.translation, dtype=np.float64),
+        np.asarray(r["inlier_mask"], dtype=bool).reshape(-1),
+    )
+
+
+@dataclass
+class _Fit:
+    """The joint fit of one COLMAP model for the shared camera."""
+
+    camera: pycolmap.Camera
+    poses: dict[int, tuple[np.ndarray, np.ndarray]]
+    inliers: dict[int, np.ndarray]
+    how: dict[int, str]
+    rounds: list[dict[str, Any]]
+    ref: Any
+    start: dict[str, Any] = field(default_factory=dict)
+
+
+def _fit_shared(camera, usable, est0, estimates, code, rho, cfg: LocalizeConfig) -> _Fit | None:
+    """Steps 3-4 of the module docstring for one start camera."""
+    poses: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+    inliers: dict[int, np.ndarray] = {}
+    how: dict[int, str] = {}
+    by_id = {im.image_id: im for im in usable}
+    for im in usable:
+        i = im.image_id
+        d = model_distance_px(est0, estimates[i], code, rho) if i in estimates else math.inf
+        if d <= cfg.max_error:
+            r = im.runs[code]
+            poses[i] = (
+                np.asarray(r["R"], dtype=np.float64).reshape(3, 3),
+                np.asarray(r["t"], dtype=np.float64).reshape(3),
+            )
+            inliers[i] = np.asarray(r["inliers"], dtype=bool).reshape(-1)
+            how[i] = "own estimate"
+        else:
+            fixed = relocalize_fixed(camera, im.x, im.X, cfg, im.seed)
+            if fixed is not None and fixed[2].sum() >= cfg.min_inliers:
+                poses[i], inliers[i] = (fixed[0], fixed[1]), fixed[2]
+                how[i] = RELOCALIZED
+    if not poses:
+        return None
+    rounds: list[dict[str, Any]] = []
+    ref = None
+    for _ in range(int(cfg.shared_rounds)):
+        ids = sorted(poses)
+        views = [
+            View(poses[i][0], poses[i][1], by_id[i].x[inliers[i]], by_id[i].X[inliers[i]])
+            for i in ids
+        ]
+        ref = refine_shared(camera, views, loss_scale=0.5 * float(cfg.max_error))
+        camera = ref.camera
+        changed = 0
+        for i, v in zip(ids, ref.views, strict=True):
+            poses[i] = (v.R, v.t)
+            new = _errors(camera, v.R, v.t, by_id[i].x, by_id[i].X) < cfg.max_error
+            changed += int(np.sum(new != inliers[i]))
+            inliers[i] = new
+        rounds.append({**summary(ref), "images": len(ids), "inliers_changed": changed})
+        if changed == 0:
+            break
+    # an image left with too few inliers under the shared camera gets one more chance
+    for i in sorted(poses):
+        if inliers[i].sum() >= cfg.min_inliers:
+            continue
+        fixed = relocalize_fixed(camera, by_id[i].x, by_id[i].X, cfg, by_id[i].seed)
+        if fixed is not None and fixed[2].sum() >= cfg.min_inliers:
+            poses[i], inliers[i] = (fixed[0], fixed[1]), fixed[2]
+            how[i] = RELOCALIZED
+        else:
+            del poses[i], inliers[i]
+            how.pop(i, None)
+    if not poses:
+        return None
+    return _Fit(camera, poses, inliers, how, rounds, ref)
+
+
+def _model_scores(fits: dict[str, _Fit], usable, cfg: LocalizeConfig) -> dict[str, float]:
+    """The auto score of each joint fit: sum over every match of every image of min(e^2, T^2) /
+    sigma^2 (an image a fit could not pose counts all its matches at T) + auto_penalty * (refined
+    intrinsics) * ln(matches), sigma from the best fit's median inlier error."""
+    T = float(cfg.max_error)
+    errs: dict[str, np.ndarray] = {}
+    for m, fit in fits.items():
+        e = [
+            _errors(fit.camera, *fit.poses[im.image_id], im.x, im.X)
+            if im.image_id in fit.poses
+            else np.full(len(im.x), np.inf)
+            for im in usable
+        ]
+        errs[m] = np.concatenate(e)
+    medians = [float(np.median(e[e <= T])) for e in errs.values() if np.any(e <= T)]
+    sigma = max(min(medians) / RAYLEIGH_MEDIAN, MIN_SIGMA_PX) if medians else 1.0
+    scores = {}
+    for m, e in errs.items():
+        k = len(refined_param_indices(fits[m].camera))
+        fit = float(np.sum(np.minimum(e**2, T * T))) / sigma**2
+        scores[m] = fit + float(cfg.auto_penalty) * k * math.log(max(len(e), 2))
+    return scores
+
+
+def localize_shared(
+    camera_in: pycolmap.Camera, images: list[ImageInput], codes: list[str], cfg: LocalizeConfig
+) -> SharedResult:
+    """One input camera: the shared camera and every image's pose (module docstring)."""
+    pp = np.array([camera_in.principal_point_x, camera_in.principal_point_y], dtype=np.float64)
+    width, height = int(camera_in.width), int(camera_in.height)
+    rec: dict[str, Any] = {
+        "camera_id_in": int(camera_in.camera_id),
+        "camera_model_in": camera_in.model_name,
+        "images": len(images),
+    }
+    out = SharedResult(camera=None, record=rec)
+    usable = [im for im in images if len(im.x) >= cfg.min_matches]
+    if cfg.distortion == "auto" and len(codes) > 1:
+        code = vote_model(usable, codes, cfg.max_error)
+    else:
+        code = codes[0]
+    if code is None:
+        rec["reason"] = "no image of this camera was localised on its own"
+        return out
+    rec["distortion"] = paper_name(code)
+
+    # 1. each image's own estimate of the model
+    estimates: dict[int, RadialEstimate] = {}
+    counts: dict[int, int] = {}
+    rays, radii = [], []
+    for im in usable:
+        r = im.runs.get(code)
+        if not r or not r.get("success"):
+            continue
+        inl = np.asarray(r["inliers"], dtype=bool).reshape(-1)
+        f = float(r["f"])
+        if inl.sum() < cfg.min_inliers or not (math.isfinite(f) and f > 0):
+            continue
+        R = np.asarray(r["R"], dtype=np.float64).reshape(3, 3)
+        t = np.asarray(r["t"], dtype=np.float64).reshape(3)
+        estimates[im.image_id] = RadialEstimate(f, tuple(r["mu"]), tuple(r["lambda"]))
+        counts[im.image_id] = int(inl.sum())
+        rays.append(im.X[inl] @ R.T + t)
+        radii.append(np.linalg.norm(im.x[inl] - pp, axis=1))
+    if not estimates:
+        rec["reason"] = f"no image of this camera was localised on its own with {paper_name(code)}"
+        return out
+
+    # 2. consensus start: the medoid of the estimates, as a COLMAP camera fitted over the rays
+    # of every image's inliers (exact where COLMAP has the model). Without a natural COLMAP model
+    # each refit target is tried and the joint fits compared by the auto score (truncated
+    # squared errors over every match + auto_penalty * parameters * ln(matches)).
+    rho = np.quantile(np.concatenate(radii), np.linspace(0.0, 1.0, MEDOID_RADII))
+    start_id = medoid(estimates, counts, code, rho)
+    est0 = estimates[start_id]
+    rec["start_image_id"] = int(start_id)
+    ray_set = np.vstack(rays)
+    ray_set = ray_set[np.linspace(0, len(ray_set) - 1, min(len(ray_set), FIT_RAYS)).astype(int)]
+    if cfg.camera_model:
+        targets: tuple[str, ...] = (cfg.camera_model.upper(),)
+    elif code in NATURAL_CAMERA:
+        targets = (NATURAL_CAMERA[code],)
+    else:
+        targets = REFIT_TARGETS
+    by_id = {im.image_id: im for im in usable}
+    fits: dict[str, _Fit] = {}
+    for target in targets:
+        try:
+            camera, fit = camera_for(
+                code, est0.f, est0.mu, est0.lam, pp, width, height, ray_set, target,
+                cfg.fit_grid,
+            )  # fmt: skip
+        except (RuntimeError, ValueError, np.linalg.LinAlgError) as e:
+            rec[f"conversion_{target}"] = f"failed ({type(e).__name__}: {e})"
+            continue
+        camera.camera_id = int(camera_in.camera_id)
+        one = _fit_shared(camera, usable, est0, estimates, code, rho, cfg)
+        if one is not None:
+            one.start = {"params": [float(v) for v in camera.params], **fit}
+            fits[target] = one
+    if not fits:
+        rec["reason"] = "no image could be posed with the consensus camera"
+        return out
+    if len(fits) > 1:
+        scores = _model_scores(fits, usable, cfg)
+        rec["camera_model_scores"] = scores
+        best = min(fits, key=lambda m: scores[m])
+    else:
+        best = next(iter(fits))
+    chosen = fits[best]
+    camera, poses, inliers, ref = chosen.camera, chosen.poses, chosen.inliers, chosen.ref
+    out.how = chosen.how
+    rec["camera_model"] = camera.model_name
+    rec["start"] = chosen.start
+    rounds = chosen.rounds
+    out.camera = camera
+    for i in sorted(poses):
+        out.poses[i] = poses[i]
+        out.inliers[i] = inliers[i]
+        out.errors[i] = _errors(camera, poses[i][0], poses[i][1], by_id[i].x, by_id[i].X)
+    fi = list(camera.focal_length_idxs())
+    f = float(np.mean([camera.params[j] for j in fi]))
+    std = summary(ref)["params"]
+    f_std = [std[n]["std"] for n in std if n in ("f", "fx", "fy")]
+    rec.update(
+        {
+            "params": [float(v) for v in camera.params],
+            "params_info": str(camera.params_info),
+            "f": f,
+            "focal_rel_std": float(np.mean(f_std) / f) if f_std else None,
+            "images_localized": len(out.poses),
+            "images_own_estimate": sum(1 for h in out.how.values() if h == "own estimate"),
+            "images_relocalized": sum(1 for h in out.how.values() if h != "own estimate"),
+            "rounds": rounds,
+            "uncertainty": std,
+        }
+    )
+    return out
+
+
+def share_cameras(
+    src: pycolmap.Reconstruction,
+    results: dict[int, Any],
+    items: list[tuple[Any, ...]],
+    cfg: LocalizeConfig,
+) -> tuple[list[dict[str, Any]], dict[int, tuple[str, int]]]:
+    """Replaces the per-image outcome of ``localize`` (``results``: image id ->
+    ImageLocalization, updated in place) by the shared-camera one, per input camera of the
+    selected images (``items``: the localisation tasks). Returns the per-camera records and the
+    groups (image id -> ("camera", input camera id)) of the localised images, for the writer."""
+    code_req = parse_distortion(cfg.distortion)
+    codes = (
+        list(dict.fromkeys(parse_distortion(c, "localize.candidates") for c in cfg.candidates))
+        if code_req == "auto"
+        else [code_req]
+    )
+    by_camera: dict[int, list[tuple[Any, ...]]] = {}
+    for it in items:
+        by_camera.setdefault(int(it[2].camera_id), []).append(it)
+    records: list[dict[str, Any]] = []
+    groups: dict[int, tuple[str, int]] = {}
+    for cid in sorted(by_camera):
+        its = by_camera[cid]
+        inputs = [
+            ImageInput(
+                int(i), x, X, results[int(i)].runs, results[int(i)].record, results[int(i)].seed
+            )
+            for i, _, _, _, x, X in its
+        ]
+        shared = localize_shared(src.cameras[cid], inputs, codes, cfg)
+        srec = shared.record
+        srec["images_in_model"] = sum(1 for im in src.images.values() if int(im.camera_id) == cid)
+        warns: list[str] = []
+        rel = srec.get("focal_rel_std")
+        if shared.camera is not None and rel is not None and rel > cfg.max_focal_rel_std:
+            warns.append(
+                f"the shared focal length is poorly determined by the {len(shared.poses)} "
+                f"images (relative std {rel:.1%} > max_focal_rel_std {cfg.max_focal_rel_std:g})"
+            )
+        srec["warnings"] = warns
+        reject = bool(warns) and cfg.on_degenerate == "reject"
+        for i, _, _, _, x, X in its:
+            _apply_to_image(results[int(i)], shared, int(i), x, X, cfg, warns, reject)
+            if results[int(i)].record["localized"]:
+                groups[int(i)] = ("camera", cid)
+        records.append(srec)
+    return records, groups
+
+
+def _apply_to_image(res, shared: SharedResult, i: int, x, X, cfg, warns, reject) -> None:
+    """One image's record and arrays after the shared stage (its own estimate kept beside)."""
+    r = res.record
+    own_keys = ("localized", "reason", "distortion", "camera_model", "f", "mu", "lambda",
+                "inliers", "degenerate", "warnings", "focal_rel_std",
+                "reprojection_error_after_px")  # fmt: skip
+    r["own_estimate"] = {k: r[k] for k in own_keys if k in r}
+    if shared.camera is None or i not in shared.poses:
+        r["localized"] = False
+        r["reason"] = (
+            "not_posed_with_shared_camera ("
+            + (shared.record.get("reason") or "too few inliers with the shared camera")
+            + ")"
+            if len(x) >= cfg.min_matches
+            else r["reason"]
+        )
+        r["degenerate"], r["warnings"] = False, []
+        res.camera = res.cam_from_world = None
+        res.errors_after = np.zeros(0)
+        return
+    cam = shared.camera
+    R, t = shared.poses[i]
+    inl = shared.inliers[i]
+    e = shared.errors[i]
+    res.inliers = inl
+    r.update(
+        {
+            "shared": shared.how[i],
+            "camera_model": cam.model_name,
+            "distortion": shared.record["distortion"],
+            "f": shared.record["f"],
+            "inliers": int(inl.sum()),
+            "inlier_ratio": float(inl.mean()) if len(inl) else 0.0,
+            "reprojection_error_after_px": error_stats(e[inl]),
+            "reprojection_error_after_all_px": error_stats(e),
+            "cam_from_world": {"R": R.tolist(), "t": t.tolist()},
+            "degenerate": bool(warns),
+            "warnings": list(warns),
+        }
+    )
+    for k in ("mu", "lambda", "camera_vs_solver_inliers_max_px"):
+        r.pop(k, None)
+    if reject:
+        r["localized"] = False
+        r["reason"] = "degenerate: " + "; ".join(warns)
+        res.camera = res.cam_from_world = None
+        res.errors_after = np.zeros(0)
+        return
+    r["localized"], r["reason"] = True, None
+    res.camera = cam
+    res.cam_from_world = pycolmap.Rigid3d(pycolmap.Rotation3d(R), t)
+    res.errors_after = e[inl]
+    if res.curves:
+        r_u = res.curves["r_u"]
+        rays = np.column_stack([r_u, np.zeros_like(r_u), np.ones_like(r_u)])
+        pp0 = float(cam.principal_point_x)
+        res.curves = {k: v for k, v in res.curves.items() if not k.startswith("written")} | {
+            f"written {cam.model_name} (shared)": colmap_project(cam, rays)[:, 0] - pp0
+        }
