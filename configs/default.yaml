@@ -69,6 +69,10 @@ localize:
   candidates: ['D(1,0)', 'D(2,0)', 'D(3,0)', 'U(0,1)', 'U(1,0)', 'U(0,2)', 'U(0,3)']
   # distortion: auto: score = sum of min(e^2, max_error^2) / sigma^2 + auto_penalty * (distortion params) * ln(matches), sigma from the best candidate's median inlier error; the lowest score wins (1 = BIC; 2 prefers the simpler model a bit more)
   auto_penalty: 2.0
+  # shared: the images of one input camera keep ONE camera (per-image estimates, their consensus, then a joint refinement of all their poses and the shared focal length and distortion); per-image: every localised image gets its own camera (paper 001)
+  cameras: shared
+  # cameras: shared: joint refinements with re-selected inliers, at most this many
+  shared_rounds: 5
   # COLMAP model written per localised image; empty: D(1,0) SIMPLE_RADIAL, D(2,0) RADIAL, D(3,0) FULL_OPENCV, U(0,1) SIMPLE_DIVISION, other models refitted; any other name is refitted (least squares on a grid of rays through the inliers)
   camera_model: ''
   # MSAC threshold and inlier test, distorted reprojection error (px)

@@ -68,12 +68,12 @@ STEREO = SHARED_DATA / "opencv-stereo-chessboard"
 
 # (id, config, focal tolerance on the well-conditioned views, tolerance of the median focal).
 FISHEYE_CONFIGS = [
-    ("default", LocalizeConfig(), 0.05, 0.03),
-    ("D(2,0)", LocalizeConfig(distortion="D(2,0)"), 0.08, 0.05),
-    ("D(3,0)", LocalizeConfig(distortion="D(3,0)"), 0.05, 0.03),
-    ("U(0,1)", LocalizeConfig(distortion="U(0,1)"), 0.05, 0.03),
-    ("U(0,2)", LocalizeConfig(distortion="U(0,2)"), 0.05, 0.03),
-    ("U(0,3)", LocalizeConfig(distortion="U(0,3)"), 0.05, 0.03),
+    ("default", LocalizeConfig(cameras="per-image"), 0.05, 0.03),
+    ("D(2,0)", LocalizeConfig(cameras="per-image", distortion="D(2,0)"), 0.08, 0.05),
+    ("D(3,0)", LocalizeConfig(cameras="per-image", distortion="D(3,0)"), 0.05, 0.03),
+    ("U(0,1)", LocalizeConfig(cameras="per-image", distortion="U(0,1)"), 0.05, 0.03),
+    ("U(0,2)", LocalizeConfig(cameras="per-image", distortion="U(0,2)"), 0.05, 0.03),
+    ("U(0,3)", LocalizeConfig(cameras="per-image", distortion="U(0,3)"), 0.05, 0.03),
 ]
 STEREO_CONFIGS = [(name, cfg) for name, cfg, _, _ in FISHEYE_CONFIGS]
 # Nearly face-on views (tilt ~3 deg: f, depth and distortion trade off) and the views tilted
@@ -292,7 +292,7 @@ def test_localize_fisheye_reject_degenerate(fisheye_model):
     """on_degenerate: reject leaves the face-on views with their input pose and camera."""
     model, _ = fisheye_model
     rec = model.reconstruction
-    result = localize(model, LocalizeConfig(on_degenerate="reject"))
+    result = localize(model, LocalizeConfig(cameras="per-image", on_degenerate="reject"))
     by_name = {r["name"]: r for r in result.stats["images"]}
     out = result.reconstruction
     ids = {im.name: i for i, im in rec.images.items()}
@@ -378,3 +378,40 @@ def test_localize_stereo_13_of_13(stereo_model, cfg):
     assert len(table) == 13
     bad = [n for n, (rot, df) in table.items() if not (rot < 1.0 and abs(df) < 0.03)]
     assert not bad, _fmt(table, bad)
+
+
+def test_localize_fisheye_shared_camera_matches_the_joint_calibration(fisheye_model):
+    """Issue 13's target: the 24 views together determine what face-on views alone cannot. With
+    the default ``cameras: shared`` the one camera written must agree with the joint OpenCV
+    calibration of the same corners: 24/24, median rotation error <= 0.5 deg, f within 2%, dense
+    grid (over the corners' coverage) <= 2 px; per-image stays as it was (worse)."""
+    from radsfm.bench.localize_shared import grid_error_px
+
+    model, _ = fisheye_model
+    rec = model.reconstruction
+    truth = rec.cameras[1]
+    f_ref = float(np.mean(truth.params[:2]))
+    corners = np.vstack([np.array([p.xy for p in im.points2D]) for im in rec.images.values()])
+    lo, hi = corners.min(axis=0), corners.max(axis=0)
+    gx, gy = np.meshgrid(np.linspace(lo[0], hi[0], 40), np.linspace(lo[1], hi[1], 30))
+    grid = np.column_stack([gx.ravel(), gy.ravel()])
+    res = localize(model, LocalizeConfig(plots=False))
+    out = res.reconstruction
+    assert res.stats["images_localized"] == 24
+    assert {int(im.camera_id) for im in out.images.values()} == {1}
+    cam = out.cameras[1]
+    rot = [
+        rotation_error_deg(im.cam_from_world().rotation.matrix(),
+                           rec.images[i].cam_from_world().rotation.matrix())
+        for i, im in out.images.items()
+    ]  # fmt: skip
+    assert np.median(rot) <= 0.5, rot
+    f = float(np.mean([cam.params[i] for i in cam.focal_length_idxs()]))
+    assert abs(f / f_ref - 1) <= 0.02, (f, f_ref)
+    assert grid_error_px(cam, truth, grid) <= 2.0
+    per_image = localize(model, LocalizeConfig(cameras="per-image", plots=False))
+    worst = max(
+        grid_error_px(per_image.reconstruction.cameras[int(im.camera_id)], truth, grid)
+        for im in per_image.reconstruction.images.values()
+    )
+    assert worst > grid_error_px(cam, truth, grid)

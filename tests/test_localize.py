@@ -204,7 +204,7 @@ def test_localize_synthetic(camera_model, tmp_path):
     s = synthetic(camera_model)
     res = localize(
         Model.from_reconstruction(s.reconstruction),
-        LocalizeConfig(distortion=NATURAL[camera_model], threads=2),
+        LocalizeConfig(cameras="per-image", distortion=NATURAL[camera_model], threads=2),
     )
     assert res.stats["images_localized"] == 5
     check_localized(s, res, model_name=camera_model)
@@ -238,7 +238,7 @@ def test_localize_d33_full_opencv_rational():
     s = synthetic("FULL_OPENCV", distortion=(-0.25, 0.07, 0.0, 0.0, 0.01, 0.1, 0.02, 0.0))
     res = localize(
         Model.from_reconstruction(s.reconstruction),
-        LocalizeConfig(distortion="D(3,3)", threads=2),
+        LocalizeConfig(cameras="per-image", distortion="D(3,3)", threads=2),
     )
     assert res.stats["images_localized"] == 5
     check_localized(s, res, model_name="FULL_OPENCV")
@@ -250,7 +250,9 @@ def test_localize_d33_full_opencv_rational():
 @pytest.mark.parametrize("camera_model", ["RADIAL", "SIMPLE_RADIAL", "SIMPLE_DIVISION"])
 def test_auto_picks_the_true_model(camera_model):
     s = synthetic(camera_model, num_images=3)
-    res = localize(Model.from_reconstruction(s.reconstruction), LocalizeConfig(threads=3))
+    res = localize(
+        Model.from_reconstruction(s.reconstruction), LocalizeConfig(cameras="per-image", threads=3)
+    )
     assert res.stats["distortion_chosen"] == {NATURAL[camera_model]: 3}
     for r in res.stats["images"]:
         assert set(r["auto"]) == {
@@ -270,13 +272,16 @@ def test_auto_picks_the_true_model(camera_model):
 def test_refitted_model_and_explicit_camera_model():
     s = synthetic("SIMPLE_DIVISION", num_images=2)
     model = Model.from_reconstruction(s.reconstruction)
-    res = localize(model, LocalizeConfig(distortion="U(0,2)", threads=2))
+    res = localize(model, LocalizeConfig(cameras="per-image", distortion="U(0,2)", threads=2))
     for r in res.stats["images"]:
         assert r["localized"] and r["conversion"] == "refit"
         assert r["camera_model"] in ("FULL_OPENCV", "OPENCV_FISHEYE")
         assert r["fit_error_max_px"] < 0.1
     check_localized(s, res)
-    res = localize(model, LocalizeConfig(distortion="D(3,0)", camera_model="OPENCV_FISHEYE"))
+    res = localize(
+        model,
+        LocalizeConfig(cameras="per-image", distortion="D(3,0)", camera_model="OPENCV_FISHEYE"),
+    )
     for r in res.stats["images"]:
         assert r["localized"] and r["camera_model"] == "OPENCV_FISHEYE"
         assert r["conversion"] == "refit" and np.isfinite(r["fit_error_rms_px"])
@@ -297,7 +302,9 @@ def test_failed_images_keep_pose_and_camera():
         p.xy = rng.uniform(0, 3000, size=2)
     res = localize(
         Model.from_reconstruction(rec),
-        LocalizeConfig(distortion="D(2,0)", min_matches=min_matches, min_inliers=60),
+        LocalizeConfig(
+            cameras="per-image", distortion="D(2,0)", min_matches=min_matches, min_inliers=60
+        ),
     )
     by_id = {r["image_id"]: r for r in res.stats["images"]}
     assert by_id[few]["reason"].startswith("too_few_matches")
@@ -360,7 +367,7 @@ def test_image_selection_and_multi_sensor_frames(tmp_path):
     model = Model(rec, d_in, "bin")
     ids = select_images(model, ["image00002.png"])
     assert ids == [2]
-    res = localize(model, LocalizeConfig(distortion="D(2,0)"), ids)
+    res = localize(model, LocalizeConfig(cameras="per-image", distortion="D(2,0)"), ids)
     assert [r["image_id"] for r in res.stats["images"]] == [2]
     out = res.reconstruction
     d_out = tmp_path / "out"
@@ -423,7 +430,9 @@ def planar_board_model(tilts_deg, noise_px=0.3, seed=0, f=800.0, k=-0.08):
 
 def test_face_on_board_is_flagged_tilted_is_not():
     rec, poses, f_true = planar_board_model([2.0, 40.0])
-    res = localize(Model.from_reconstruction(rec), LocalizeConfig(distortion="D(1,0)"))
+    res = localize(
+        Model.from_reconstruction(rec), LocalizeConfig(cameras="per-image", distortion="D(1,0)")
+    )
     by_id = {r["image_id"]: r for r in res.stats["images"]}
     face_on, tilted = by_id[1], by_id[2]
     # keep (default): both written, the face-on one flagged with a warning naming the cause.
@@ -442,7 +451,8 @@ def test_face_on_board_is_flagged_tilted_is_not():
     ]
     # reject: the face-on image keeps its input pose and camera.
     res = localize(
-        Model.from_reconstruction(rec), LocalizeConfig(distortion="D(1,0)", on_degenerate="reject")
+        Model.from_reconstruction(rec),
+        LocalizeConfig(cameras="per-image", distortion="D(1,0)", on_degenerate="reject"),
     )
     by_id = {r["image_id"]: r for r in res.stats["images"]}
     assert not by_id[1]["localized"] and by_id[1]["reason"].startswith("degenerate: ")
@@ -459,7 +469,10 @@ def test_face_on_board_is_flagged_tilted_is_not():
 
 def test_focal_rel_std_small_for_a_well_conditioned_3d_scene():
     s = synthetic("RADIAL", num_images=3)
-    res = localize(Model.from_reconstruction(s.reconstruction), LocalizeConfig(distortion="D(2,0)"))
+    res = localize(
+        Model.from_reconstruction(s.reconstruction),
+        LocalizeConfig(cameras="per-image", distortion="D(2,0)"),
+    )
     for r in res.stats["images"]:
         assert r["localized"] and not r["degenerate"] and r["warnings"] == []
         assert not r["planar_scene"] and r["plane_normal_to_axis_deg"] is None
@@ -516,7 +529,9 @@ def test_focal_relative_std_matches_monte_carlo():
     fs, stds = [], []
     for seed in range(12):
         rec, _, f_true = planar_board_model([30.0], noise_px=0.5, seed=seed)
-        r = localize(Model.from_reconstruction(rec), LocalizeConfig(distortion="D(1,0)"))
+        r = localize(
+            Model.from_reconstruction(rec), LocalizeConfig(cameras="per-image", distortion="D(1,0)")
+        )
         rec_ = r.stats["images"][0]
         fs.append(rec_["f"] / f_true)
         stds.append(rec_["focal_rel_std"])
@@ -527,7 +542,8 @@ def test_focal_relative_std_matches_monte_carlo():
 def test_implausible_focal_and_degeneracy_config():
     rec, _, _ = planar_board_model([40.0])
     res = localize(
-        Model.from_reconstruction(rec), LocalizeConfig(distortion="D(1,0)", focal_range=[1.0, 20.0])
+        Model.from_reconstruction(rec),
+        LocalizeConfig(cameras="per-image", distortion="D(1,0)", focal_range=[1.0, 20.0]),
     )
     r = res.stats["images"][0]  # f = 800 px = 0.4 x the 2000 px diagonal
     assert r["degenerate"] and any("implausible focal length" in w for w in r["warnings"])
@@ -600,7 +616,17 @@ def test_cli_success(tmp_path, radial_dir, tree_hashes):
     before = tree_hashes(radial_dir)
     out = tmp_path / "out"
     r = invoke(
-        "localize", radial_dir, out, "--distortion", "D(2,0)", "--seed", "5", "--threads", "2"
+        "localize",
+        radial_dir,
+        out,
+        "--distortion",
+        "D(2,0)",
+        "--seed",
+        "5",
+        "--threads",
+        "2",
+        "--cameras",
+        "per-image",
     )
     assert r.exit_code == 0, r.output
     assert "radsfm localize" in r.output and f"wrote {out}" in r.output
@@ -664,6 +690,8 @@ def test_cli_images_filter(tmp_path, radial_dir):
         out,
         "--images",
         "image00002.png",
+        "--cameras",
+        "per-image",
         "-q",
         "--distortion",
         "d(2,0)",
@@ -736,7 +764,7 @@ def test_cli_degenerate_marker_and_reject(tmp_path):
     d.mkdir()
     rec.write_binary(str(d))
     out = tmp_path / "out"
-    r = invoke("localize", d, out, "--distortion", "D(1,0)")
+    r = invoke("localize", d, out, "--distortion", "D(1,0)", "--cameras", "per-image")
     assert r.exit_code == 0, r.output
     assert "degenerate" in r.output
     lines = [ln for ln in r.output.splitlines() if ln.startswith("warning: tilt2_1.png")]
@@ -747,7 +775,10 @@ def test_cli_degenerate_marker_and_reject(tmp_path):
     assert ims["tilt2_1.png"]["degenerate"] and not ims["tilt40_2.png"]["degenerate"]
     assert report["config"]["localize"]["on_degenerate"] == "keep"
     out2 = tmp_path / "out2"
-    r = invoke("localize", d, out2, "--distortion", "D(1,0)", "--on-degenerate", "reject")
+    r = invoke(
+        "localize", d, out2, "--distortion", "D(1,0)", "--on-degenerate", "reject", "--cameras",
+        "per-image",
+    )  # fmt: skip
     assert r.exit_code == 0, r.output
     assert "not written, input kept" in r.output
     back = pycolmap.Reconstruction(str(out2))

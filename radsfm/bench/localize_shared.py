@@ -194,10 +194,12 @@ def _fmt(v, spec: str) -> str:
 
 
 def run(quick: bool = False, seed: int = 0, console=None, data=None) -> dict[str, Any]:
-    figures = {
+    syn: dict[str, Any] = synthetic(seed, quick)
+    board: dict[str, Any] = chessboard(seed, data)
+    figures: dict[str, Any] = {
         "seed": seed,
-        "synthetic": synthetic(seed, quick),
-        "chessboard": chessboard(seed, data),
+        "synthetic": syn,
+        "chessboard": board,
     }
     if console is not None:
         from rich.table import Table
@@ -214,9 +216,9 @@ def run(quick: bool = False, seed: int = 0, console=None, data=None) -> dict[str
             "s",
         ):
             t.add_column(c, justify="left" if c in ("scene", "method") else "right")
-        rows = [(m, figures["synthetic"][m]) for m in ("RADIAL", "OPENCV_FISHEYE")]
-        if not figures["chessboard"].get("skipped"):
-            rows.append(("fisheye chessboard", figures["chessboard"]))
+        rows = [(m, syn[m]) for m in ("RADIAL", "OPENCV_FISHEYE")]
+        if not board.get("skipped"):
+            rows.append(("fisheye chessboard", board))
         for scene, row in rows:
             for method, r in row.items():
                 if not isinstance(r, dict):
@@ -232,7 +234,7 @@ def run(quick: bool = False, seed: int = 0, console=None, data=None) -> dict[str
                     f"{r['wall_s']:.2f}",
                 )
         console.print(t)
-        console.print(figures["synthetic"]["scene"])
-        if figures["chessboard"].get("skipped"):
-            console.print(f"chessboard skipped: {figures['chessboard']['reason']}")
+        console.print(syn["scene"])
+        if board.get("skipped"):
+            console.print(f"chessboard skipped: {board['reason']}")
     return figures

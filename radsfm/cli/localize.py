@@ -96,6 +96,15 @@ def degeneracy_lines(stats: dict[str, Any]) -> list[str]:
     + " (also written D20, U01, ...).",
 )
 @click.option(
+    "--cameras",
+    type=click.Choice(("shared", "per-image")),
+    default=None,
+    help="shared: the images of one input camera keep one camera, estimated jointly from all of "
+    "them (per-image estimates, their consensus, then one refinement of every pose and the "
+    "shared focal length and distortion); per-image: each localised image gets its own camera, "
+    f"as in paper 001 [default: {_D.cameras}].",
+)
+@click.option(
     "--camera-model",
     default=None,
     metavar="COLMAP_MODEL",
@@ -151,6 +160,7 @@ def command(
     output_path,
     images,
     distortion,
+    cameras,
     camera_model,
     max_error,
     min_iterations,
@@ -171,8 +181,10 @@ def command(
     INPUT is a COLMAP sparse model folder. For every selected registered image, its points2D linked
     to 3D points are its matches; its pose, focal length and distortion are ignored (only the
     principal point is kept), and LO-RANSAC over the 1D radial P5P and upgrade solvers of paper 001
-    estimates them again. OUTPUT is a new folder holding the model in the input's format, where each
-    localised image has its own new camera, report.json (per image: model chosen, inliers,
+    estimates them again; with --cameras shared (the default) the images of one input camera are
+    then refined together with one shared camera, which keeps the input camera's id when all its
+    images are localised. OUTPUT is a new folder holding the model in the input's format,
+    report.json (per image: model chosen, inliers,
     iterations, f, distortion, errors before/after, time) and plots/*.png. Images with too few
     matches, or that fail, keep their input pose and camera. Degenerate views (e.g. a planar scene
     seen nearly face-on, where f, depth and distortion trade off) are flagged in the table and in
@@ -195,6 +207,8 @@ def command(
     # Strings go through a quoted YAML scalar (a name like 'D(2,0)' or 'NO' stays a string).
     if distortion is not None:
         overrides.append(f"distortion='{distortion}'")
+    if cameras is not None:
+        overrides.append(f"cameras='{cameras}'")
     if camera_model is not None:
         overrides.append(f"camera_model='{camera_model.upper()}'")
     if on_degenerate is not None:

@@ -13,7 +13,7 @@ from __future__ import annotations
 import copy
 import struct
 import tempfile
-from collections.abc import Hashable
+from collections.abc import Hashable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -382,7 +382,7 @@ def write_model(rec: pycolmap.Reconstruction, path: Path, fmt: str) -> None:
 def apply_localizations(
     rec: pycolmap.Reconstruction,
     updates: dict[int, tuple[pycolmap.Camera, pycolmap.Rigid3d]],
-    groups: dict[int, Hashable] | None = None,
+    groups: Mapping[int, Hashable] | None = None,
 ) -> dict[int, int]:
     """Gives every image of ``updates`` a new camera (trivial rig, own frame) and pose; images
     with the same ``groups`` key share one new camera and its rig (the camera of the first of

@@ -49,6 +49,7 @@ def skew_batch(a: np.ndarray) -> np.ndarray:
     S[:, 1, 0], S[:, 2, 0], S[:, 2, 1] = a[:, 2], -a[:, 1], a[:, 0]
     return S
 
+
 MAX_ITERATIONS = 50
 
 
@@ -225,7 +226,9 @@ def refine_shared(
     std = np.zeros(0)
     n_res = sum(2 * int(np.all(np.isfinite(r), axis=1).sum()) for r in res)
     dof = n_res - 6 * len(views) - k
-    all_r = np.concatenate([r[np.all(np.isfinite(r), axis=1)].ravel() for r in res]) if res else []
+    all_r: Any = (
+        np.concatenate([r[np.all(np.isfinite(r), axis=1)].ravel() for r in res]) if res else []
+    )
     sigma = float(np.sqrt(np.sum(np.square(all_r)) / dof)) if dof > 0 else math.inf
     if k:
         S_last = _schur(cam, params, free, Rs, ts, views, c2)

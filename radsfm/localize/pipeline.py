@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable, Hashable
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -387,7 +387,7 @@ def localize(
     timings["localize_s"] = time.perf_counter() - t1
 
     shared_records: list[dict[str, Any]] = []
-    groups: dict[int, Hashable] = {}
+    groups: dict[int, tuple[str, int]] = {}
     if config.cameras == "shared":
         t_sh = time.perf_counter()
         shared_records, groups = share_cameras(src, results, items, config)

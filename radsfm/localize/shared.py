@@ -252,20 +252,20 @@ def _model_scores(fits: dict[str, _Fit], usable, cfg: LocalizeConfig) -> dict[st
     T = float(cfg.max_error)
     errs: dict[str, np.ndarray] = {}
     for m, fit in fits.items():
-        e = [
+        per_image = [
             _errors(fit.camera, *fit.poses[im.image_id], im.x, im.X)
             if im.image_id in fit.poses
             else np.full(len(im.x), np.inf)
             for im in usable
         ]
-        errs[m] = np.concatenate(e)
+        errs[m] = np.concatenate(per_image)
     medians = [float(np.median(e[e <= T])) for e in errs.values() if np.any(e <= T)]
     sigma = max(min(medians) / RAYLEIGH_MEDIAN, MIN_SIGMA_PX) if medians else 1.0
-    scores = {}
+    scores: dict[str, float] = {}
     for m, e in errs.items():
         k = len(refined_param_indices(fits[m].camera))
-        fit = float(np.sum(np.minimum(e**2, T * T))) / sigma**2
-        scores[m] = fit + float(cfg.auto_penalty) * k * math.log(max(len(e), 2))
+        data = float(np.sum(np.minimum(e**2, T * T))) / sigma**2
+        scores[m] = data + float(cfg.auto_penalty) * k * math.log(max(len(e), 2))
     return scores
 
 

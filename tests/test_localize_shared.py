@@ -1,0 +1,197 @@
+"""``localize.cameras: shared``: one camera per input camera, estimated from all its images.
+
+Ground truth: synthetic models (true camera and poses known) and, independently, COLMAP's way on
+the same model (a Ceres bundle adjustment of the poses and the shared intrinsics started from the
+TRUE poses, ``radsfm.bench.localize_shared.colmap_way``); the joint LM itself against the exact
+optimum of noise-free data."""
+
+from __future__ import annotations
+
+import copy
+import json
+
+import numpy as np
+import pycolmap
+import pytest
+from click.testing import CliRunner
+
+from radsfm.bench.localize_shared import _image_grid, colmap_way, grid_error_px, handed_out_model
+from radsfm.cli import cli
+from radsfm.config import LocalizeConfig
+from radsfm.geometry import rotation_angle_deg, rotation_from_vector
+from radsfm.io.colmap import Model
+from radsfm.localize import localize
+from radsfm.localize.joint_refinement import View, refine_shared
+from radsfm.localize.shared import ImageInput, RadialEstimate, localize_shared, model_distance_px
+
+
+@pytest.fixture(scope="module")
+def radial_scene():
+    """12 images of one RADIAL camera, 5% random observations, focal handed out 30% long."""
+    return handed_out_model("RADIAL", seed=1, num_images=12)
+
+
+def _focal(cam) -> float:
+    return float(np.mean([cam.params[i] for i in cam.focal_length_idxs()]))
+
+
+def test_shared_camera_is_one_camera_as_accurate_as_colmap_ba_from_the_truth(radial_scene):
+    rec, truth, truth_R = radial_scene
+    res = localize(Model.from_reconstruction(rec), LocalizeConfig(seed=0, plots=False))
+    out = res.reconstruction
+    assert res.stats["images_localized"] == 12
+    # one camera, the input's id, replaced in place (the input model is untouched)
+    assert sorted(out.cameras) == [1] and all(im.camera_id == 1 for im in out.images.values())
+    assert rec.cameras[1].model_name == "RADIAL" and abs(_focal(rec.cameras[1]) / 1300 - 1.3) < 1e-9
+    cam = out.cameras[1]
+    assert cam.model_name == "RADIAL"  # D(2,0) voted by all images together, exact conversion
+    assert set(res.stats["distortion_chosen"]) == {"D(2,0)"}
+    grid = _image_grid(truth.width, truth.height)
+    ours = grid_error_px(cam, truth, grid)
+    ba, _ = colmap_way(rec, 0)
+    theirs = grid_error_px(ba.cameras[1], truth, grid)
+    assert ours <= 1.2 * theirs + 0.005, (ours, theirs)
+    assert abs(_focal(cam) / _focal(truth) - 1) < 1e-3
+    for iid, im in out.images.items():
+        assert rotation_angle_deg(im.cam_from_world().rotation.matrix(), truth_R[iid]) < 0.02
+    # the report: the shared estimate with its uncertainty, each image's own estimate beside it
+    (srec,) = res.stats["shared_cameras"]
+    assert srec["camera_id_out"] == 1 and srec["in_place"]
+    f_std = srec["uncertainty"]["f"]["std"]
+    assert 0 < f_std < 2.0 and abs(srec["f"] - _focal(truth)) < 5 * f_std + 0.5
+    for r in res.stats["images"]:
+        assert r["shared"] in ("own estimate", "re-localised with the shared intrinsics")
+        assert r["own_estimate"]["f"] > 0 and r["f"] == pytest.approx(srec["f"])
+
+
+def test_per_image_gives_every_image_its_own_camera(radial_scene):
+    rec, _, _ = radial_scene
+    res = localize(
+        Model.from_reconstruction(rec), LocalizeConfig(cameras="per-image", seed=0, plots=False)
+    )
+    used = {int(im.camera_id) for im in res.reconstruction.images.values()}
+    assert len(used) == 12 and 1 not in used
+    assert "shared_cameras" not in res.stats
+
+
+def test_a_wrong_own_estimate_is_relocalised_with_the_shared_intrinsics(radial_scene):
+    """Image 3's own estimate is made 40% off in f: it must not be the consensus, and its pose
+    comes from the shared camera (P3P with the intrinsics fixed) instead of its own."""
+    rec, truth, truth_R = radial_scene
+    cfg = LocalizeConfig(seed=0, plots=False, distortion="D(2,0)", cameras="per-image")
+    res = localize(Model.from_reconstruction(rec), cfg)
+    inputs = []
+    for iid, r in sorted(res.images.items()):
+        runs = copy.deepcopy(r.runs)
+        if iid == 3:
+            runs["D20"]["f"] *= 1.4
+            runs["D20"]["R"] = rotation_from_vector(np.array([0.2, 0.0, 0.0])) @ np.asarray(
+                runs["D20"]["R"]
+            )
+        inputs.append(ImageInput(iid, r.points2D, r.points3D, runs, r.record, r.seed))
+    shared = localize_shared(rec.cameras[1], inputs, ["D20"], cfg)
+    assert shared.how[3] == "re-localised with the shared intrinsics"
+    assert all(shared.how[i] == "own estimate" for i in shared.how if i != 3)
+    assert shared.record["start_image_id"] != 3
+    R3 = shared.poses[3][0]
+    assert rotation_angle_deg(R3, truth_R[3]) < 0.02
+    assert abs(_focal(shared.camera) / _focal(truth) - 1) < 1e-3
+
+
+def test_model_distance_is_zero_for_the_same_model_and_grows_with_f():
+    rho = np.linspace(0, 1500, 50)
+    a = RadialEstimate(1300.0, (-0.25, 0.07), ())
+    assert model_distance_px(a, a, "D20", rho) < 1e-9
+    b = RadialEstimate(1300.0 * 1.01, (-0.25, 0.07), ())
+    d = model_distance_px(a, b, "D20", rho)
+    assert 1.0 < d < 15.0  # 1% of f: a few px over the radii
+
+
+def test_images_subset_gets_a_new_shared_camera_and_keeps_the_input_one(radial_scene):
+    rec, _, _ = radial_scene
+    res = localize(Model.from_reconstruction(rec), LocalizeConfig(seed=0, plots=False), [2, 5, 7])
+    out = res.reconstruction
+    assert res.stats["images_localized"] == 3
+    new = {int(out.images[i].camera_id) for i in (2, 5, 7)}
+    assert len(new) == 1 and 1 not in new  # one new camera for the three
+    assert out.cameras[1].params.tolist() == rec.cameras[1].params.tolist()  # input camera kept
+    assert all(out.images[i].camera_id == 1 for i in out.images if i not in (2, 5, 7))
+    (srec,) = res.stats["shared_cameras"]
+    assert not srec["in_place"] and srec["camera_id_out"] in new
+
+
+def test_joint_lm_reaches_the_exact_optimum_on_noise_free_data():
+    """Noise-free matches of 6 views of one OPENCV_FISHEYE camera: from poses 2 deg / 5 cm off
+    and the intrinsics 10% off, the LM must return the truth (the analytic Schur structure,
+    rotation Jacobian sign and parameter block are all exercised)."""
+    rng = np.random.default_rng(4)
+    truth = pycolmap.Camera.create_from_model_name(1, "OPENCV_FISHEYE", 600.0, 1200, 1000)
+    truth.params = [600.0, 602.0, 600.0, 500.0, 0.1, 0.02, -0.004, 0.001]
+    views, start = [], []
+    for _ in range(6):
+        R = rotation_from_vector(rng.normal(scale=0.3, size=3))
+        t = rng.normal(scale=0.3, size=3)
+        Xc = np.column_stack([rng.uniform(-1, 1, (300, 2)), np.ones(300)]) * rng.uniform(
+            2, 8, (300, 1)
+        )
+        X = (Xc - t) @ R  # R^T (Xc - t)
+        x = np.asarray(truth.img_from_cam(Xc))
+        views.append(View(R, t, x, X))
+        dR = rotation_from_vector(np.radians(2.0) * rng.normal(size=3) / np.sqrt(3))
+        start.append(View(dR @ R, t + rng.normal(scale=0.05, size=3), x, X))
+    cam0 = copy.copy(truth)
+    cam0.params = np.asarray(truth.params) * np.array([1.1, 1.1, 1, 1, 0.9, 1.1, 0.9, 1.1])
+    ref = refine_shared(cam0, start, loss_scale=4.0)
+    assert ref.converged and ref.cost_final < 1e-12
+    np.testing.assert_allclose(ref.camera.params, truth.params, rtol=1e-6, atol=1e-8)
+    for v, w in zip(ref.views, views, strict=True):
+        np.testing.assert_allclose(v.R, w.R, atol=1e-9)
+        np.testing.assert_allclose(v.t, w.t, atol=1e-8)
+    # the principal point was not touched
+    assert list(ref.camera.params[2:4]) == [600.0, 500.0]
+
+
+def test_joint_lm_uncertainty_matches_the_scatter_over_noise_draws():
+    """The reported std of f (poses marginalised) against the spread of f over 30 noisy draws."""
+    rng = np.random.default_rng(7)
+    truth = pycolmap.Camera.create_from_model_name(1, "SIMPLE_RADIAL", 800.0, 1000, 1000)
+    truth.params = [800.0, 500.0, 500.0, -0.05]
+    geo = []
+    for _ in range(4):
+        R = rotation_from_vector(rng.normal(scale=0.3, size=3))
+        t = rng.normal(scale=0.3, size=3)
+        Xc = np.column_stack([rng.uniform(-0.5, 0.5, (80, 2)), np.ones(80)]) * rng.uniform(
+            2, 8, (80, 1)
+        )
+        geo.append((R, t, (Xc - t) @ R, np.asarray(truth.img_from_cam(Xc))))
+    fs, stds = [], []
+    for _ in range(30):
+        vs = [View(R, t, x + rng.normal(scale=0.5, size=x.shape), X) for R, t, X, x in geo]
+        ref = refine_shared(truth, vs, loss_scale=50.0)
+        fs.append(ref.camera.params[0])
+        stds.append(ref.param_std[0])
+    spread, reported = float(np.std(fs)), float(np.median(stds))
+    assert 0.6 < reported / spread < 1.6, (reported, spread)
+
+
+def test_cli_default_keeps_the_cameras_and_reports_the_shared_estimate(tmp_path, radial_scene):
+    rec, _, _ = radial_scene
+    d = tmp_path / "in"
+    d.mkdir()
+    rec.write_binary(str(d))
+    out = tmp_path / "out"
+    r = CliRunner().invoke(cli, ["localize", str(d), str(out), "--set", "plots=false"])
+    assert r.exit_code == 0, r.output
+    got = pycolmap.Reconstruction(str(out))
+    assert sorted(got.cameras) == [1] and got.cameras[1].model_name == "RADIAL"
+    report = json.loads((out / "report.json").read_text())
+    assert report["config"]["localize"]["cameras"] == "shared"
+    assert report["stats"]["shared_cameras"][0]["images_localized"] == 12
+    out2 = tmp_path / "out2"
+    r = CliRunner().invoke(
+        cli, ["localize", str(d), str(out2), "--cameras", "per-image", "--set", "plots=false"]
+    )
+    assert r.exit_code == 0, r.output
+    assert len(pycolmap.Reconstruction(str(out2)).cameras) == 13  # input camera + 12 new
+    r = CliRunner().invoke(cli, ["localize", str(d), str(tmp_path / "o3"), "--cameras", "both"])
+    assert r.exit_code != 0 and "both" in r.output
