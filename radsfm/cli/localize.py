@@ -64,6 +64,28 @@ def localization_table(stats: dict[str, Any], timings: dict[str, float]):
     return t
 
 
+def shared_camera_lines(stats: dict[str, Any]) -> list[str]:
+    """One line per shared camera: model, f with its std, images posed and how; its warnings."""
+    lines = []
+    for c in stats.get("shared_cameras", []):
+        cid = c["camera_id_in"]
+        if c.get("reason"):
+            lines.append(f"[red]camera {cid}: not estimated[/] ({c['reason']})")
+            continue
+        f_std = (c.get("focal_rel_std") or 0.0) * c["f"]
+        where = "in place" if c.get("in_place") else f"written as camera {c.get('camera_id_out')}"
+        lines.append(
+            f"camera {cid} ({c['camera_model_in']} -> {c['camera_model']}, {where}): "
+            f"{c['distortion']}, f = {c['f']:.2f} +/- {f_std:.2g} px, "
+            f"{c['images_localized']}/{c['images']} images "
+            f"({c['images_own_estimate']} from their own estimate, "
+            f"{c['images_relocalized']} re-localised with the shared intrinsics)"
+        )
+        for w in c.get("warnings", []):
+            lines.append(f"[yellow]warning:[/] camera {cid}: {w}")
+    return lines
+
+
 def degeneracy_lines(stats: dict[str, Any]) -> list[str]:
     """One warning line per warning of every degenerate image (kept or rejected)."""
     lines = []
@@ -231,6 +253,8 @@ def command(
                 images=names,
             )
         console.print(localization_table(result.stats, result.timings))
+        for line in shared_camera_lines(result.stats):
+            console.print(line)
         for line in degeneracy_lines(result.stats):
             console.print(line)
         for w in result.stats["warnings"]:

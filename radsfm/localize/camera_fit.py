@@ -30,6 +30,7 @@ NATURAL_CAMERA = {
 }
 # Refit targets of the models without a COLMAP counterpart: the one that fits best is written.
 REFIT_TARGETS = ("FULL_OPENCV", "OPENCV_FISHEYE")
+MAX_OWN_RAYS = 400  # inlier rays added to the refit's grid of rays
 
 
 def _errors(uv: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -70,14 +71,18 @@ def exact_camera_params(
 
 def ray_grid(inlier_rays: np.ndarray, n: int) -> np.ndarray:
     """(M, 3) rays (p, 1) on an n x n grid over the bounding box of the inliers' pinhole points p,
-    restricted to |p| <= max |p| of the inliers (the range the model was estimated on)."""
+    restricted to |p| <= max |p| of the inliers (the range the model was estimated on), plus up
+    to MAX_OWN_RAYS of the inliers' own rays."""
     p = inlier_rays[:, :2] / inlier_rays[:, 2:3]
     lo, hi = p.min(axis=0), p.max(axis=0)
     gx, gy = np.meshgrid(np.linspace(lo[0], hi[0], n), np.linspace(lo[1], hi[1], n))
     g = np.column_stack([gx.ravel(), gy.ravel()])
     r_max = float(np.max(np.linalg.norm(p, axis=1)))
     g = g[np.linalg.norm(g, axis=1) <= r_max * (1 + 1e-12)]
-    g = np.vstack([g, p])  # the inliers' own rays too
+    # the inliers' own rays too (evenly subsampled: beyond a few hundred they add nothing to a
+    # fit of <= 12 parameters over the grid, and a refit's cost grows with the rays)
+    own = p[np.linspace(0, len(p) - 1, min(len(p), MAX_OWN_RAYS)).astype(int)] if len(p) else p
+    g = np.vstack([g, own])
     return np.column_stack([g, np.ones(len(g))])
 
 
