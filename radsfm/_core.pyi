@@ -366,11 +366,41 @@ class RansacOptions:
     def lo_max_rounds(self, arg: int, /) -> None: ...
 
     @property
+    def lo_max_points(self) -> int:
+        """
+        LO in the loop refines on at most this many inliers, evenly strided (0: all).
+        """
+
+    @lo_max_points.setter
+    def lo_max_points(self, arg: int, /) -> None: ...
+
+    @property
+    def lo_max_runs(self) -> int:
+        """
+        LO runs in the loop (only on a new best model, never twice from one inlier set).
+        """
+
+    @lo_max_runs.setter
+    def lo_max_runs(self, arg: int, /) -> None: ...
+
+    @property
     def final_refinement(self) -> bool:
-        """One more local optimisation of the best model after the loop."""
+        """
+        One more local optimisation of the best model after the loop, on all its inliers.
+        """
 
     @final_refinement.setter
     def final_refinement(self, arg: bool, /) -> None: ...
+
+    @property
+    def preemptive_points(self) -> int:
+        """
+        Subset size of the preemptive test (models that cannot match the best model's
+        inlier ratio on it are not scored on all the data; 0: off, off if N <= 2 m).
+        """
+
+    @preemptive_points.setter
+    def preemptive_points(self, arg: int, /) -> None: ...
 
     def check(self) -> None:
         """Raises ValueError naming the first invalid setting."""
@@ -391,9 +421,13 @@ def localize_radial(points2D: Annotated[NDArray[numpy.float64], dict(order='C', 
     RansacOptions.final_refinement).
 
     Returns a dict: success, R (3,3), t (3,) (cam_from_world, world units), f (PIXELS), mu,
-    lambda (lists), model, inliers (N,) bool, num_inliers, iterations, lo_runs,
-    models_evaluated, best_score (MSAC, px^2), mean_error_px (over inliers), message (why it
-    failed). Pixel convention of the distortion: h(r) = (1 + sum mu_k r^2k) / (1 + sum
+    lambda (lists), model, inliers (N,) bool, num_inliers, iterations, lo_runs, lo_skipped
+    (new best models without LO: same inlier set as an earlier LO, or lo_max_runs reached),
+    models_evaluated (camera hypotheses generated) = hypotheses_preempted (rejected by the
+    preemptive test on a subset) + hypotheses_scored_full, poses (1D radial P5P poses),
+    poses_rejected (by the radial checks before the upgrade), solutions_rejected (upgrade
+    solutions with f <= 0 or a non-monotone distortion over the sample), best_score (MSAC,
+    px^2), mean_error_px (over inliers), message (why it failed). Pixel convention of the distortion: h(r) = (1 + sum mu_k r^2k) / (1 + sum
     lambda_k r^2k) takes r = |p| (D: x - pp = f h(|p|) p, p pinhole projection) or
     r = |x - pp| / f (U: p = h(r) (x - pp) / f), i.e. radii in units of f pixels; these are
     scale-free, so mu and lambda are the same in normalised and pixel units and only f

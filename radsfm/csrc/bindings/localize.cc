@@ -128,8 +128,15 @@ void register_localize(nb::module_& m) {
       .def_rw("lo", &robust::RansacOptions::lo, "Local optimisation on every new best model.")
       .def_rw("lo_max_rounds", &robust::RansacOptions::lo_max_rounds,
               "Inliers -> refine -> rescore rounds per LO run (while improving).")
+      .def_rw("lo_max_points", &robust::RansacOptions::lo_max_points,
+              "LO in the loop refines on at most this many inliers, evenly strided (0: all).")
+      .def_rw("lo_max_runs", &robust::RansacOptions::lo_max_runs,
+              "LO runs in the loop (only on a new best model, never twice from one inlier set).")
       .def_rw("final_refinement", &robust::RansacOptions::final_refinement,
-              "One more local optimisation of the best model after the loop.")
+              "One more local optimisation of the best model after the loop, on all its inliers.")
+      .def_rw("preemptive_points", &robust::RansacOptions::preemptive_points,
+              "Subset size of the preemptive test (models that cannot match the best model's\n"
+              "inlier ratio on it are not scored on all the data; 0: off, off if N <= 2 m).")
       .def("check", &robust::RansacOptions::check,
            "Raises ValueError naming the first invalid setting.");
 
@@ -178,6 +185,13 @@ void register_localize(nb::module_& m) {
         d["iterations"] = res.stats.iterations;
         d["lo_runs"] = res.stats.lo_runs;
         d["models_evaluated"] = res.stats.models_evaluated;
+        d["hypotheses_scored_full"] = res.stats.models_scored_full;
+        d["hypotheses_preempted"] = res.stats.models_preempted;
+        d["poses"] = res.counters.poses;
+        d["poses_rejected"] =
+            res.counters.poses_rejected_sample + res.counters.poses_rejected_subset;
+        d["solutions_rejected"] = res.counters.solutions_rejected;
+        d["lo_skipped"] = res.stats.lo_skipped;
         d["best_score"] = res.stats.best_score;
         d["mean_error_px"] = res.mean_error_px;
         d["message"] = res.message;
@@ -200,9 +214,14 @@ void register_localize(nb::module_& m) {
       "each new best model), refine (final refinement of the best model,\n"
       "RansacOptions.final_refinement).\n\n"
       "Returns a dict: success, R (3,3), t (3,) (cam_from_world, world units), f (PIXELS), mu,\n"
-      "lambda (lists), model, inliers (N,) bool, num_inliers, iterations, lo_runs,\n"
-      "models_evaluated, best_score (MSAC, px^2), mean_error_px (over inliers), message (why it\n"
-      "failed). Pixel convention of the distortion: h(r) = (1 + sum mu_k r^2k) / (1 + sum\n"
+      "lambda (lists), model, inliers (N,) bool, num_inliers, iterations, lo_runs, lo_skipped\n"
+      "(new best models without LO: same inlier set as an earlier LO, or lo_max_runs reached),\n"
+      "models_evaluated (camera hypotheses generated) = hypotheses_preempted (rejected by the\n"
+      "preemptive test on a subset) + hypotheses_scored_full, poses (1D radial P5P poses),\n"
+      "poses_rejected (by the radial checks before the upgrade), solutions_rejected (upgrade\n"
+      "solutions with f <= 0 or a non-monotone distortion over the sample), best_score (MSAC,\n"
+      "px^2), mean_error_px (over inliers), message (why it failed). Pixel convention of the "
+      "distortion: h(r) = (1 + sum mu_k r^2k) / (1 + sum\n"
       "lambda_k r^2k) takes r = |p| (D: x - pp = f h(|p|) p, p pinhole projection) or\n"
       "r = |x - pp| / f (U: p = h(r) (x - pp) / f), i.e. radii in units of f pixels; these are\n"
       "scale-free, so mu and lambda are the same in normalised and pixel units and only f\n"

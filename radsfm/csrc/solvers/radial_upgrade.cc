@@ -253,11 +253,24 @@ void build_hidden_matrices(const Layout& L, const Prepared& P, std::vector<Eigen
     }
   }
   if (N > K) {  // compress to K rows spanning the dominant row combinations
-    Eigen::MatrixXd S(N, K * (n + 1));
+    const int C = K * (n + 1);
+    Eigen::MatrixXd S(N, C);
     for (int k = 0; k <= n; ++k) S.middleCols(k * K, K) = A[k];
-    Eigen::JacobiSVD<Eigen::MatrixXd> svd(S, Eigen::ComputeThinU);
-    const Eigen::MatrixXd W = svd.matrixU().leftCols(K).transpose();
-    for (int k = 0; k <= n; ++k) A[k] = W * A[k];
+    if (N > C) {
+      // Tall S = Q R: the dominant left singular vectors of S are Q U_R (U_R those of the C x C
+      // R), so U_K^T A_k = (U_R)_K^T Q^T A_k = (U_R)_K^T R(:, block k): the same compression as
+      // the thin SVD of S, at the cost of one Householder QR (the SVD of the tall S dominated the
+      // non-minimal D(3,3) upgrade of LO).
+      Eigen::HouseholderQR<Eigen::MatrixXd> qr(S);
+      const Eigen::MatrixXd R = qr.matrixQR().topRows(C).triangularView<Eigen::Upper>();
+      Eigen::JacobiSVD<Eigen::MatrixXd> svd(R, Eigen::ComputeFullU);
+      const Eigen::MatrixXd W = svd.matrixU().leftCols(K).transpose();
+      for (int k = 0; k <= n; ++k) A[k] = W * R.middleCols(k * K, K);
+    } else {
+      Eigen::JacobiSVD<Eigen::MatrixXd> svd(S, Eigen::ComputeThinU);
+      const Eigen::MatrixXd W = svd.matrixU().leftCols(K).transpose();
+      for (int k = 0; k <= n; ++k) A[k] = W * A[k];
+    }
   }
 }
 

@@ -35,8 +35,8 @@ struct RationalModelInfo {
   int np;  // numerator coefficients mu
   int nd;  // denominator coefficients lambda
   UpgradeSolverFn solve;
-  // Localisation: LM and the LO non-minimal fits stay on the runtime-sized, damped and polished
-  // path in every LO round (D(3,3): six poorly identifiable coefficients).
+  // Localisation: the LO non-minimal fits stay on the damped and polished path in every LO round
+  // (no model of the catalogue needs it now: D(3,3), which had it, is as accurate without).
   bool careful_refinement = false;
 
   constexpr int minimal_sample() const { return 2 + np + nd; }  // of the upgrade solver
@@ -47,7 +47,7 @@ inline constexpr RationalModelInfo kRationalModels[] = {
     {"D10", "D(1,0)", RadialModel::kDistortion, 1, 0, &upgrade_d10},
     {"D20", "D(2,0)", RadialModel::kDistortion, 2, 0, &upgrade_d20},
     {"D30", "D(3,0)", RadialModel::kDistortion, 3, 0, &upgrade_d30},
-    {"D33", "D(3,3)", RadialModel::kDistortion, 3, 3, &upgrade_d33, true},
+    {"D33", "D(3,3)", RadialModel::kDistortion, 3, 3, &upgrade_d33},
     {"U01", "U(0,1)", RadialModel::kUndistortion, 0, 1, &upgrade_u01_solver},
     {"U10", "U(1,0)", RadialModel::kUndistortion, 1, 0, &upgrade_u10},
     {"U02", "U(0,2)", RadialModel::kUndistortion, 0, 2, &upgrade_u02},

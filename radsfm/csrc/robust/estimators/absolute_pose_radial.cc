@@ -81,7 +81,7 @@ int model_id(const RadialCamera& cam) {
                                      static_cast<int>(cam.lambda.size()));
 }
 
-// D(3,3) and the like: refinement on the runtime-sized, damped and polished path.
+// Models flagged careful_refinement: damped and polished LO fits in every round.
 bool careful_refinement(int id) {
   return id >= 0 && radial::kRationalModels[id].careful_refinement;
 }
@@ -119,16 +119,16 @@ namespace {
 // Relative cost decrease (achieved, or predicted by the Gauss-Newton model) that ends LM.
 constexpr double kLmRelTol = 1e-10;
 
-// The Levenberg-Marquardt iteration shared by the runtime-sized refinement (D(3,3) and other
-// sizes) and FixedLm: damping lm * max(H_kk, 1e-12) on the diagonal of the normal equations,
-// lm / 10 on an accepted step, x 10 on a rejected one (give up above 1e8). Stops on a relative
-// decrease below kLmRelTol (achieved, or predicted for a nearly undamped step: |r + J d|^2 =
-// c + 2 g.d + d.H.d with g = J^T r and the undamped H = J^T J; without the prediction a converged
-// start costs a cost evaluation to confirm and the rejected steps at the optimum raise lm by 10x
-// each up to 1e8; a heavily damped step predicts little whether or not the point is optimal,
-// hence lm <= 1e-3), or on a step negligible against the parameters. `normal_equations(cam, &H,
-// &g)` and `cost(cam, &c)` return false where a point is not projectable; `apply(cam, d)` is the
-// update. Returns the final cost; *cam holds the best camera.
+// The Levenberg-Marquardt iteration shared by the runtime-sized refinement (models outside the
+// catalogue) and FixedLm (every catalogue model, D(3,3) included): damping lm * max(H_kk, 1e-12) on
+// the diagonal of the normal equations, lm / 10 on an accepted step, x 10 on a rejected one (give
+// up above 1e8). Stops on a relative decrease below kLmRelTol (achieved, or predicted for a nearly
+// undamped step: |r + J d|^2 = c + 2 g.d + d.H.d with g = J^T r and the undamped H = J^T J; without
+// the prediction a converged start costs a cost evaluation to confirm and the rejected steps at the
+// optimum raise lm by 10x each up to 1e8; a heavily damped step predicts little whether or not the
+// point is optimal, hence lm <= 1e-3), or on a step negligible against the parameters.
+// `normal_equations(cam, &H, &g)` and `cost(cam, &c)` return false where a point is not
+// projectable; `apply(cam, d)` is the update. Returns the final cost; *cam holds the best camera.
 template <class Mat, class Vec, class Cam, class NormalEquations, class Cost, class Apply>
 double levenberg_marquardt(Cam* cam, double c, int max_iterations,
                            const NormalEquations& normal_equations, const Cost& cost,
@@ -344,7 +344,7 @@ struct FixedLm {
 double refine_radial_camera_lm(const Points2D& x, const Points3D& X, const std::vector<int>& idx_in,
                                RadialCamera* cam, int max_iterations) {
   const int id = model_id(*cam);
-  if (id >= 0 && !careful_refinement(id))  // D(3,3) keeps the runtime-sized version
+  if (id >= 0)
     return dispatch_model(id, [&](auto tag) {
       using T = decltype(tag);
       return FixedLm<T::kModel, T::kNp, T::kNd>::run(x, X, idx_in, cam, max_iterations);
@@ -393,6 +393,59 @@ AbsolutePoseRadialEstimator::AbsolutePoseRadialEstimator(const Points2D& x, cons
   sample_size_ = std::max(5, spec.upgrade_minimal);
 }
 
+namespace {
+
+// Squared distance of the measured point xm from the radial half-line {s q, s >= 0} of a 1D
+// radial pose (q = the first two rows of R X + t): a lower bound of the reprojection error of
+// every full camera with that pose (its projection f S(|p|) p, S > 0, lies on the half-line).
+inline double radial_sq_error(const RadialPose1D& pose, const Eigen::Vector3d& X,
+                              const Eigen::Vector2d& xm) {
+  const Eigen::Vector2d q(pose.R.row(0).dot(X) + pose.t(0), pose.R.row(1).dot(X) + pose.t(1));
+  const double dot = xm.dot(q);
+  if (!(dot > 0)) return xm.squaredNorm();
+  const double cross = xm(0) * q(1) - xm(1) * q(0);
+  const double q2 = q.squaredNorm();
+  return q2 > 0 ? cross * cross / q2 : xm.squaredNorm();
+}
+
+// f > 0 and g(r) = r h(r) increasing on [0, rmax] (checked at kMonotoneSteps radii).
+constexpr int kMonotoneSteps = 16;
+template <class Cam>
+bool plausible_camera(const Cam& cam, double rmax) {
+  if (!(cam.f > 0) || !std::isfinite(cam.f) || !std::isfinite(rmax)) return false;
+  for (int k = 1; k <= kMonotoneSteps; ++k) {
+    const double r = rmax * k / kMonotoneSteps;
+    double dg;
+    const double h = cam.model.h_dg(r * r, &dg);
+    if (!(h > 0) || !(dg > 0) || !std::isfinite(h)) return false;
+  }
+  return true;
+}
+
+}  // namespace
+
+void AbsolutePoseRadialEstimator::set_preemption(const std::vector<int>& subset, int min_inliers,
+                                                 double thr_px) {
+  pre_subset_ = &subset;
+  pre_min_inliers_ = min_inliers;
+  const double thr = thr_px / scale_;
+  radial_thr2_ = thr * thr;
+}
+
+int AbsolutePoseRadialEstimator::count_inliers(const Model& m, double thr_px,
+                                               const std::vector<int>& subset) const {
+  const double thr = thr_px / scale_;
+  const double thr2 = thr * thr;
+  auto loop = [&](const auto& cam) {
+    int ni = 0;
+    for (int i : subset) ni += cam.truncated_sq_error(X_[i], x_[i], thr2) < thr2;
+    return ni;
+  };
+  const int id = model_id(m);
+  if (id < 0) return loop(GenericCamera{m});
+  return dispatch_model(id, [&](auto tag) { return loop(typename decltype(tag)::Camera(m)); });
+}
+
 void AbsolutePoseRadialEstimator::generate_models(const std::vector<int>& sample,
                                                   std::vector<Model>* models) {
   xs_.resize(sample.size());
@@ -402,6 +455,37 @@ void AbsolutePoseRadialEstimator::generate_models(const std::vector<int>& sample
     Xs_[k] = X_[sample[k]];
   }
   radial::p5p_radial_1d(xs_, Xs_, &poses_);
+  counters_.poses += static_cast<long>(poses_.size());
+  // Radial checks of each pose (see the header); the threshold comes with set_preemption.
+  if (radial_thr2_ > 0) {
+    size_t kept = 0;
+    for (size_t p = 0; p < poses_.size(); ++p) {
+      const RadialPose1D& pose = poses_[p];
+      bool ok = true;
+      for (size_t k = 5; k < xs_.size() && ok; ++k)
+        ok = radial_sq_error(pose, Xs_[k], xs_[k]) < radial_thr2_;
+      if (!ok) {
+        ++counters_.poses_rejected_sample;
+        continue;
+      }
+      if (pre_subset_ && pre_min_inliers_ > 0) {
+        const std::vector<int>& sub = *pre_subset_;
+        const int m = static_cast<int>(sub.size());
+        int ni = 0;
+        for (int k = 0; k < m; ++k) {
+          ni += radial_sq_error(pose, X_[sub[k]], x_[sub[k]]) < radial_thr2_;
+          if (ni >= pre_min_inliers_ || ni + (m - 1 - k) < pre_min_inliers_) break;
+        }
+        if (ni < pre_min_inliers_) {
+          ++counters_.poses_rejected_subset;
+          continue;
+        }
+      }
+      poses_[kept++] = pose;
+    }
+    poses_.resize(kept);
+  }
+  if (poses_.empty()) return;
   // The upgrade gets exactly its minimal K = 2 + np + nd points (the first K of the sample):
   // for K < 5 (D(1,0), D(2,0), U(0,1), U(1,0), U(0,2)) the remaining P5P points would make it
   // a non-minimal least-squares solve (Gram compression, eigensolver, Gauss-Newton over all
@@ -411,9 +495,33 @@ void AbsolutePoseRadialEstimator::generate_models(const std::vector<int>& sample
     xs_.resize(spec_.upgrade_minimal);
     Xs_.resize(spec_.upgrade_minimal);
   }
+  const bool undist = spec_.model == RadialModel::kUndistortion;
+  auto plausible = [&](const RadialCamera& c) {
+    // the sample's largest radius: pinhole |p| (D) or |x| / f (U)
+    double rmax = 0;
+    for (size_t k = 0; k < xs_.size(); ++k) {
+      if (undist) {
+        rmax = std::max(rmax, xs_[k].norm() / c.f);
+      } else {
+        const Eigen::Vector3d Xc = c.R * Xs_[k] + c.t;
+        if (!(Xc(2) > 0)) return false;
+        rmax = std::max(rmax, Xc.head<2>().norm() / Xc(2));
+      }
+    }
+    const int id = model_id(c);
+    if (id < 0) return c.f > 0 && std::isfinite(c.f);
+    return dispatch_model(id, [&](auto tag) {
+      return plausible_camera(typename decltype(tag)::Camera(c), rmax);
+    });
+  };
   for (const RadialPose1D& pose : poses_) {
     run_radial_upgrade(spec_, xs_, Xs_, pose, &cams_);
-    for (const RadialCamera& c : cams_) models->push_back(c);
+    for (const RadialCamera& c : cams_) {
+      if (plausible(c))
+        models->push_back(c);
+      else
+        ++counters_.solutions_rejected;
+    }
   }
 }
 
@@ -468,28 +576,31 @@ void AbsolutePoseRadialEstimator::squared_errors_px(const Model& m, std::vector<
 }
 
 void AbsolutePoseRadialEstimator::refine_model(const std::vector<int>& idx, Model* m) {
-  // Candidates: the current model and the non-minimal linear fits on the inliers (non-minimal
-  // P5P, then the damped upgrade (19)); the one with the lowest cost on the inliers
-  // (unprojectable points count as large errors) is refined by LM. The fits are skipped for a
-  // model that is the previous refinement's output (later LO rounds, and the final refinement
-  // of an LO result, start from an LM optimum on nearly the same inliers, which the linear fits
-  // practically never beat). They are linear only -- the SVD P5P and the upgrade's roots with
-  // the linear recovery (18)-(19), without the Gauss-Newton polishing of either -- since LM
-  // refines all parameters jointly right after (with the polishing, the two fits cost as much
-  // as the rest of the localisation, for no change in any result of `radsfm bench localize`).
-  // D(3,3), whose six poorly identifiable coefficients need the damped, polished fit as LM's
-  // start, keeps both polishings and runs the fits in every round.
+  // Candidates: the current model and the non-minimal linear fits on (at most kMaxFitPoints,
+  // evenly strided, of) the inliers (non-minimal P5P, then the damped upgrade (19)); the one with
+  // the lowest cost on those points (unprojectable points count as large errors) is refined by
+  // LM on all of idx. The fits are skipped for a model that is one of the last refinements'
+  // outputs (later LO rounds, and the final refinement of an LO result, start from an LM
+  // optimum on nearly the same inliers, which the linear fits practically never beat). They are
+  // linear only -- the SVD P5P and the upgrade's roots with the linear recovery (18)-(19),
+  // without the Gauss-Newton polishing of either -- since LM refines all parameters jointly
+  // right after (with the polishing, the two fits cost as much as the rest of the localisation,
+  // for no change in any result of `radsfm bench localize`). A model flagged careful_refinement
+  // in the catalogue would keep both polishings and run the fits in every round (D(3,3) did
+  // until its fits were bounded: on a few hundred points, LM from the linear fits is at least
+  // as accurate, at a tenth of the time).
   const bool careful = careful_refinement(spec_.id);
-  const bool same =
-      have_last_ && m->f == last_refined_.f && m->t == last_refined_.t && m->R == last_refined_.R;
+  bool same = false;
+  for (const RadialCamera& c : refined_) same = same || (m->f == c.f && m->t == c.t && m->R == c.R);
   const bool fresh = careful || !same;
   const bool polish = careful;
   if (refine_.nonminimal && fresh && static_cast<int>(idx.size()) > sample_size_) {
-    xs_.resize(idx.size());
-    Xs_.resize(idx.size());
-    for (size_t k = 0; k < idx.size(); ++k) {
-      xs_[k] = x_[idx[k]];
-      Xs_[k] = X_[idx[k]];
+    detail::strided_subset(idx, kMaxFitPoints, &fit_idx_);
+    xs_.resize(fit_idx_.size());
+    Xs_.resize(fit_idx_.size());
+    for (size_t k = 0; k < fit_idx_.size(); ++k) {
+      xs_[k] = x_[fit_idx_[k]];
+      Xs_[k] = X_[fit_idx_[k]];
     }
     radial::p5p_radial_1d_nonminimal(xs_, Xs_, &poses_, polish ? 10 : 0);
     radial::UpgradeOptions uopt;
@@ -522,8 +633,8 @@ void AbsolutePoseRadialEstimator::refine_model(const std::vector<int>& idx, Mode
     }
   }
   if (refine_.nonlinear) refine_radial_camera_lm(x_, X_, idx, m, refine_.max_lm_iterations);
-  last_refined_ = *m;
-  have_last_ = true;
+  if (refined_.size() >= kRememberRefined) refined_.erase(refined_.begin());
+  refined_.push_back(*m);
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -561,6 +672,7 @@ RadialLocalizeResult localize_radial(const std::vector<Eigen::Vector2d>& pixels,
   RadialCamera best;
   std::vector<int> inl;
   res.stats = lo_ransac(est, opt.ransac, &best, &inl);
+  res.counters = est.counters();
   if (!res.stats.found) {
     res.message = "no model found (degenerate data or all samples failed)";
     return res;

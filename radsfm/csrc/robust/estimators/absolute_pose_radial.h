@@ -76,10 +76,31 @@ class AbsolutePoseRadialEstimator {
 
   int sample_size() const { return sample_size_; }
   int num_data() const { return static_cast<int>(x_.size()); }
+  // P5P on the first 5 sample points, then, per 1D radial pose that passes the radial checks
+  // below, the upgrade on the first upgrade_minimal points; solutions failing the cheap checks
+  // below are dropped. Radial checks (the error across the radial half-line of a pose, which
+  // bounds the full error from below whatever f, t3 and the distortion): every further sample
+  // point (D(3,3): points 6-8) must be a radial inlier, and with set_preemption the pose needs
+  // at least min_inliers radial inliers on the subset. Cheap checks: f > 0, g' > 0 (g(r) =
+  // r h(r) increasing) on [0, the sample's largest radius] (D: pinhole radii; U: |x| / f).
   void generate_models(const std::vector<int>& sample, std::vector<Model>* models);
   double score_model(const Model& m, double thr_px, double best_score, int* num_inliers) const;
   void inliers(const Model& m, double thr_px, std::vector<int>* idx) const;
+  // Non-minimal fits on at most kMaxFitPoints of idx (evenly strided), LM on all of idx.
   void refine_model(const std::vector<int>& idx, Model* m);
+  // Preemptive verification (robust/lo_ransac.h).
+  int count_inliers(const Model& m, double thr_px, const std::vector<int>& subset) const;
+  void set_preemption(const std::vector<int>& subset, int min_inliers, double thr_px);
+
+  // Counters of generate_models.
+  struct Counters {
+    long poses = 0;                  // 1D radial poses from P5P
+    long poses_rejected_sample = 0;  // a further sample point is not a radial inlier
+    long poses_rejected_subset = 0;  // too few radial inliers on the preemptive subset
+    long solutions_rejected = 0;     // upgrade solutions failing the cheap checks
+  };
+  const Counters& counters() const { return counters_; }
+  static constexpr int kMaxFitPoints = 200;
 
   // Per-point squared pixel errors (infinity where not projectable).
   void squared_errors_px(const Model& m, std::vector<double>* e2) const;
@@ -96,8 +117,15 @@ class AbsolutePoseRadialEstimator {
   radial::Points3D Xs_;
   std::vector<radial::RadialPose1D> poses_;
   std::vector<radial::RadialCamera> cams_;
-  radial::RadialCamera last_refined_;  // output of the previous refine_model
-  bool have_last_ = false;
+  // outputs of the last refine_model calls (a model among them skips the non-minimal fits)
+  std::vector<radial::RadialCamera> refined_;
+  static constexpr size_t kRememberRefined = 8;
+  std::vector<int> fit_idx_;
+  // preemption (set_preemption); radial threshold in normalised units, squared
+  const std::vector<int>* pre_subset_ = nullptr;
+  int pre_min_inliers_ = 0;
+  double radial_thr2_ = 0;
+  Counters counters_;
 };
 
 struct RadialLocalizeOptions {
@@ -111,6 +139,7 @@ struct RadialLocalizeResult {
   radial::RadialCamera camera;  // f in PIXELS; R, t cam_from_world; mu, lambda scale-free
   std::vector<char> inlier_mask;
   RansacStats stats;
+  AbsolutePoseRadialEstimator::Counters counters;
   double mean_error_px = 0;  // over the inliers
 };
 
