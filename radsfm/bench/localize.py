@@ -10,12 +10,15 @@
    (LO-RANSAC over P5P + upgrade, LM) against `pycolmap.estimate_and_refine_absolute_pose`
    (COLMAP's P4Pf RANSAC with ``estimate_focal_length`` + refinement of the focal length and the
    extra params, camera of the model matching the data) on the same matches in the same process:
-   500 matches, 30% uniform outliers, 1 px noise, 1920 x 1080 image, f in [1000, 1500] px and
-   strong distortion of each model's type (~15-25% at the image corner). Figures: median time,
+   500 and 7000 matches per image (``Sizes.matches``), 30% uniform outliers, 1 px noise,
+   1920 x 1080 image, f in [1000, 1500] px and strong distortion of each model's type (~15-25% at
+   the image corner; D(3,3): OpenCV's rational model, COLMAP FULL_OPENCV). Figures: median time,
    rotation error, relative focal error, the paper's Sec. 5.3 dense-grid distortion error
    (undistort an image grid with the true model, re-distort with the estimate -- for the
    undistortion models U the other way round, as in the paper), recall of the true inliers,
-   success (returned a pose) and "correct" (rotation < 1 deg and focal within 2%) rates.
+   success (returned a pose) and "correct" (rotation < 1 deg and focal within 2%) rates; for
+   radsfm also the camera hypotheses generated and those scored on all the matches (the rest
+   were rejected by the preemptive test of robust/lo_ransac.h).
 3. The real fisheye chessboard (`/work/shared/data/ros-fisheye-chessboard/mono`, 24 photos): model
    from `radsfm.datasets.chessboard.chessboard_model` (OpenCV fisheye calibration as reference),
    `radsfm.localize.localize` per distortion model and auto, against COLMAP's way (unknown focal,
@@ -89,6 +92,8 @@ TRUE_DISTORTION: dict[str, tuple[list[float], list[float]]] = {
     "U10": ([0.15], []),
     "U02": ([], [-0.15, 0.01]),
     "U03": ([], [-0.15, 0.01, -0.001]),
+    # OpenCV's rational model k1..k3 / k4..k6 (monotone over the image for f >= 1000 px)
+    "D33": ([-0.05, 0.01, -0.0005], [0.1, 0.01, 0.0005]),
 }
 # The COLMAP camera model given to pycolmap for each kind of data ("exact" when it contains the
 # true model; U(1,0), U(0,2), U(0,3) have no COLMAP counterpart: the closest, the division model).
@@ -100,6 +105,7 @@ COLMAP_MODEL: dict[str, tuple[str, bool]] = {
     "U10": ("SIMPLE_DIVISION", False),
     "U02": ("SIMPLE_DIVISION", False),
     "U03": ("SIMPLE_DIVISION", False),
+    "D33": ("FULL_OPENCV", True),
 }
 # RANSAC settings shared by both estimators (ours: localize_radial's defaults).
 MAX_ERROR_PX = 12.0
@@ -128,17 +134,24 @@ class Sizes:
     solver_instances: int = 50  # random instances per solver
     solver_iterations: int = 2000  # calls per instance in the C++ timing loop
     images_per_model: int = 50
-    matches: int = 500
+    # matches per image: one localisation table per entry (an int: one size)
+    matches: int | tuple[int, ...] = (500, 7000)
     outlier_ratio: float = 0.3
     noise_px: float = 1.0
-    models: tuple[str, ...] = ("D10", "D20", "D30", "U01", "U10", "U02", "U03")
+    models: tuple[str, ...] = ("D10", "D20", "D30", "U01", "U10", "U02", "U03", "D33")
     grid: tuple[int, int] = (64, 36)  # dense distortion grid over the image
     colmap: bool = True  # run pycolmap on the same matches
     chessboard: bool = True
 
 
 FULL = Sizes()
-QUICK = Sizes(solver_instances=10, solver_iterations=500, images_per_model=10)
+QUICK = Sizes(solver_instances=10, solver_iterations=500, images_per_model=5)
+
+
+def match_counts(sizes: Sizes) -> tuple[int, ...]:
+    """The matches-per-image sizes of the localisation tables."""
+    m = sizes.matches
+    return (int(m),) if isinstance(m, int | np.integer) else tuple(int(v) for v in m)
 
 
 # --- small helpers --------------------------------------------------------------------------------
@@ -281,7 +294,10 @@ def _image_grid(nx: int, ny: int) -> np.ndarray:
     return np.column_stack([gx.ravel(), gy.ravel()])
 
 
-def make_scene(rng: np.random.Generator, code: str, sizes: Sizes) -> Scene:
+def make_scene(
+    rng: np.random.Generator, code: str, sizes: Sizes, matches: int | None = None
+) -> Scene:
+    """A seeded scene of `matches` (default: the first of sizes.matches) 2D-3D matches."""
     grid = _image_grid(*sizes.grid)
     for _ in range(100):
         f = float(rng.uniform(*FOCAL_RANGE))
@@ -298,7 +314,7 @@ def make_scene(rng: np.random.Generator, code: str, sizes: Sizes) -> Scene:
             break
     else:  # pragma: no cover - the templates above are invertible over the image
         raise RuntimeError(f"no invertible {code} camera found")
-    n = sizes.matches
+    n = int(matches if matches is not None else match_counts(sizes)[0])
     x_true = rng.uniform([0, 0], [WIDTH, HEIGHT], size=(n, 2))
     rays, ok = _undistort_px(x_true, f, mu, lam, code, pp)
     assert ok.all()
@@ -376,6 +392,9 @@ def run_ours(sc: Scene, seed: int) -> dict[str, Any]:
         inlier_recall=_recall(r["inliers"], sc.inlier),
         num_inliers=int(r["num_inliers"]),
         iterations=int(r["iterations"]),
+        poses=int(r["poses"]),
+        hypotheses=int(r["models_evaluated"]),
+        hypotheses_scored_full=int(r["hypotheses_scored_full"]),
     )
     return out
 
@@ -451,17 +470,25 @@ def _summary(runs: list[dict[str, Any]]) -> dict[str, Any]:
         "median_focal_error_rel": _median(r["focal_error_rel"] for r in ok),
         "median_grid_error_px": _median(r["grid_error_px"] for r in ok),
         "median_inlier_recall": _median(r["inlier_recall"] for r in ok),
-        "median_ransac_iterations": _median(r.get("iterations") for r in ok),  # radsfm only
+        # radsfm only: RANSAC iterations, 1D radial poses, camera hypotheses (upgrade solutions
+        # of the poses that passed the radial checks), those scored on all the matches
+        "median_ransac_iterations": _median(r.get("iterations") for r in ok),
+        "median_poses": _median(r.get("poses") for r in ok),
+        "median_hypotheses": _median(r.get("hypotheses") for r in ok),
+        "median_hypotheses_scored_full": _median(r.get("hypotheses_scored_full") for r in ok),
     }
 
 
-def localisation(seed: int, sizes: Sizes) -> dict[str, Any]:
+def localisation(seed: int, sizes: Sizes, matches: int | None = None) -> dict[str, Any]:
+    """Per model: radsfm and pycolmap on the same scenes of `matches` (default: the first of
+    sizes.matches) matches each."""
+    n = int(matches if matches is not None else match_counts(sizes)[0])
     out: dict[str, Any] = {}
     for k, code in enumerate(sizes.models):
-        rng = np.random.default_rng(seed * 1_000_003 + 17 * k + 5)
+        rng = np.random.default_rng((seed, 17 * k + 5, n))
         ours, colmap = [], []
         for i in range(sizes.images_per_model):
-            sc = make_scene(rng, code, sizes)
+            sc = make_scene(rng, code, sizes, n)
             s = seed * 100_000 + 1000 * k + i
             ours.append(run_ours(sc, s))
             if sizes.colmap:
@@ -661,48 +688,68 @@ def run(
         )
     show(t)
 
-    # 2. per-image LO-RANSAC localisation vs pycolmap
-    figures["localization"] = localisation(seed, sizes)
-    t = Table(
-        title=f"per-image localisation, {sizes.matches} matches, {100 * sizes.outlier_ratio:g}% "
-        f"outliers, {sizes.noise_px:g} px noise, {WIDTH}x{HEIGHT}, f {FOCAL_RANGE[0]:g}-"
-        f"{FOCAL_RANGE[1]:g} px, {sizes.images_per_model} images/model: radsfm / "
-        "pycolmap.estimate_and_refine_absolute_pose (same matches, threshold "
-        f"{MAX_ERROR_PX:g} px, {MIN_ITERATIONS}-{MAX_ITERATIONS} iterations, "
-        f"confidence {CONFIDENCE})"
-    )
-    for c in ("data", "method", "time (ms)", "COLMAP / ours", "rot. err (deg)", "focal err",
-              "grid err (px)", "inlier recall", "success", "correct"):  # fmt: skip
-        t.add_column(c, justify="right", no_wrap=c == "method")
+    # 2. per-image LO-RANSAC localisation vs pycolmap, one table per number of matches
     from radsfm.rational import paper_name
 
-    for code, v in figures["localization"].items():
-        rows = [("radsfm", v["radsfm"], "")]
-        if "colmap" in v:
-            cam = v["colmap_camera_model"] + ("" if v["colmap_model_exact"] else " (approx.)")
-            rows.append(("COLMAP " + cam, v["colmap"],
-                         _fmt(v.get("speedup_colmap_over_radsfm"), ".1f", 1, "x")))  # fmt: skip
-        for j, (method, a, ratio) in enumerate(rows):
-            t.add_row(
-                paper_name(code) if j == 0 else "",
-                method,
-                _fmt(a["median_time_s"], ".2f", 1e3),
-                ratio,
-                _fmt(a["median_rotation_error_deg"], ".3f"),
-                _fmt(a["median_focal_error_rel"], ".2f", 100, "%"),
-                _fmt(a["median_grid_error_px"], ".2f"),
-                _fmt(a["median_inlier_recall"], ".1f", 100, "%"),
-                _fmt(a["success_rate"], ".0f", 100, "%"),
-                _fmt(a["correct_rate"], ".0f", 100, "%"),
-                end_section=j == len(rows) - 1,
-            )
-    show(t)
+    by_matches: dict[str, Any] = {}
+    for n in match_counts(sizes):
+        loc = by_matches[str(n)] = localisation(seed, sizes, n)
+        t = Table(
+            title=f"per-image localisation, {n} matches, {100 * sizes.outlier_ratio:g}% "
+            f"outliers, {sizes.noise_px:g} px noise, {WIDTH}x{HEIGHT}, f {FOCAL_RANGE[0]:g}-"
+            f"{FOCAL_RANGE[1]:g} px, {sizes.images_per_model} images/model: radsfm / "
+            "pycolmap.estimate_and_refine_absolute_pose (same matches, threshold "
+            f"{MAX_ERROR_PX:g} px, {MIN_ITERATIONS}-{MAX_ITERATIONS} iterations, "
+            f"confidence {CONFIDENCE})"
+        )
+        for c in ("data", "method", "time (ms)", "COLMAP / ours", "rot. err (deg)", "focal err",
+                  "grid err (px)", "inlier recall", "success", "correct",
+                  "poses / cams / full"):  # fmt: skip
+            t.add_column(c, justify="right", no_wrap=c == "method")
+        for code, v in loc.items():
+            rows = [("radsfm", v["radsfm"], "")]
+            if "colmap" in v:
+                cam = v["colmap_camera_model"] + ("" if v["colmap_model_exact"] else " (approx.)")
+                rows.append(("COLMAP " + cam, v["colmap"],
+                             _fmt(v.get("speedup_colmap_over_radsfm"), ".1f", 1, "x")))  # fmt: skip
+            for j, (method, a, ratio) in enumerate(rows):
+                hyp = ""
+                if a.get("median_hypotheses") is not None:
+                    hyp = " / ".join(
+                        _fmt(a[k], ".0f")
+                        for k in (
+                            "median_poses",
+                            "median_hypotheses",
+                            "median_hypotheses_scored_full",
+                        )
+                    )
+                t.add_row(
+                    paper_name(code) if j == 0 else "",
+                    method,
+                    _fmt(a["median_time_s"], ".2f", 1e3),
+                    ratio,
+                    _fmt(a["median_rotation_error_deg"], ".3f"),
+                    _fmt(a["median_focal_error_rel"], ".2f", 100, "%"),
+                    _fmt(a["median_grid_error_px"], ".2f"),
+                    _fmt(a["median_inlier_recall"], ".1f", 100, "%"),
+                    _fmt(a["success_rate"], ".0f", 100, "%"),
+                    _fmt(a["correct_rate"], ".0f", 100, "%"),
+                    hyp,
+                    end_section=j == len(rows) - 1,
+                )
+        show(t)
+    # the first size under "localization" (as with one size), every size by its match count
+    figures["localization"] = next(iter(by_matches.values()))
+    figures["localization_by_matches"] = by_matches
     if console is not None:
         console.print(
             f"  correct: rotation < {CORRECT_ROT_DEG:g} deg and focal within "
             f"{100 * CORRECT_FOCAL_REL:g}%; accuracies are medians over the images with a pose; "
             "grid err: paper 001 Sec. 5.3 (median over a "
-            f"{sizes.grid[0]}x{sizes.grid[1]} image grid)"
+            f"{sizes.grid[0]}x{sizes.grid[1]} image grid); poses / cams / full (radsfm, median "
+            "per image): 1D radial P5P poses, camera hypotheses upgraded from the poses that "
+            "passed the radial checks, hypotheses scored on all the matches (the others "
+            "rejected by the preemptive test on a subset)"
         )
 
     # 3. real fisheye chessboard
