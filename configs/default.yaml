@@ -73,6 +73,8 @@ localize:
   cameras: shared
   # cameras: shared: joint refinements with re-selected inliers, at most this many
   shared_rounds: 5
+  # cameras: shared: refine the principal point too in the joint refinement (many views determine it; kept from the input when its std exceeds 2 px or it leaves the image)
+  refine_principal_point: false
   # COLMAP model written per localised image; empty: D(1,0) SIMPLE_RADIAL, D(2,0) RADIAL, D(3,0) FULL_OPENCV, U(0,1) SIMPLE_DIVISION, other models refitted; any other name is refitted (least squares on a grid of rays through the inliers)
   camera_model: ''
   # MSAC threshold and inlier test, distorted reprojection error (px)
@@ -167,6 +169,37 @@ known_rotation:
   # HiGHS random seed
   seed: 0
   # write plots/*.png (bisection convergence, residual histograms)
+  plots: true
+
+# radsfm refine (localize, retriangulate and bundle adjustment in rounds; the localize and retriangulate sections above apply to its steps)
+refine:
+  # auto: the camera model is chosen from the data (a short bundle adjustment of each of the input's model and model_candidates on a subsample, compared by the auto score; then localize's own choice per camera), or a COLMAP model name used throughout
+  camera_model: auto
+  # camera_model: auto: the COLMAP models tried beside the input's
+  model_candidates: [OPENCV_FISHEYE, FULL_OPENCV, RADIAL]
+  # the steps of a round, in order: localize (shared cameras), retriangulate, ba
+  steps: [localize, retriangulate, ba]
+  # rounds at most; a round that does not lower the cost ends the run
+  rounds: 3
+  # bundle adjustment: Cauchy loss scale and COLMAP's filter threshold (px)
+  max_error: 4.0
+  # COLMAP's filter: points below this angle are removed (deg)
+  min_tri_angle: 1.5
+  # bundle adjustment: Ceres iterations
+  ba_max_iterations: 100
+  # camera_model: auto: 3D points (evenly subsampled) of the model-selection runs
+  select_points: 400
+  # the 3D points are known (a calibration target): bundle adjustment keeps them, and retriangulate is skipped
+  fix_points: false
+  # localize's joint refinement of each shared camera refines its principal point
+  refine_principal_point: true
+  # a round must lower the cost (median error) by this fraction to continue
+  min_improvement: 0.01
+  # seed of every random choice (localize's and retriangulate's too)
+  seed: 0
+  # worker threads (0 = all cores)
+  threads: 0
+  # write plots/*.png
   plots: true
 
 # radsfm batch (the commands on every model under a folder, one summary)

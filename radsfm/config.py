@@ -298,6 +298,11 @@ class LocalizeConfig(EngineOptions):
     shared_rounds: int = _opt(
         5, "cameras: shared: joint refinements with re-selected inliers, at most this many"
     )
+    refine_principal_point: bool = _opt(
+        False,
+        "cameras: shared: refine the principal point too in the joint refinement (many views "
+        "determine it; kept from the input when its std exceeds 2 px or it leaves the image)",
+    )
     camera_model: str = _opt(
         "",
         "COLMAP model written per localised image; empty: D(1,0) SIMPLE_RADIAL, D(2,0) RADIAL, "
@@ -511,6 +516,75 @@ class KnownRotationConfig:
 BATCH_COMMANDS = ("retriangulate", "localize", "known-rotation")
 
 
+REFINE_STEPS = ("localize", "retriangulate", "ba")
+
+
+@dataclass(frozen=True)
+class RefineConfig:
+    camera_model: str = _opt(
+        "auto",
+        "auto: the camera model is chosen from the data (a short bundle adjustment of each of "
+        "the input's model and model_candidates on a subsample, compared by the auto score; then "
+        "localize's own choice per camera), or a COLMAP model name used throughout",
+    )
+    model_candidates: list = _opt(
+        ["OPENCV_FISHEYE", "FULL_OPENCV", "RADIAL"],
+        "camera_model: auto: the COLMAP models tried beside the input's",
+    )
+    steps: list = _opt(
+        list(REFINE_STEPS),
+        "the steps of a round, in order: localize (shared cameras), retriangulate, ba",
+    )
+    rounds: int = _opt(3, "rounds at most; a round that does not lower the cost ends the run")
+    max_error: float = _opt(
+        4.0, "bundle adjustment: Cauchy loss scale and COLMAP's filter threshold (px)"
+    )
+    min_tri_angle: float = _opt(1.5, "COLMAP's filter: points below this angle are removed (deg)")
+    ba_max_iterations: int = _opt(100, "bundle adjustment: Ceres iterations")
+    select_points: int = _opt(
+        400, "camera_model: auto: 3D points (evenly subsampled) of the model-selection runs"
+    )
+    fix_points: bool = _opt(
+        False,
+        "the 3D points are known (a calibration target): bundle adjustment keeps them, and "
+        "retriangulate is skipped",
+    )
+    refine_principal_point: bool = _opt(
+        True, "localize's joint refinement of each shared camera refines its principal point"
+    )
+    min_improvement: float = _opt(
+        0.01, "a round must lower the cost (median error) by this fraction to continue"
+    )
+    seed: int = _opt(0, "seed of every random choice (localize's and retriangulate's too)")
+    threads: int = _opt(0, "worker threads (0 = all cores)")
+    plots: bool = _opt(True, "write plots/*.png")
+
+    def check(self) -> None:
+        _check_common(self, "refine")
+        if self.camera_model != "auto":
+            check_camera_model(self.camera_model, "refine.camera_model")
+        for m in self.model_candidates:
+            check_camera_model(str(m), "refine.model_candidates")
+        bad = [s for s in self.steps if s not in REFINE_STEPS]
+        if bad or not self.steps:
+            raise ConfigError(
+                f"refine.steps must be a non-empty list of {', '.join(REFINE_STEPS)}, got "
+                f"{list(self.steps)}"
+            )
+        if not 1 <= self.rounds <= 100:
+            raise ConfigError("refine.rounds must be in [1, 100]")
+        if not 0 < self.max_error < float("inf"):
+            raise ConfigError("refine.max_error must be a finite number > 0 px")
+        if not 0 <= self.min_tri_angle < 90:
+            raise ConfigError("refine.min_tri_angle must be in [0, 90) deg")
+        if self.ba_max_iterations < 1 or self.select_points < 100:
+            raise ConfigError("refine.ba_max_iterations must be >= 1, select_points >= 100")
+        if not 0 <= self.min_improvement < 1:
+            raise ConfigError("refine.min_improvement must be in [0, 1)")
+        if self.threads < 0 or self.seed < 0:
+            raise ConfigError("refine.threads and refine.seed must be >= 0")
+
+
 @dataclass(frozen=True)
 class BatchConfig:
     commands: list = _opt(
@@ -587,6 +661,11 @@ class Config:
         "radsfm known-rotation (L-infinity positions and points of 1D radial cameras, then "
         "full cameras)",
     )
+    refine: RefineConfig = _opt(
+        RefineConfig(),
+        "radsfm refine (localize, retriangulate and bundle adjustment in rounds; the localize "
+        "and retriangulate sections above apply to its steps)",
+    )
     batch: BatchConfig = _opt(
         BatchConfig(), "radsfm batch (the commands on every model under a folder, one summary)"
     )
@@ -596,6 +675,7 @@ class Config:
         self.retriangulate.check()
         self.localize.check()
         self.known_rotation.check()
+        self.refine.check()
         self.batch.check()
         self.demo.check()
 
@@ -726,8 +806,14 @@ def load_config(
         if items is not None and isinstance(value, list) and any("(" in x for x in items):
             value = items  # model names such as D(1,0) contain commas
         parts = key.split(".")
-        if section is not None and parts[0] not in {f.name for f in fields(Config)}:
-            parts = [section, *parts]
+        if section is not None:
+            # a bare key is the section's own option first (retriangulate's `refine` is not the
+            # refine section), then a section name, then the section's again (unknown: its error)
+            own = {f.name for f in fields(getattr(cfg, section))}
+            if (len(parts) == 1 and parts[0] in own) or parts[0] not in {
+                f.name for f in fields(Config)
+            }:
+                parts = [section, *parts]
         nested: Any = value
         for p in reversed(parts):
             nested = {p: nested}

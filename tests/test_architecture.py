@@ -35,6 +35,7 @@ LAYERS: list[tuple[str, ...]] = [
         "radsfm.datasets",
         "radsfm.baselines",
     ),
+    ("radsfm.refine",),  # chains the commands
     ("radsfm.batch", "radsfm.demo", "radsfm.bench"),
     ("radsfm.cli",),
 ]

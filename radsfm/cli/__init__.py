@@ -44,6 +44,7 @@ def cli() -> None:
       retriangulate  re-triangulate every track with ITD, optimal in the distorted image
       localize       pose, focal length and distortion of images from their 2D-3D matches
       known-rotation L-infinity positions and points from known rotations, then full cameras
+      refine         localize, retriangulate and bundle-adjust in rounds: a better model
       batch          the commands on every model under a folder, one summary (local or Dask)
       demo           synthesise a GoPro-like model and re-triangulate it
       bench          benchmarks against the papers' figures and COLMAP
@@ -51,11 +52,12 @@ def cli() -> None:
 
 
 def _register() -> None:
-    from radsfm.cli import batch, bench, demo, known_rotation, localize, retriangulate
+    from radsfm.cli import batch, bench, demo, known_rotation, localize, refine, retriangulate
 
     cli.add_command(retriangulate.command)
     cli.add_command(localize.command)
     cli.add_command(known_rotation.command)
+    cli.add_command(refine.command)
     cli.add_command(batch.command)
     cli.add_command(demo.command)
     cli.add_command(bench.command)

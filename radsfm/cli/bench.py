@@ -6,7 +6,14 @@ import click
 
 from radsfm.cli.common import user_errors
 
-BENCHMARKS = ("retriangulate", "localize", "localize-shared", "known-rotation", "papers")
+BENCHMARKS = (
+    "retriangulate",
+    "localize",
+    "localize-shared",
+    "known-rotation",
+    "refine",
+    "papers",
+)
 
 
 @click.command("bench")
@@ -55,6 +62,9 @@ def command(name, quick, seed, data_dir, json_out, out_dir):
     known-rotation paper 002 Table 1 (L-infinity, inliers, registered 3D-RMS all/inliers; radial
                    vs pinhole with distortion (18) injected) on synthetic and real geometry;
                    LP and wall time against the number of observations.
+    refine         a ~150 deg fisheye room walk handed out as SIMPLE_RADIAL at 1.4 x f with
+                   poses and points off: radsfm refine (auto model) against COLMAP's bundle
+                   adjustment with the handed-out model and with OPENCV_FISHEYE chosen by hand.
     papers         the papers' real-data tables reproduced on the chessboard sets of
                    ../shared/data, ours beside the papers': paper 000 Tables 2-5 (ITD vs IT),
                    paper 001 Tables 4-5 (rational models from a checkerboard); writes
@@ -74,6 +84,10 @@ def command(name, quick, seed, data_dir, json_out, out_dir):
         figures = run(quick=quick, seed=seed, console=console, data=data_dir)
     elif name == "localize-shared":
         from radsfm.bench.localize_shared import run
+
+        figures = run(quick=quick, seed=seed, console=console, data=data_dir)
+    elif name == "refine":
+        from radsfm.bench.refine import run
 
         figures = run(quick=quick, seed=seed, console=console, data=data_dir)
     elif name == "known-rotation":

@@ -72,16 +72,18 @@ class SharedRefinement:
     iterations: int
     converged: bool
     param_names: list[str]  # the refined parameters, in order
+    param_indices: list[int]  # their indices in camera.params
     param_std: np.ndarray  # their standard deviations (poses marginalised); inf if undetermined
     sigma_px: float  # residual scale of the covariance
     residuals: list[np.ndarray] = field(default_factory=list)  # per view, px (final)
 
 
-def refined_param_indices(camera: pycolmap.Camera) -> list[int]:
-    """Focal length(s) and extra params of a COLMAP camera (the principal point stays fixed)."""
-    return sorted(
-        int(i) for i in list(camera.focal_length_idxs()) + list(camera.extra_params_idxs())
-    )
+def refined_param_indices(camera: pycolmap.Camera, principal_point: bool = False) -> list[int]:
+    """Focal length(s) and extra params of a COLMAP camera, and the principal point if asked."""
+    idx = list(camera.focal_length_idxs()) + list(camera.extra_params_idxs())
+    if principal_point:
+        idx += list(camera.principal_point_idxs())
+    return sorted(int(i) for i in idx)
 
 
 def _camera_args(camera: pycolmap.Camera, params: np.ndarray) -> tuple[int, int, int, np.ndarray]:
@@ -119,13 +121,14 @@ def refine_shared(
     loss_scale: float,
     refine_intrinsics: bool = True,
     max_iterations: int = MAX_ITERATIONS,
+    refine_principal_point: bool = False,
 ) -> SharedRefinement:
     """Joint LM (module docstring) from ``camera`` and the views' poses; nothing is modified in
     place. ``loss_scale`` is the Cauchy scale in px. ``refine_intrinsics=False`` refines the poses
     only (each view independently: the Schur complement is empty)."""
     cam = copy.copy(camera)
     params = np.asarray(cam.params, dtype=np.float64).copy()
-    free = refined_param_indices(cam) if refine_intrinsics else []
+    free = refined_param_indices(cam, refine_principal_point) if refine_intrinsics else []
     k = len(free)
     Rs = [np.asarray(v.R, dtype=np.float64).copy() for v in views]
     ts = [np.asarray(v.t, dtype=np.float64).reshape(3).copy() for v in views]
@@ -247,6 +250,7 @@ def refine_shared(
         iterations=it,
         converged=converged,
         param_names=[names[i] if i < len(names) else f"p{i}" for i in free],
+        param_indices=list(free),
         param_std=std,
         sigma_px=sigma,
         residuals=res,
@@ -290,8 +294,6 @@ def summary(ref: SharedRefinement) -> dict[str, Any]:
         "sigma_px": float(ref.sigma_px),
         "params": {
             n: {"value": float(ref.camera.params[i]), "std": float(s)}
-            for n, i, s in zip(
-                ref.param_names, refined_param_indices(ref.camera), ref.param_std, strict=False
-            )
+            for n, i, s in zip(ref.param_names, ref.param_indices, ref.param_std, strict=False)
         },
     }

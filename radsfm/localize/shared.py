@@ -19,6 +19,9 @@ Paper 001 localises each image on its own; a COLMAP model mostly shares a camera
    inliers (``joint_refinement.refine_shared``), inliers re-selected with the joint camera, repeated
    until the inlier sets are stable (at most ``shared_rounds``); the covariance of the intrinsics
    (poses marginalised) is reported as their uncertainty.
+
+Long module: one algorithm (vote, medoid, per-model joint fits and their comparison, the records
+of the camera and its images) whose steps share the same per-image inputs.
 """
 
 from __future__ import annotations
@@ -42,6 +45,7 @@ from radsfm.report.stats import error_stats
 MEDOID_CANDIDATES = 30  # images tried as the consensus start (most inliers first)
 MEDOID_COMPARE = 100  # images each candidate is compared with
 RELOCALIZED = "re-localised with the shared intrinsics"
+PP_MAX_STD_PX = 2.0  # a refined principal point less certain than this is not used
 FIT_RAYS = 2000  # inlier rays (evenly subsampled) that bound the refit's ray grid
 MEDOID_RADII = 200  # quantiles of the inliers' pixel radii the estimates are compared on
 
@@ -186,8 +190,11 @@ class _Fit:
     start: dict[str, Any] = field(default_factory=dict)
 
 
-def _fit_shared(camera, usable, est0, estimates, code, rho, cfg: LocalizeConfig) -> _Fit | None:
-    """Steps 3-4 of the module docstring for one start camera."""
+def _fit_shared(
+    camera, usable, est0, estimates, code, rho, cfg: LocalizeConfig, principal_point: bool
+) -> _Fit | None:
+    """Steps 3-4 of the module docstring for one start camera (``principal_point``: refined
+    too)."""
     poses: dict[int, tuple[np.ndarray, np.ndarray]] = {}
     inliers: dict[int, np.ndarray] = {}
     how: dict[int, str] = {}
@@ -218,7 +225,12 @@ def _fit_shared(camera, usable, est0, estimates, code, rho, cfg: LocalizeConfig)
             View(poses[i][0], poses[i][1], by_id[i].x[inliers[i]], by_id[i].X[inliers[i]])
             for i in ids
         ]
-        ref = refine_shared(camera, views, loss_scale=0.5 * float(cfg.max_error))
+        ref = refine_shared(
+            camera,
+            views,
+            loss_scale=0.5 * float(cfg.max_error),
+            refine_principal_point=principal_point,
+        )
         camera = ref.camera
         changed = 0
         for i, v in zip(ids, ref.views, strict=True):
@@ -245,6 +257,15 @@ def _fit_shared(camera, usable, est0, estimates, code, rho, cfg: LocalizeConfig)
     return _Fit(camera, poses, inliers, how, rounds, ref)
 
 
+def _principal_point_ok(fit: _Fit) -> bool:
+    """The refined principal point is determined (std <= PP_MAX_STD_PX) and inside the image."""
+    cam = fit.camera
+    std = summary(fit.ref)["params"]
+    s = [std[n]["std"] for n in ("cx", "cy") if n in std]
+    inside = 0 <= cam.principal_point_x <= cam.width and 0 <= cam.principal_point_y <= cam.height
+    return bool(s) and max(s) <= PP_MAX_STD_PX and inside
+
+
 def _model_scores(fits: dict[str, _Fit], usable, cfg: LocalizeConfig) -> dict[str, float]:
     """The auto score of each joint fit: sum over every match of every image of min(e^2, T^2) /
     sigma^2 (an image a fit could not pose counts all its matches at T) + auto_penalty * (refined
@@ -263,7 +284,7 @@ def _model_scores(fits: dict[str, _Fit], usable, cfg: LocalizeConfig) -> dict[st
     sigma = max(min(medians) / RAYLEIGH_MEDIAN, MIN_SIGMA_PX) if medians else 1.0
     scores: dict[str, float] = {}
     for m, e in errs.items():
-        k = len(refined_param_indices(fits[m].camera))
+        k = len(refined_param_indices(fits[m].camera, cfg.refine_principal_point))
         data = float(np.sum(np.minimum(e**2, T * T))) / sigma**2
         scores[m] = data + float(cfg.auto_penalty) * k * math.log(max(len(e), 2))
     return scores
@@ -314,9 +335,10 @@ def localize_shared(
         return out
 
     # 2. consensus start: the medoid of the estimates, as a COLMAP camera fitted over the rays
-    # of every image's inliers (exact where COLMAP has the model). Without a natural COLMAP model
-    # each refit target is tried and the joint fits compared by the auto score (truncated
-    # squared errors over every match + auto_penalty * parameters * ln(matches)).
+    # of every image's inliers (exact where COLMAP has the model). Unless camera_model is given,
+    # the exact conversion and each refit target are tried and the joint fits compared by the
+    # auto score (truncated squared errors over every match + auto_penalty * parameters *
+    # ln(matches)).
     rho = np.quantile(np.concatenate(radii), np.linspace(0.0, 1.0, MEDOID_RADII))
     start_id = medoid(estimates, counts, code, rho)
     est0 = estimates[start_id]
@@ -325,10 +347,9 @@ def localize_shared(
     ray_set = ray_set[np.linspace(0, len(ray_set) - 1, min(len(ray_set), FIT_RAYS)).astype(int)]
     if cfg.camera_model:
         targets: tuple[str, ...] = (cfg.camera_model.upper(),)
-    elif code in NATURAL_CAMERA:
-        targets = (NATURAL_CAMERA[code],)
-    else:
-        targets = REFIT_TARGETS
+    else:  # the exact conversion competes with the refits (the lens may be closer to them)
+        natural = (NATURAL_CAMERA[code],) if code in NATURAL_CAMERA else ()
+        targets = tuple(dict.fromkeys(natural + REFIT_TARGETS))
     by_id = {im.image_id: im for im in usable}
     fits: dict[str, _Fit] = {}
     for target in targets:
@@ -341,7 +362,14 @@ def localize_shared(
             rec[f"conversion_{target}"] = f"failed ({type(e).__name__}: {e})"
             continue
         camera.camera_id = int(camera_in.camera_id)
-        one = _fit_shared(camera, usable, est0, estimates, code, rho, cfg)
+        one = _fit_shared(
+            camera, usable, est0, estimates, code, rho, cfg, cfg.refine_principal_point
+        )
+        if one is not None and cfg.refine_principal_point and not _principal_point_ok(one):
+            fixed_pp = _fit_shared(camera, usable, est0, estimates, code, rho, cfg, False)
+            if fixed_pp is not None:
+                fixed_pp.start["principal_point"] = "kept: not determined by the images"
+                one = fixed_pp
         if one is not None:
             one.start = {"params": [float(v) for v in camera.params], **fit}
             fits[target] = one

@@ -1,0 +1,144 @@
+"""``radsfm bench refine``: a broken wide-angle model repaired, against COLMAP's way.
+
+The scene (``radsfm.synthetic.room``): a walk of N images through a 10 x 8 x 3 m room with one
+~150-degree OPENCV_FISHEYE camera (1600 x 1200, f = 420 px, 0.5 px noise), handed out as one
+SIMPLE_RADIAL camera at 1.4 x the focal length, rotations 8 deg off, centres 1 m and points 1 m
+off (Gaussian). Same input, same run:
+
+* ``radsfm refine`` with ``camera_model: auto`` (nothing chosen by the user);
+* COLMAP's way: Ceres bundle adjustment of poses, points and intrinsics (Cauchy loss at 4 px),
+  COLMAP's filter (4 px, 1.5 deg), a second adjustment (``radsfm.refine.bundle.bundle_adjust``,
+  which is exactly that), once with the handed-out SIMPLE_RADIAL and once switched by hand to
+  OPENCV_FISHEYE at the handed-out focal length.
+
+Errors after a similarity alignment of the camera centres to the truth (Umeyama): median
+rotation (deg), centre (m) and point (m) errors, dense-grid error of the camera (px, 40 x 40
+pixels over the image through the true camera's rays), observations kept of the truth's.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+import pycolmap
+
+from radsfm.bench.localize_shared import _image_grid, grid_error_px
+from radsfm.config import Config, RefineConfig
+from radsfm.geometry import rotation_angle_deg, umeyama
+from radsfm.io.colmap import Model
+from radsfm.refine import refine
+from radsfm.refine.bundle import bundle_adjust, convert_camera
+from radsfm.synthetic.room import RoomOptions, RoomScene, make_room_scene
+
+MAX_ERROR_PX = 4.0
+MIN_TRI_ANGLE = 1.5
+
+
+def evaluate(rec: pycolmap.Reconstruction, scene: RoomScene, wall: float) -> dict[str, Any]:
+    """The errors of the module docstring."""
+    ids = [int(i) for i, im in rec.images.items() if im.has_pose and i in scene.true_poses]
+    if len(ids) < 3:
+        return {"images_registered": len(ids), "wall_s": wall}
+    C = np.array([rec.images[i].projection_center() for i in ids])
+    Ct = np.array([-scene.true_poses[i][:, :3].T @ scene.true_poses[i][:, 3] for i in ids])
+    s, Q, d = umeyama(C, Ct)
+    rot = [
+        rotation_angle_deg(
+            rec.images[i].cam_from_world().rotation.matrix() @ Q.T, scene.true_poses[i][:, :3]
+        )
+        for i in ids
+    ]
+    cen = np.linalg.norm(s * C @ Q.T + d - Ct, axis=1)
+    pts = [
+        float(np.linalg.norm(s * Q @ p.xyz + d - scene.true_points[pid]))
+        for pid, p in rec.points3D.items()
+        if pid in scene.true_points
+    ]
+    truth = scene.true_camera
+    grid = _image_grid(int(truth.width), int(truth.height))
+    cams = {int(rec.images[i].camera_id) for i in ids}
+    return {
+        "images_registered": len(ids),
+        "camera_models": sorted({rec.cameras[c].model_name for c in cams}),
+        "median_rotation_error_deg": float(np.median(rot)),
+        "median_center_error_m": float(np.median(cen)),
+        "median_point_error_m": float(np.median(pts)) if pts else None,
+        "median_grid_error_px": float(
+            np.median([grid_error_px(rec.cameras[c], truth, grid) for c in cams])
+        ),  # fmt: skip
+        "observations_kept": int(rec.compute_num_observations()),
+        "observations_truth": int(scene.reconstruction.compute_num_observations()),
+        "wall_s": wall,
+    }
+
+
+def colmap_way(scene: RoomScene, model_name: str | None, threads: int) -> dict[str, Any]:
+    rec = pycolmap.Reconstruction(scene.reconstruction)
+    t0 = time.perf_counter()
+    if model_name:
+        rec.cameras[1] = convert_camera(rec.cameras[1], model_name)
+    try:
+        bundle_adjust(rec, MAX_ERROR_PX, MIN_TRI_ANGLE, 100, threads)
+    except (RuntimeError, ValueError) as e:
+        return {"failed": f"{type(e).__name__}: {e}"}
+    return evaluate(rec, scene, time.perf_counter() - t0)
+
+
+def room(num_images: int, seed: int, threads: int) -> dict[str, Any]:
+    scene = make_room_scene(RoomOptions(num_images=num_images, num_points=60 * num_images,
+                                        seed=seed))  # fmt: skip
+    out: dict[str, Any] = {
+        "scene": f"{num_images} images, {scene.reconstruction.num_points3D()} points, "
+        f"{scene.reconstruction.compute_num_observations()} observations; OPENCV_FISHEYE "
+        "~150 deg handed out as SIMPLE_RADIAL x1.4 f, rotations 8 deg, centres 1 m, points 1 m off",
+        "threads": threads,
+    }
+    cfg = Config(refine=RefineConfig(plots=False, seed=seed, threads=threads))
+    t0 = time.perf_counter()
+    res = refine(Model.from_reconstruction(scene.reconstruction), cfg)
+    out["radsfm refine (auto)"] = {
+        **evaluate(res.reconstruction, scene, time.perf_counter() - t0),
+        "chosen": res.stats["selection"].get("chosen"),
+        "timings": res.timings,
+    }
+    out["colmap BA, SIMPLE_RADIAL as handed out"] = colmap_way(scene, None, threads)
+    out["colmap BA, OPENCV_FISHEYE by hand"] = colmap_way(scene, "OPENCV_FISHEYE", threads)
+    return out
+
+
+def _fmt(v, spec: str) -> str:
+    return "-" if v is None else format(v, spec)
+
+
+def run(quick: bool = False, seed: int = 0, console=None, data=None) -> dict[str, Any]:
+    figures: dict[str, Any] = {"seed": seed, "rooms": {}}
+    for n in (20,) if quick else (60, 120):
+        for threads in (1, 2):
+            figures["rooms"][f"{n} images, {threads} thread(s)"] = room(n, seed, threads)
+    if console is not None:
+        from rich.table import Table
+
+        t = Table(title="radsfm bench refine", header_style="bold")
+        for c in ("scene", "method", "rot deg", "centre m", "point m", "grid px", "obs", "s"):
+            t.add_column(c, justify="left" if c in ("scene", "method") else "right")
+        for name, row in figures["rooms"].items():
+            for method, r in row.items():
+                if not isinstance(r, dict) or "timings" in r and "wall_s" not in r:
+                    continue
+                if "failed" in r or "median_rotation_error_deg" not in r:
+                    t.add_row(name, method, "failed", "", "", "", "", "")
+                    continue
+                t.add_row(
+                    name,
+                    method,
+                    _fmt(r["median_rotation_error_deg"], ".4f"),
+                    _fmt(r["median_center_error_m"], ".4f"),
+                    _fmt(r["median_point_error_m"], ".4f"),
+                    _fmt(r["median_grid_error_px"], ".3f"),
+                    f"{r['observations_kept']}/{r['observations_truth']}",
+                    f"{r['wall_s']:.1f}",
+                )
+        console.print(t)
+    return figures

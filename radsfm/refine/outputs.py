@@ -1,0 +1,74 @@
+"""``radsfm refine`` folder in, folder out: the model, report.json and plots."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from radsfm.config import Config, to_dict
+from radsfm.io.colmap import write_model
+from radsfm.io.run import run_command
+from radsfm.refine.bundle import observation_errors
+from radsfm.refine.pipeline import RefineResult, input_observations, refine
+
+
+def write_outputs(out_dir: Path, result: RefineResult, model_format: str, config: Config) -> None:
+    t = time.perf_counter()
+    write_model(result.reconstruction, out_dir, model_format)
+    result.timings["write_model_s"] = time.perf_counter() - t
+    eb, ea = result.errors_before, result.errors_after
+    if config.refine.plots and eb is not None and ea is not None:
+        from radsfm.report import plots  # matplotlib: only when drawing
+
+        t = time.perf_counter()
+        (out_dir / "plots").mkdir(exist_ok=True)
+        plots.plot_residual_histogram(
+            out_dir / "plots" / "residuals.png",
+            eb[np.isfinite(eb)],
+            ea[np.isfinite(ea)],
+            config.refine.max_error,
+            "input -> refined, the input's observations",
+        )
+        result.timings["plots_s"] = time.perf_counter() - t
+
+
+def main(
+    input_path: str | Path,
+    output_path: str | Path,
+    config: Config = Config(),  # noqa: B008 (frozen)
+    overwrite: bool = False,
+    progress: Callable[[str], None] | None = None,
+) -> tuple[RefineResult, dict[str, Any]]:
+    """Folder in, folder out: reads INPUT, refines it, writes OUTPUT atomically; never touches
+    INPUT. Raises ModelError / ConfigError on bad input."""
+    config.check()
+
+    def solve(model):
+        result = refine(model, config, progress=progress)
+        obs = input_observations(model.reconstruction)
+        result.errors_before = observation_errors(model.reconstruction, obs)
+        result.errors_after = observation_errors(result.reconstruction, obs)
+        return result
+
+    def write(out_dir, result, model_format, report):
+        write_outputs(out_dir, result, model_format, config)
+
+    return run_command(
+        "refine",
+        input_path,
+        output_path,
+        solve,
+        write,
+        config={
+            "refine": to_dict(config.refine),
+            "localize": to_dict(config.localize),
+            "retriangulate": to_dict(config.retriangulate),
+        },
+        seed=config.refine.seed,
+        overwrite=overwrite,
+        plots=config.refine.plots,
+    )

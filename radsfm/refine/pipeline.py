@@ -1,0 +1,342 @@
+"""``radsfm refine``: localise, re-triangulate and bundle-adjust in rounds (issue 15).
+
+``refine(model, config)`` is the library entry point. From the input model (its matches; poses,
+points and intrinsics only as a start):
+
+1. the camera model: ``refine.camera_model: auto`` gives each camera the best of its input model
+   and ``model_candidates`` (COLMAP models at the input focal length, zero distortion), by a short
+   bundle adjustment of each on an even subsample of the points and the auto score of the fit
+   (truncated squared errors over the subsample's observations + parameters x ln(observations));
+   a model name is used for every camera;
+2. a bundle adjustment with those models (``bundle.bundle_adjust``: poses, points, focal length
+   and distortion, Cauchy loss, COLMAP's filter, again);
+3. rounds of ``refine.steps``: ``localize`` (shared cameras: one camera per input camera, the
+   rational model voted by its images; exact or refitted COLMAP camera), ``retriangulate`` (ITD
+   over every track with the new cameras), ``ba``; a round that does not lower the cost (the
+   auto score of the input's observations) by ``min_improvement`` ends the run, and the best
+   model so far is kept;
+4. never worse than the input: if the result scores worse than the input model on the input's
+   observations, the input is returned unchanged and the report says so.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import pycolmap
+
+from radsfm.config import Config
+from radsfm.errors import ModelError
+from radsfm.io.colmap import Model, check_model
+from radsfm.localize import localize
+from radsfm.localize.joint_refinement import refined_param_indices
+from radsfm.refine.bundle import (
+    bundle_adjust,
+    convert_camera,
+    noise_sigma,
+    observation_errors,
+    robust_score,
+)
+from radsfm.report.stats import error_stats
+from radsfm.retriangulate import retriangulate
+
+SELECT_ITERATIONS = 25  # Ceres iterations of a model-selection run
+
+
+@dataclass
+class RefineResult:
+    reconstruction: pycolmap.Reconstruction
+    stats: dict[str, Any]
+    timings: dict[str, float] = field(default_factory=dict)
+    errors_before: np.ndarray | None = None  # the input's observations, px (inf: dropped)
+    errors_after: np.ndarray | None = None
+
+
+def input_observations(rec: pycolmap.Reconstruction) -> list[tuple[int, int]]:
+    """Every (image id, point2D index) of a registered image linked to a 3D point."""
+    out = []
+    for iid in sorted(rec.reg_image_ids()):
+        for k, p in enumerate(rec.images[iid].points2D):
+            if p.has_point3D():
+                out.append((int(iid), k))
+    return out
+
+
+def cameras_summary(rec: pycolmap.Reconstruction) -> list[dict[str, Any]]:
+    used: dict[int, int] = {}
+    for im in rec.images.values():
+        if im.has_pose:
+            used[int(im.camera_id)] = used.get(int(im.camera_id), 0) + 1
+    return [
+        {
+            "camera_id": int(cid),
+            "model": rec.cameras[cid].model_name,
+            "params": [float(v) for v in rec.cameras[cid].params],
+            "images": n,
+        }
+        for cid, n in sorted(used.items())
+    ]
+
+
+def model_state(rec, obs, max_error: float, sigma: float) -> dict[str, Any]:
+    """Error statistics of ``rec`` on the input's observations (dropped ones count at max_error
+    in the cost) and its size."""
+    e = observation_errors(rec, obs)
+    kept = np.isfinite(e)
+    k = sum(len(refined_param_indices(rec.cameras[c["camera_id"]])) for c in cameras_summary(rec))
+    return {
+        "cost": robust_score(e, max_error, k, sigma),
+        "observations_kept": int(kept.sum()),
+        "observations_input": len(obs),
+        "reprojection_error_px": error_stats(e[kept]),
+        "images_registered": int(rec.num_reg_images()),
+        "points": int(rec.num_points3D()),
+        "cameras": cameras_summary(rec),
+    }
+
+
+def _subsample(rec: pycolmap.Reconstruction, n: int) -> pycolmap.Reconstruction:
+    """A copy keeping ``n`` points, evenly over the point ids."""
+    sub = pycolmap.Reconstruction(rec)
+    ids = sorted(sub.points3D)
+    if len(ids) > n:
+        keep = set(np.asarray(ids)[np.linspace(0, len(ids) - 1, n).astype(int)].tolist())
+        for pid in ids:
+            if pid not in keep:
+                sub.delete_point3D(pid)
+    return sub
+
+
+def select_camera_models(rec, cfg, threads: int) -> dict[str, Any]:
+    """Step 1 of the module docstring, in place on ``rec``; the scores in the returned record."""
+    rc = cfg.refine
+    sub = _subsample(rec, rc.select_points)
+    obs = input_observations(sub)
+    cam_of = {iid: int(sub.images[iid].camera_id) for iid, _ in obs}
+    per_camera: dict[int, list[int]] = {}
+    for k, (iid, _) in enumerate(obs):
+        per_camera.setdefault(cam_of[iid], []).append(k)
+    candidates: list[str] = []
+    for c in [*(sub.cameras[i].model_name for i in sorted(per_camera)), *rc.model_candidates]:
+        if c not in candidates:
+            candidates.append(str(c))
+    errors: dict[str, np.ndarray] = {}
+    params: dict[str, dict[int, int]] = {}
+    fitted: dict[str, dict[int, pycolmap.Camera]] = {}
+    for m in candidates:
+        trial = pycolmap.Reconstruction(sub)
+        for cid in per_camera:
+            trial.cameras[cid] = convert_camera(trial.cameras[cid], m)
+        try:
+            bundle_adjust(trial, rc.max_error, rc.min_tri_angle, SELECT_ITERATIONS, threads)
+        except (RuntimeError, ValueError):
+            continue
+        errors[m] = observation_errors(trial, obs)
+        params[m] = {cid: len(refined_param_indices(trial.cameras[cid])) for cid in per_camera}
+        fitted[m] = {cid: trial.cameras[cid] for cid in per_camera}
+    record: dict[str, Any] = {"candidates": candidates, "points": int(sub.num_points3D())}
+    chosen: dict[int, str] = {}
+    for cid, ks in per_camera.items():
+        sigma = min(noise_sigma(errors[m][ks], rc.max_error) for m in errors)
+        scores = {
+            m: robust_score(errors[m][ks], rc.max_error, params[m][cid], sigma) for m in errors
+        }
+        best = min(scores, key=lambda m: scores[m])
+        chosen[cid] = best
+        record[f"camera {cid}"] = {"scores": scores, "chosen": best}
+        rec.cameras[cid] = convert_camera(rec.cameras[cid], best)
+        # start the full adjustment from the subsample's fit of the chosen model
+        rec.cameras[cid].params = np.asarray(fitted[best][cid].params, dtype=np.float64)
+    record["chosen"] = {str(c): m for c, m in chosen.items()}
+    return record
+
+
+PROBE_IMAGES = 5  # images (most matches first) localised to test the input's points
+PROBE_MIN_INLIER_RATIO = 0.5
+PROBE_MODEL = "U(0,2)"  # flexible from phone lenses to ~180 deg, two parameters
+PROBE_MAX_ITERATIONS = 2000
+
+
+def probe_points(src: pycolmap.Reconstruction, loc_cfg) -> dict[str, Any]:
+    """Are the input's 3D points right (only poses / intrinsics off)? The images with the most
+    matches are localised from them with one flexible rational model; a median inlier ratio of
+    at least PROBE_MIN_INLIER_RATIO says the points explain the images under some lens."""
+    counts = {
+        int(i): sum(1 for p in src.images[i].points2D if p.has_point3D())
+        for i in src.reg_image_ids()
+    }
+    ids = sorted(counts, key=lambda i: (-counts[i], i))[:PROBE_IMAGES]
+    cfg = dataclasses.replace(
+        loc_cfg, distortion=PROBE_MODEL, cameras="per-image",
+        max_iterations=min(PROBE_MAX_ITERATIONS, loc_cfg.max_iterations),
+        min_iterations=min(loc_cfg.min_iterations, PROBE_MAX_ITERATIONS),
+    )  # fmt: skip
+    res = localize(Model.from_reconstruction(src), cfg, ids)
+    ratios = [
+        float(r.get("inlier_ratio", 0.0)) if r["localized"] else 0.0 for r in res.stats["images"]
+    ]
+    med = float(np.median(ratios)) if ratios else 0.0
+    return {
+        "images": ids,
+        "model": PROBE_MODEL,
+        "inlier_ratios": ratios,
+        "points_trusted": bool(med >= PROBE_MIN_INLIER_RATIO),
+    }
+
+
+def refine(
+    model: Model,
+    config: Config = Config(),  # noqa: B008 (frozen)
+    progress: Callable[[str], None] | None = None,
+) -> RefineResult:
+    """Refines ``model`` (module docstring); the input is never modified."""
+    config.check()
+    rc = config.refine
+    src = model.reconstruction
+    if src.num_points3D() == 0 or src.num_reg_images() == 0:
+        raise ModelError("the model has no registered images or no 3D points: nothing to refine")
+    warnings = check_model(src)
+    timings: dict[str, float] = {}
+    obs = input_observations(src)
+    e_in = observation_errors(src, obs)
+    sigma_in = noise_sigma(e_in, rc.max_error)
+    state_in = model_state(src, obs, rc.max_error, sigma_in)
+    steps: list[dict[str, Any]] = []
+
+    def say(msg: str) -> None:
+        if progress:
+            progress(msg)
+
+    rec = pycolmap.Reconstruction(src)
+    loc_cfg = dataclasses.replace(
+        config.localize,
+        cameras="shared",
+        camera_model="" if rc.camera_model == "auto" else rc.camera_model,
+        refine_principal_point=rc.refine_principal_point,
+        seed=rc.seed,
+        threads=rc.threads,
+        plots=False,
+    )
+    steps_used = [s for s in rc.steps if not (rc.fix_points and s == "retriangulate")]
+    t = time.perf_counter()
+    probe = probe_points(src, loc_cfg)
+    timings["probe_s"] = time.perf_counter() - t
+    trusted = (probe["points_trusted"] or rc.fix_points) and "localize" in rc.steps
+    # Every step's model is a candidate; the best on the input's observations is written. The
+    # costs share one noise scale: that of the first refined model.
+    sigma: float | None = None
+    best: dict[str, Any] = {}
+
+    def consider(rnd: int, step: str, rec_: pycolmap.Reconstruction, extra: dict) -> float:
+        nonlocal sigma
+        e = observation_errors(rec_, obs)
+        if sigma is None:
+            sigma = noise_sigma(e, rc.max_error)
+        state = model_state(rec_, obs, rc.max_error, sigma)
+        steps.append({"round": rnd, "step": step, **extra, **state})
+        if not best or state["cost"] < best["cost"]:
+            best.update(rec=pycolmap.Reconstruction(rec_), cost=state["cost"], round=rnd,
+                        step=step)  # fmt: skip
+        return float(state["cost"])
+
+    if trusted:
+        # the points explain the images under some lens (the poses and intrinsics may be far
+        # off): localising every image from them is the better start than an adjustment
+        say("localising from the input's points")
+        t = time.perf_counter()
+        res = localize(Model.from_reconstruction(rec), loc_cfg)
+        timings["localize_0_s"] = time.perf_counter() - t
+        if res.stats["images_localized"] > 0:
+            rec = res.reconstruction
+            consider(0, "localize", rec, {"images_localized": res.stats["images_localized"]})
+    t = time.perf_counter()
+    if trusted:
+        selection: dict[str, Any] = {"chosen": "by localize (the input's points were trusted)"}
+    elif rc.camera_model == "auto":
+        say("choosing the camera model")
+        selection = select_camera_models(rec, config, rc.threads)
+    else:
+        for cid in {int(im.camera_id) for im in rec.images.values()}:
+            rec.cameras[cid] = convert_camera(rec.cameras[cid], rc.camera_model)
+        selection = {"chosen": rc.camera_model}
+    selection["probe"] = probe
+    timings["select_s"] = time.perf_counter() - t
+    say("bundle adjustment")
+    t = time.perf_counter()
+    ba0 = bundle_adjust(
+        rec, rc.max_error, rc.min_tri_angle, rc.ba_max_iterations, rc.threads, rc.fix_points
+    )
+    timings["ba_0_s"] = time.perf_counter() - t
+    cost_prev = consider(0, "ba", rec, {"ba": ba0})
+
+    tri_cfg = dataclasses.replace(
+        config.retriangulate, seed=rc.seed, threads=rc.threads, plots=False
+    )
+    for r in range(1, rc.rounds + 1):
+        cost = cost_prev
+        for step in steps_used:
+            say(f"round {r}: {step}")
+            t = time.perf_counter()
+            extra: dict[str, Any] = {}
+            if step == "localize":
+                res = localize(Model.from_reconstruction(rec), loc_cfg)
+                if res.stats["images_localized"] == 0:
+                    extra = {"skipped": "no image localised"}
+                else:
+                    rec = res.reconstruction
+                    extra = {
+                        "images_localized": res.stats["images_localized"],
+                        "distortion_chosen": res.stats["distortion_chosen"],
+                    }
+            elif step == "retriangulate":
+                tri = retriangulate(Model.from_reconstruction(rec), tri_cfg)
+                rec = tri.reconstruction
+                extra = {k: tri.stats.get(k) for k in ("points_out", "observations_kept")}
+            else:
+                extra = {
+                    "ba": bundle_adjust(
+                        rec,
+                        rc.max_error,
+                        rc.min_tri_angle,
+                        rc.ba_max_iterations,
+                        rc.threads,
+                        rc.fix_points,
+                    )
+                }
+            timings[f"{step}_{r}_s"] = time.perf_counter() - t
+            cost = consider(r, step, rec, extra)
+        if not cost < cost_prev * (1 - rc.min_improvement):
+            break
+        cost_prev = cost
+    best_rec = best["rec"]
+    best_round = f"{best['round']}: {best['step']}"
+    assert sigma is not None
+    final = best_rec
+    state_out = model_state(final, obs, rc.max_error, sigma)
+    state_in_same = model_state(src, obs, rc.max_error, sigma)
+    kept_input = state_out["cost"] > state_in_same["cost"]
+    if kept_input:
+        warnings.append(
+            "the refined model scores worse than the input on the input's observations "
+            f"(cost {state_out['cost']:.6g} > {state_in_same['cost']:.6g}): the input is written "
+            "unchanged"
+        )
+        final = pycolmap.Reconstruction(src)
+        state_out = state_in_same
+    stats = {
+        "camera_model": rc.camera_model,
+        "selection": selection,
+        "input": {**state_in, "cost_same_sigma": state_in_same["cost"]},
+        "output": state_out,
+        "best_round": best_round,
+        "kept_input": kept_input,
+        "steps": steps,
+        "sigma_px": sigma,
+        "warnings": warnings,
+    }
+    return RefineResult(final, stats, timings)

@@ -1,0 +1,109 @@
+"""``radsfm refine``: a broken fisheye model repaired, checked against the synthetic truth and
+against COLMAP's own way (bundle adjustment of the handed-out model) on the same input."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pycolmap
+import pytest
+from click.testing import CliRunner
+
+from radsfm.bench.refine import evaluate
+from radsfm.cli import cli
+from radsfm.config import Config, RefineConfig
+from radsfm.io.colmap import Model
+from radsfm.refine import refine
+from radsfm.refine.bundle import bundle_adjust
+from radsfm.synthetic.room import RoomOptions, make_room_scene
+
+
+@pytest.fixture(scope="module")
+def broken_room():
+    """10 images of a ~150 deg OPENCV_FISHEYE walk, handed out as SIMPLE_RADIAL at 1.4 f with
+    rotations 8 deg, centres 1 m and points 1 m off."""
+    return make_room_scene(RoomOptions(num_images=10, num_points=450, seed=3))
+
+
+def test_refine_auto_repairs_what_colmaps_way_cannot(broken_room):
+    scene = broken_room
+    res = refine(
+        Model.from_reconstruction(scene.reconstruction), Config(refine=RefineConfig(plots=False))
+    )
+    ours = evaluate(res.reconstruction, scene, 0.0)
+    assert ours["camera_models"] == ["OPENCV_FISHEYE"]  # chosen from the data
+    assert ours["median_rotation_error_deg"] < 0.1
+    assert ours["median_center_error_m"] < 0.01 and ours["median_point_error_m"] < 0.02
+    assert ours["median_grid_error_px"] < 0.5
+    assert ours["observations_kept"] >= 0.99 * ours["observations_truth"]
+    # COLMAP's way on the same input, with the camera model as handed out
+    colmap = pycolmap.Reconstruction(scene.reconstruction)
+    bundle_adjust(colmap, 4.0, 1.5, 100)
+    theirs = evaluate(colmap, scene, 0.0)
+    assert theirs["median_grid_error_px"] > 10 * ours["median_grid_error_px"]
+    # the report: every step with its state, the input and the output, the model selection
+    stats = res.stats
+    assert stats["input"]["cameras"][0]["model"] == "SIMPLE_RADIAL"
+    assert stats["output"]["cameras"][0]["model"] == "OPENCV_FISHEYE"
+    sel = stats["selection"]
+    assert not sel["probe"]["points_trusted"]  # points 1 m off: not localised from
+    assert sel["chosen"] == {"1": "OPENCV_FISHEYE"}
+    assert [s["step"] for s in stats["steps"]][:4] == ["ba", "localize", "retriangulate", "ba"]
+    assert stats["output"]["cost"] <= stats["input"]["cost_same_sigma"]
+    # the input model is untouched
+    assert scene.reconstruction.cameras[1].model_name == "SIMPLE_RADIAL"
+
+
+def test_refine_with_exact_points_localises_first_and_keeps_points_when_asked():
+    """Exact points, poses and intrinsics off (a calibration target): the probe trusts the points,
+    localize starts; with fix_points the points are never moved."""
+    scene = make_room_scene(RoomOptions(num_images=8, num_points=400, point_noise=0.0, seed=5))
+    cfg = Config(refine=RefineConfig(plots=False, fix_points=True, rounds=1))
+    res = refine(Model.from_reconstruction(scene.reconstruction), cfg)
+    assert res.stats["selection"]["probe"]["points_trusted"]
+    assert res.stats["steps"][0]["step"] == "localize"
+    assert "retriangulate" not in [s["step"] for s in res.stats["steps"]]
+    out = res.reconstruction
+    for pid, p in out.points3D.items():
+        np.testing.assert_array_equal(p.xyz, scene.reconstruction.points3D[pid].xyz)
+    ev = evaluate(out, scene, 0.0)
+    assert ev["median_rotation_error_deg"] < 0.1 and ev["median_grid_error_px"] < 0.5
+
+
+def test_refine_config_checks():
+    for bad in (
+        {"steps": ["localise"]},
+        {"steps": []},
+        {"camera_model": "FOO"},
+        {"model_candidates": ["NOPE"]},
+        {"rounds": 0},
+        {"max_error": 0.0},
+    ):
+        with pytest.raises(Exception, match="refine"):
+            RefineConfig(**bad).check()
+
+
+def test_cli_refine(tmp_path, broken_room, tree_hashes):
+    d = tmp_path / "in"
+    d.mkdir()
+    broken_room.reconstruction.write_binary(str(d))
+    before = tree_hashes(d)
+    out = tmp_path / "out"
+    r = CliRunner().invoke(cli, ["refine", str(d), str(out), "--rounds", "1", "-q"])
+    assert r.exit_code == 0, r.output
+    assert tree_hashes(d) == before
+    report = json.loads((out / "report.json").read_text())
+    assert report["command"] == "refine" and report["config"]["refine"]["rounds"] == 1
+    assert (out / "plots" / "residuals.png").is_file()
+    got = pycolmap.Reconstruction(str(out))
+    assert got.cameras[int(next(iter(got.images.values())).camera_id)].model_name == (
+        "OPENCV_FISHEYE"
+    )
+    for args, words in (
+        (["--steps", "ba,nope"], "refine.steps"),
+        (["--camera-model", "FOO"], "refine.camera_model"),
+    ):
+        r = CliRunner().invoke(cli, ["refine", str(d), str(tmp_path / "o2"), *args])
+        assert r.exit_code != 0 and words in r.output, r.output
+        assert not (tmp_path / "o2").exists()
