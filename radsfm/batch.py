@@ -32,6 +32,7 @@ from radsfm.config import Config, ConfigError, to_dict
 from radsfm.engine import Executor, make_executor
 from radsfm.errors import ModelError
 from radsfm.io.output import same_path
+from radsfm.refine import outputs as refine_outputs
 from radsfm.report.json_report import build_report, write_report
 
 # Batch command -> (its folder-in, folder-out main, its config section).
@@ -39,6 +40,7 @@ COMMANDS: dict[str, tuple[Callable[..., Any], str]] = {
     "retriangulate": (retriangulate.main, "retriangulate"),
     "localize": (localize.main, "localize"),
     "known-rotation": (known_rotation.main, "known_rotation"),
+    "refine": (refine_outputs.main, ""),  # "": the whole config (its steps' sections too)
 }
 
 SUMMARY_COLUMNS = (
@@ -64,6 +66,8 @@ FIGURES = {
     "error of the input poses on every match / of the new cameras on their inliers",
     "known-rotation": "images: cameras / upgraded; points: input / written; error: mean "
     "reprojection error after the upgrade, before / after the bundle adjustment",
+    "refine": "images: registered in / out; points: in / out; error: mean reprojection error of "
+    "the input's observations in the input / in the output (kept ones)",
 }
 
 
@@ -146,7 +150,7 @@ def run_one(
         if command not in COMMANDS:
             raise ConfigError(f"unknown batch command {command!r}")
         main, section = COMMANDS[command]
-        main(inp, out, getattr(cfg, section), overwrite, full_config=full)
+        main(inp, out, getattr(cfg, section) if section else cfg, overwrite, full_config=full)
     except (ModelError, ConfigError) as e:
         rec.update(status="failed", error=str(e))
     except OSError as e:
@@ -210,6 +214,16 @@ def summary_row(run: dict[str, Any], report: dict[str, Any] | None) -> dict[str,
             points_after=s.get("points_written"),
             error_before_px=_mean(s, "reprojection_error_before_ba_px"),
             error_after_px=_mean(s, "reprojection_error_after_ba_px"),
+        )
+    elif cmd == "refine":
+        a, b = s.get("input", {}), s.get("output", {})
+        row.update(
+            images_before=a.get("images_registered"),
+            images_after=b.get("images_registered"),
+            points_before=a.get("points"),
+            points_after=b.get("points"),
+            error_before_px=_mean(a, "reprojection_error_px"),
+            error_after_px=_mean(b, "reprojection_error_px"),
         )
     return row
 
@@ -384,6 +398,7 @@ def batch(
         "retriangulate": config.retriangulate.seed,
         "localize": config.localize.seed,
         "known-rotation": config.known_rotation.seed,
+        "refine": config.refine.seed,
     }
     stats = {
         "runs": len(done_runs),

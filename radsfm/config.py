@@ -513,7 +513,7 @@ class KnownRotationConfig:
             raise ConfigError("known_rotation.seed must be >= 0")
 
 
-BATCH_COMMANDS = ("retriangulate", "localize", "known-rotation")
+BATCH_COMMANDS = ("retriangulate", "localize", "known-rotation", "refine")
 
 
 REFINE_STEPS = ("localize", "retriangulate", "ba")

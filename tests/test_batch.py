@@ -213,3 +213,23 @@ def test_batch_sh(root, tmp_path):
     assert r.returncode == 1, r.stderr
     assert "1 of 3 run(s) failed" in r.stderr and "Traceback" not in r.stderr
     assert (tmp_path / "out" / "summary.csv").is_file()
+
+
+def test_batch_runs_refine_like_the_command(root, tmp_path):
+    """refine in a batch: the whole config goes to it (its steps' sections too) and its summary
+    row reads the input / output figures of its report."""
+    from radsfm.refine.outputs import main as refine_main
+
+    sets = ["commands=['refine']", "refine.plots=false", "refine.rounds=1", "plots=false"]
+    cfg = load_config(None, sets, section="batch")
+    res = batch(root, tmp_path / "out", cfg, executor=InProcessExecutor())
+    assert [r["status"] for r in res.runs] == ["ok", "ok", "failed"]
+    _, rep = refine_main(root / "a" / "sparse" / "0", tmp_path / "alone", cfg)
+    row = res.rows[0]
+    assert (
+        row["command"] == "refine"
+        and row["images_after"] == rep["stats"]["output"]["images_registered"]
+    )
+    assert row["error_after_px"] == pytest.approx(
+        rep["stats"]["output"]["reprojection_error_px"]["mean"]
+    )

@@ -60,8 +60,8 @@ def summary_table(rows):
     callback=_commands,
     default=None,
     metavar="LIST",
-    help="Comma-separated commands run on every model: retriangulate,localize,known-rotation "
-    "[default: all three].",
+    help="Comma-separated commands run on every model: retriangulate,localize,known-rotation,"
+    "refine [default: batch.commands].",
 )
 @engine_options(
     "local: worker processes on this machine (in this process with --workers 1); dask: a "

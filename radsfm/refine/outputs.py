@@ -42,6 +42,7 @@ def main(
     config: Config = Config(),  # noqa: B008 (frozen)
     overwrite: bool = False,
     progress: Callable[[str], None] | None = None,
+    full_config: dict[str, Any] | None = None,
 ) -> tuple[RefineResult, dict[str, Any]]:
     """Folder in, folder out: reads INPUT, refines it, writes OUTPUT atomically; never touches
     INPUT. Raises ModelError / ConfigError on bad input."""
@@ -63,7 +64,9 @@ def main(
         output_path,
         solve,
         write,
-        config={
+        config=full_config
+        if full_config is not None
+        else {
             "refine": to_dict(config.refine),
             "localize": to_dict(config.localize),
             "retriangulate": to_dict(config.retriangulate),
