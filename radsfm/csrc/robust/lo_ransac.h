@@ -229,6 +229,7 @@ RansacStats lo_ransac(Estimator& est, const RansacOptions& opt, Model* best_mode
   int min_inliers = 0;  // on the subset, from the best model so far
   std::vector<int> lo_start, last_lo_start;
   bool have_lo_start = false;
+  int lo_started = 0;  // LO runs (each of up to lo_max_rounds refine_model calls)
 
   int iter = 0;
   for (; iter < opt.max_iterations; ++iter) {
@@ -256,7 +257,7 @@ RansacStats lo_ransac(Estimator& est, const RansacOptions& opt, Model* best_mode
       best_score = sc;
       best_inliers = ni;
       stats.found = true;
-      if (opt.lo && stats.lo_runs < opt.lo_max_runs) {
+      if (opt.lo && lo_started < opt.lo_max_runs) {
         const int before = stats.lo_runs;
         Model cand = *best_model;
         double cs = best_score;
@@ -268,6 +269,7 @@ RansacStats lo_ransac(Estimator& est, const RansacOptions& opt, Model* best_mode
         } else {
           last_lo_start = lo_start;
           have_lo_start = true;
+          ++lo_started;
           detail::local_optimization(est, opt, opt.lo_max_points, &cand, &cs, &cn, &stats.lo_runs);
           if (stats.lo_runs > before && cs < best_score) {
             *best_model = cand;

@@ -3,10 +3,17 @@
 // (1D radial P5P, then an upgrade solver for t3, f, mu, lambda), scored by the distorted pixel
 // reprojection error, with local optimisation = non-minimal linear fits (non-minimal P5P +
 // damped upgrade, eq. (19)) on the inliers followed by Levenberg-Marquardt on (R, t, f, mu,
-// lambda); the non-minimal fits are skipped when the model to refine is the previous
-// refinement's output (later LO rounds). The RANSAC samples feed the upgrade solver exactly its
+// lambda); the non-minimal fits are skipped when the model to refine is one of the last
+// refinements' outputs (later LO rounds). The RANSAC samples feed the upgrade solver exactly its
 // minimal number of points. The hot loops (scoring, LM) run on fixed-size models
 // (solvers/rational_model_fixed.h).
+//
+// At thousands of matches the cost is kept to a few full passes over the data (issue 13): a 1D
+// radial pose whose further sample points are not radial inliers, or which has too few radial
+// inliers on the preemptive subset, is not upgraded (the upgrade, ~50 us for D(3,3), is the
+// expensive stage of a sample); implausible upgrade solutions are dropped; camera hypotheses
+// go through the preemptive test of lo_ransac.h before full MSAC scoring; LO is bounded
+// (lo_max_points, lo_max_runs; fits on at most kMaxFitPoints).
 //
 // Units: pixels are centred on the principal point and divided by `scale` (e.g. the image
 // half-diagonal) before solving; the estimator works in these normalised units and reports the
