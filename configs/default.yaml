@@ -73,7 +73,7 @@ localize:
   cameras: shared
   # cameras: shared: joint refinements with re-selected inliers, at most this many
   shared_rounds: 5
-  # cameras: shared: refine the principal point too in the joint refinement (many views determine it; kept from the input when its std exceeds 2 px or it leaves the image)
+  # cameras: shared: refine the principal point too in the joint refinement (many views determine it; kept from the input when its std exceeds 2 px, it leaves the image or it moves by less than 3 stds)
   refine_principal_point: false
   # COLMAP model written per localised image; empty: D(1,0) SIMPLE_RADIAL, D(2,0) RADIAL, D(3,0) FULL_OPENCV, U(0,1) SIMPLE_DIVISION, other models refitted; any other name is refitted (least squares on a grid of rays through the inliers)
   camera_model: ''

@@ -301,7 +301,8 @@ class LocalizeConfig(EngineOptions):
     refine_principal_point: bool = _opt(
         False,
         "cameras: shared: refine the principal point too in the joint refinement (many views "
-        "determine it; kept from the input when its std exceeds 2 px or it leaves the image)",
+        "determine it; kept from the input when its std exceeds 2 px, it leaves the image or it "
+        "moves by less than 3 stds)",
     )
     camera_model: str = _opt(
         "",

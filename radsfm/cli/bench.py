@@ -52,7 +52,8 @@ def command(name, quick, seed, data_dir, json_out, out_dir):
                    for the 20% of points nearest the border (paper 000 Fig. 2); end to end CLI on a
                    large synthetic model against COLMAP's way on the same input.
     localize       us/call of 1D radial P5P and each upgrade solver against paper 001 Table 2;
-                   per-image LO-RANSAC localisation (500 matches, 30% outliers, strong distortion)
+                   per-image LO-RANSAC localisation (500 and 7000 matches, 30% outliers, strong
+                   distortion, every model incl. D(3,3))
                    against pycolmap.estimate_and_refine_absolute_pose on the same matches; the real
                    fisheye chessboard (localised / 24) against COLMAP's way.
     localize-shared  one camera shared by many images (localize --cameras shared / per-image):

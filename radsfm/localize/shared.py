@@ -46,6 +46,7 @@ MEDOID_CANDIDATES = 30  # images tried as the consensus start (most inliers firs
 MEDOID_COMPARE = 100  # images each candidate is compared with
 RELOCALIZED = "re-localised with the shared intrinsics"
 PP_MAX_STD_PX = 2.0  # a refined principal point less certain than this is not used
+PP_SIGNIFICANCE = 3.0  # ... nor one that moved less than this many of its stds
 FIT_RAYS = 2000  # inlier rays (evenly subsampled) that bound the refit's ray grid
 MEDOID_RADII = 200  # quantiles of the inliers' pixel radii the estimates are compared on
 
@@ -257,13 +258,18 @@ def _fit_shared(
     return _Fit(camera, poses, inliers, how, rounds, ref)
 
 
-def _principal_point_ok(fit: _Fit) -> bool:
-    """The refined principal point is determined (std <= PP_MAX_STD_PX) and inside the image."""
+def _principal_point_ok(fit: _Fit, pp_in: np.ndarray) -> bool:
+    """The refined principal point is determined (std <= PP_MAX_STD_PX), inside the image, and
+    moved significantly (by more than PP_SIGNIFICANCE of its stds along an axis): a shift within
+    the noise only adds that noise to every pixel of the camera, so the input's is kept."""
     cam = fit.camera
     std = summary(fit.ref)["params"]
     s = [std[n]["std"] for n in ("cx", "cy") if n in std]
     inside = 0 <= cam.principal_point_x <= cam.width and 0 <= cam.principal_point_y <= cam.height
-    return bool(s) and max(s) <= PP_MAX_STD_PX and inside
+    if not (len(s) == 2 and max(s) <= PP_MAX_STD_PX and inside):
+        return False
+    shift = np.abs(np.array([cam.principal_point_x, cam.principal_point_y]) - pp_in)
+    return bool(np.max(shift / np.maximum(s, 1e-12)) > PP_SIGNIFICANCE)
 
 
 def _model_scores(fits: dict[str, _Fit], usable, cfg: LocalizeConfig) -> dict[str, float]:
@@ -365,10 +371,12 @@ def localize_shared(
         one = _fit_shared(
             camera, usable, est0, estimates, code, rho, cfg, cfg.refine_principal_point
         )
-        if one is not None and cfg.refine_principal_point and not _principal_point_ok(one):
+        if one is not None and cfg.refine_principal_point and not _principal_point_ok(one, pp):
             fixed_pp = _fit_shared(camera, usable, est0, estimates, code, rho, cfg, False)
             if fixed_pp is not None:
-                fixed_pp.start["principal_point"] = "kept: not determined by the images"
+                fixed_pp.start["principal_point"] = (
+                    "kept: not determined, or not moved significantly, by the images"
+                )
                 one = fixed_pp
         if one is not None:
             one.start = {"params": [float(v) for v in camera.params], **fit}
