@@ -341,8 +341,8 @@ def localize_shared(
         return out
 
     # 2. consensus start: the medoid of the estimates, as a COLMAP camera fitted over the rays
-    # of every image's inliers (exact where COLMAP has the model). Unless camera_model is given,
-    # the exact conversion and each refit target are tried and the joint fits compared by the
+    # of every image's inliers (exact where COLMAP has the model). Without an exact conversion
+    # (and no camera_model given) each refit target is tried and the joint fits compared by the
     # auto score (truncated squared errors over every match + auto_penalty * parameters *
     # ln(matches)).
     rho = np.quantile(np.concatenate(radii), np.linspace(0.0, 1.0, MEDOID_RADII))
@@ -353,9 +353,10 @@ def localize_shared(
     ray_set = ray_set[np.linspace(0, len(ray_set) - 1, min(len(ray_set), FIT_RAYS)).astype(int)]
     if cfg.camera_model:
         targets: tuple[str, ...] = (cfg.camera_model.upper(),)
-    else:  # the exact conversion competes with the refits (the lens may be closer to them)
-        natural = (NATURAL_CAMERA[code],) if code in NATURAL_CAMERA else ()
-        targets = tuple(dict.fromkeys(natural + REFIT_TARGETS))
+    elif code in NATURAL_CAMERA:
+        targets = (NATURAL_CAMERA[code],)
+    else:
+        targets = REFIT_TARGETS
     by_id = {im.image_id: im for im in usable}
     fits: dict[str, _Fit] = {}
     for target in targets:
