@@ -31,6 +31,7 @@ from radsfm.datasets.root import data_root
 from radsfm.geometry import rotation_angle_deg
 from radsfm.io.colmap import Model
 from radsfm.localize import localize
+from radsfm.refine.bundle import bundle_adjust
 from radsfm.synthetic import SyntheticOptions, make_synthetic_model
 
 CHESSBOARD_SET = Path("ros-fisheye-chessboard/mono")
@@ -108,20 +109,7 @@ def colmap_way(rec: pycolmap.Reconstruction, seed: int) -> tuple[pycolmap.Recons
     Cauchy loss at the threshold; COLMAP's filter of large errors; a second adjustment."""
     rec = pycolmap.Reconstruction(rec)
     t0 = time.perf_counter()
-    for _ in range(2):
-        opts = pycolmap.BundleAdjustmentOptions()
-        opts.refine_focal_length = True
-        opts.refine_extra_params = True
-        opts.refine_principal_point = False
-        opts.refine_points3D = False
-        opts.print_summary = False
-        opts.ceres.loss_function_type = pycolmap.LossFunctionType.CAUCHY
-        opts.ceres.loss_function_scale = MAX_ERROR_PX
-        cfg = pycolmap.BundleAdjustmentConfig()
-        for iid in rec.reg_image_ids():
-            cfg.add_image(iid)
-        pycolmap.create_default_bundle_adjuster(opts, cfg, rec).solve()
-        pycolmap.ObservationManager(rec).filter_all_points3D(MAX_ERROR_PX, 0.0)
+    bundle_adjust(rec, MAX_ERROR_PX, 0.0, fix_points=True)
     return rec, time.perf_counter() - t0
 
 
