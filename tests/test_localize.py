@@ -98,7 +98,8 @@ def test_refit_reproduces_the_model_on_the_inlier_range(code, mu, lam, camera_mo
     rays = random_rays(rng, n=300, r_max=1.3)
     f = 1300.0
     cam, info = camera_for(code, f, mu, lam, PP, 3000, 2800, rays * 3.0, camera_model, 30)
-    assert info["fit_grid_rays"] > 300
+    # a refit's grid of 30 x 30 rays; an exact conversion is only checked (8 x 8 + own rays)
+    assert info["fit_grid_rays"] > (300 if info["conversion"] == "refit" else 200)
     assert info["fit_invalid_rays"] == 0
     assert np.isfinite(info["fit_error_max_px"]) and info["fit_error_rms_px"] >= 0
     want, valid = project(rays, np.eye(3), np.zeros(3), f, mu, lam, code, PP)

@@ -31,6 +31,7 @@ NATURAL_CAMERA = {
 # Refit targets of the models without a COLMAP counterpart: the one that fits best is written.
 REFIT_TARGETS = ("FULL_OPENCV", "OPENCV_FISHEYE")
 MAX_OWN_RAYS = 400  # inlier rays added to the refit's grid of rays
+EXACT_CHECK_GRID = 8  # grid per axis that checks an exact conversion (nothing is fitted on it)
 
 
 def _errors(uv: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -276,9 +277,6 @@ def camera_for(
 ) -> tuple[pycolmap.Camera, dict[str, Any]]:
     """The COLMAP camera of a rational model: exact where one exists, else refitted on a grid of
     rays through the inliers' range. Returns the camera (id 0) and a JSON-able fit summary."""
-    rays = ray_grid(inlier_rays, grid)
-    target, valid = project(rays, np.eye(3), np.zeros(3), f, mu, lam, code, pp)
-    rays, target = rays[valid], target[valid]
     targets: tuple[str, ...]
     if camera_model:
         targets = (camera_model,)
@@ -286,6 +284,11 @@ def camera_for(
         targets = (NATURAL_CAMERA[code],)
     else:
         targets = REFIT_TARGETS
+    if all(exact_camera_params(code, f, mu, lam, pp, n) is not None for n in targets):
+        grid = min(grid, EXACT_CHECK_GRID)  # nothing is fitted: the grid only checks the copy
+    rays = ray_grid(inlier_rays, grid)
+    target, valid = project(rays, np.eye(3), np.zeros(3), f, mu, lam, code, pp)
+    rays, target = rays[valid], target[valid]
     best: tuple[pycolmap.Camera, dict[str, Any]] | None = None
     for name in targets:
         params = exact_camera_params(code, f, mu, lam, pp, name)
