@@ -9,7 +9,8 @@ points and intrinsics only as a start):
    (truncated squared errors over the subsample's observations + parameters x ln(observations));
    a model name is used for every camera;
 2. a bundle adjustment with those models (``bundle.bundle_adjust``: poses, points, focal length
-   and distortion, Cauchy loss, COLMAP's filter, again);
+   and distortion, Cauchy loss, COLMAP's filter, again), started from the chosen model's fit on
+   the subsample (its camera and poses; every track re-triangulated with them);
 3. rounds of ``refine.steps``: ``localize`` (shared cameras: one camera per input camera, the
    rational model voted by its images; exact or refitted COLMAP camera), ``retriangulate`` (ITD
    over every track with the new cameras), ``ba``; a round that does not lower the cost (the
@@ -128,6 +129,7 @@ def select_camera_models(rec, cfg, threads: int) -> dict[str, Any]:
     errors: dict[str, np.ndarray] = {}
     params: dict[str, dict[int, int]] = {}
     fitted: dict[str, dict[int, pycolmap.Camera]] = {}
+    poses: dict[str, dict[int, pycolmap.Rigid3d]] = {}
     for m in candidates:
         trial = pycolmap.Reconstruction(sub)
         for cid in per_camera:
@@ -139,6 +141,7 @@ def select_camera_models(rec, cfg, threads: int) -> dict[str, Any]:
         errors[m] = observation_errors(trial, obs)
         params[m] = {cid: len(refined_param_indices(trial.cameras[cid])) for cid in per_camera}
         fitted[m] = {cid: trial.cameras[cid] for cid in per_camera}
+        poses[m] = {int(i): trial.images[i].cam_from_world() for i in trial.reg_image_ids()}
     record: dict[str, Any] = {"candidates": candidates, "points": int(sub.num_points3D())}
     chosen: dict[int, str] = {}
     for cid, ks in per_camera.items():
@@ -152,7 +155,21 @@ def select_camera_models(rec, cfg, threads: int) -> dict[str, Any]:
         rec.cameras[cid] = convert_camera(rec.cameras[cid], best)
         # start the full adjustment from the subsample's fit of the chosen model
         rec.cameras[cid].params = np.asarray(fitted[best][cid].params, dtype=np.float64)
+    # ... and from its poses, where an image is alone in its frame (then the other points are
+    # re-triangulated before the adjustment: they are still where the input had them)
+    moved = 0
+    for iid in rec.reg_image_ids():
+        im = rec.images[iid]
+        model_of = chosen.get(int(im.camera_id))
+        frame = rec.frames[im.frame_id]
+        if model_of is None or int(iid) not in poses[model_of]:
+            continue
+        if len(list(frame.data_ids)) != 1 or rec.rigs[frame.rig_id].num_sensors() != 1:
+            continue
+        frame.rig_from_world = poses[model_of][int(iid)]
+        moved += 1
     record["chosen"] = {str(c): m for c, m in chosen.items()}
+    record["poses_from_selection"] = moved
     return record
 
 
@@ -265,6 +282,12 @@ def refine(
             rec.cameras[cid] = convert_camera(rec.cameras[cid], rc.camera_model)
         selection = {"chosen": rc.camera_model}
     selection["probe"] = probe
+    tri_cfg = dataclasses.replace(
+        config.retriangulate, seed=rc.seed, threads=rc.threads, plots=False
+    )
+    if selection.get("poses_from_selection") and not rc.fix_points:
+        say("re-triangulating with the selection's cameras and poses")
+        rec = retriangulate(Model.from_reconstruction(rec), tri_cfg).reconstruction
     timings["select_s"] = time.perf_counter() - t
     say("bundle adjustment")
     t = time.perf_counter()
@@ -274,9 +297,6 @@ def refine(
     timings["ba_0_s"] = time.perf_counter() - t
     cost_prev = consider(0, "ba", rec, {"ba": ba0})
 
-    tri_cfg = dataclasses.replace(
-        config.retriangulate, seed=rc.seed, threads=rc.threads, plots=False
-    )
     for r in range(1, rc.rounds + 1):
         cost = cost_prev
         for step in steps_used:
