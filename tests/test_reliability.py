@@ -266,9 +266,15 @@ def test_interrupt_during_the_swap_leaves_the_new_output_only(tmp_path, monkeypa
         return real_rmtree(path, *a, **k)
 
     monkeypatch.setattr(io_output.shutil, "rmtree", rmtree)
-    with pytest.raises(KeyboardInterrupt):
-        with atomic_output_dir(out, overwrite=True) as tmp:
-            (tmp / "new.txt").write_text("new")
+    # Python's own SIGINT handler, as in a terminal: a process started in the background by a
+    # non-interactive shell inherits SIGINT ignored (nothing to hold back, nothing raised).
+    saved = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            with atomic_output_dir(out, overwrite=True) as tmp:
+                (tmp / "new.txt").write_text("new")
+    finally:
+        signal.signal(signal.SIGINT, saved)
     assert sorted(p.name for p in out.iterdir()) == ["new.txt"]
     assert leftovers(tmp_path, "out") == []
 
