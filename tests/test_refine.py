@@ -107,3 +107,30 @@ def test_cli_refine(tmp_path, broken_room, tree_hashes):
         r = CliRunner().invoke(cli, ["refine", str(d), str(tmp_path / "o2"), *args])
         assert r.exit_code != 0 and words in r.output, r.output
         assert not (tmp_path / "o2").exists()
+
+
+def test_refine_never_writes_a_model_worse_than_its_input(monkeypatch):
+    """Every step made harmful (the adjustment scatters the points): the best candidate is worse
+    than the input on the input's observations, so the input is returned unchanged and said."""
+    import radsfm.refine.pipeline as rp
+
+    scene = make_room_scene(RoomOptions(num_images=6, num_points=300, rotation_noise_deg=0.0,
+                                        center_noise=0.0, point_noise=0.0, focal_factor=1.0,
+                                        handed_model="OPENCV_FISHEYE", seed=2))  # fmt: skip
+    rec_in = scene.reconstruction
+    rec_in.cameras[1] = scene.true_camera  # the input is the truth (0.5 px noise only)
+
+    def scatter(rec, *a, **k):
+        rng = np.random.default_rng(0)
+        for p in rec.points3D.values():
+            p.xyz = p.xyz + rng.normal(scale=0.5, size=3)
+        return {"scattered": True}
+
+    monkeypatch.setattr(rp, "bundle_adjust", scatter)
+    cfg = Config(refine=RefineConfig(plots=False, rounds=1, steps=["ba"]))
+    res = refine(Model.from_reconstruction(rec_in), cfg)
+    assert res.stats["kept_input"] and any("worse than the input" in w for w in
+                                           res.stats["warnings"])  # fmt: skip
+    for pid, p in res.reconstruction.points3D.items():
+        np.testing.assert_array_equal(p.xyz, rec_in.points3D[pid].xyz)
+    np.testing.assert_array_equal(res.errors_after, res.errors_before)

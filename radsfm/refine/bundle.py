@@ -5,7 +5,9 @@ distortion (the principal point stays), with a Cauchy loss at ``max_error``, the
 filter (observations above ``max_error`` or of points under ``min_tri_angle``, and behind a
 camera) and a second adjustment, as ``colmap bundle_adjuster`` + the mapper's filter do.
 ``convert_camera`` switches a camera to another model at the same focal length and principal
-point with zero distortion; ``robust_score`` compares models on the same observations.
+point with zero distortion; ``observation_errors`` measures a model on another's observations
+(the core's reprojection errors, matched by image and point2D index) and ``robust_score``
+compares models on the same observations.
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ from typing import Any
 import numpy as np
 import pycolmap
 
-from radsfm.cameras import colmap_project
+from radsfm.io.colmap import Model, extract_arrays
 from radsfm.rational import MIN_SIGMA_PX, RAYLEIGH_MEDIAN
 
 
@@ -81,31 +83,38 @@ def convert_camera(camera: pycolmap.Camera, model_name: str) -> pycolmap.Camera:
     return new
 
 
-def observation_errors(rec: pycolmap.Reconstruction, obs: list[tuple[int, int]]) -> np.ndarray:
-    """Reprojection error (px) of the given (image id, point2D index) observations in ``rec``;
-    inf where the image is not registered or the observation has no point any more."""
-    e = np.full(len(obs), np.inf)
-    by_image: dict[int, list[int]] = {}
-    for k, (iid, _) in enumerate(obs):
-        by_image.setdefault(iid, []).append(k)
-    for iid, ks in by_image.items():
-        if iid not in rec.images or not rec.images[iid].has_pose:
-            continue
-        im = rec.images[iid]
-        cam = rec.cameras[int(im.camera_id)]
-        P = im.cam_from_world().matrix()
-        sel, X, x = [], [], []
-        for k in ks:
-            p2d = im.points2D[obs[k][1]]
-            if p2d.has_point3D() and p2d.point3D_id in rec.points3D:
-                sel.append(k)
-                X.append(rec.points3D[p2d.point3D_id].xyz)
-                x.append(p2d.xy)
-        if sel:
-            Xc = np.asarray(X) @ P[:, :3].T + P[:, 3]
-            d = np.linalg.norm(colmap_project(cam, Xc) - np.asarray(x), axis=1)
-            e[sel] = np.where(np.isfinite(d), d, np.inf)
-    return e
+def _observations(rec: pycolmap.Reconstruction, threads: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """(keys, errors) of every observation of ``rec``: key = image id << 32 | point2D index,
+    error the distorted reprojection error (px, inf behind the camera) from the core
+    (``extract_arrays`` + ``ViewSet.reprojection_errors``: no per-observation Python)."""
+    views, tracks = extract_arrays(Model.from_reconstruction(rec))
+    errors = views.core().reprojection_errors(
+        tracks.offsets,
+        tracks.obs_image_index,
+        tracks.obs_xy,
+        np.ascontiguousarray(tracks.xyz),
+        threads,
+    )
+    keys = (tracks.obs_image_ids.astype(np.int64) << 32) | tracks.obs_point2D_idxs
+    return keys, np.asarray(errors, dtype=np.float64)
+
+
+def observation_keys(rec: pycolmap.Reconstruction) -> np.ndarray:
+    """The keys (image id << 32 | point2D index) of every observation of ``rec``, sorted."""
+    return np.sort(_observations(rec)[0])
+
+
+def observation_errors(rec: pycolmap.Reconstruction, keys: np.ndarray) -> np.ndarray:
+    """Reprojection error (px) in ``rec`` of the observations ``keys`` (``observation_keys`` of
+    another model, e.g. the input); inf where ``rec`` no longer has the observation."""
+    have, e = _observations(rec)
+    order = np.argsort(have, kind="stable")
+    have, e = have[order], e[order]
+    pos = np.minimum(np.searchsorted(have, keys), max(len(have) - 1, 0))
+    found = (pos < len(have)) & (have[pos] == keys) if len(have) else np.zeros(len(keys), bool)
+    out = np.full(len(keys), np.inf)
+    out[found] = e[pos[found]]
+    return np.where(np.isfinite(out), out, np.inf)
 
 
 def robust_score(errors: np.ndarray, max_error: float, num_params: int, sigma: float) -> float:

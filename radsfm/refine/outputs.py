@@ -12,8 +12,7 @@ import numpy as np
 from radsfm.config import Config, to_dict
 from radsfm.io.colmap import write_model
 from radsfm.io.run import run_command
-from radsfm.refine.bundle import observation_errors
-from radsfm.refine.pipeline import RefineResult, input_observations, refine
+from radsfm.refine.pipeline import RefineResult, refine
 
 
 def write_outputs(out_dir: Path, result: RefineResult, model_format: str, config: Config) -> None:
@@ -49,11 +48,7 @@ def main(
     config.check()
 
     def solve(model):
-        result = refine(model, config, progress=progress)
-        obs = input_observations(model.reconstruction)
-        result.errors_before = observation_errors(model.reconstruction, obs)
-        result.errors_after = observation_errors(result.reconstruction, obs)
-        return result
+        return refine(model, config, progress=progress)
 
     def write(out_dir, result, model_format, report):
         write_outputs(out_dir, result, model_format, config)

@@ -41,6 +41,7 @@ from radsfm.refine.bundle import (
     convert_camera,
     noise_sigma,
     observation_errors,
+    observation_keys,
     robust_score,
 )
 from radsfm.report.stats import error_stats
@@ -56,16 +57,6 @@ class RefineResult:
     timings: dict[str, float] = field(default_factory=dict)
     errors_before: np.ndarray | None = None  # the input's observations, px (inf: dropped)
     errors_after: np.ndarray | None = None
-
-
-def input_observations(rec: pycolmap.Reconstruction) -> list[tuple[int, int]]:
-    """Every (image id, point2D index) of a registered image linked to a 3D point."""
-    out = []
-    for iid in sorted(rec.reg_image_ids()):
-        for k, p in enumerate(rec.images[iid].points2D):
-            if p.has_point3D():
-                out.append((int(iid), k))
-    return out
 
 
 def cameras_summary(rec: pycolmap.Reconstruction) -> list[dict[str, Any]]:
@@ -84,16 +75,15 @@ def cameras_summary(rec: pycolmap.Reconstruction) -> list[dict[str, Any]]:
     ]
 
 
-def model_state(rec, obs, max_error: float, sigma: float) -> dict[str, Any]:
-    """Error statistics of ``rec`` on the input's observations (dropped ones count at max_error
-    in the cost) and its size."""
-    e = observation_errors(rec, obs)
+def model_state(rec, e: np.ndarray, max_error: float, sigma: float) -> dict[str, Any]:
+    """Error statistics of ``rec`` from its errors ``e`` on the input's observations (dropped
+    ones, inf, count at max_error in the cost) and its size."""
     kept = np.isfinite(e)
     k = sum(len(refined_param_indices(rec.cameras[c["camera_id"]])) for c in cameras_summary(rec))
     return {
         "cost": robust_score(e, max_error, k, sigma),
         "observations_kept": int(kept.sum()),
-        "observations_input": len(obs),
+        "observations_input": len(e),
         "reprojection_error_px": error_stats(e[kept]),
         "images_registered": int(rec.num_reg_images()),
         "points": int(rec.num_points3D()),
@@ -117,11 +107,11 @@ def select_camera_models(rec, cfg, threads: int) -> dict[str, Any]:
     """Step 1 of the module docstring, in place on ``rec``; the scores in the returned record."""
     rc = cfg.refine
     sub = _subsample(rec, rc.select_points)
-    obs = input_observations(sub)
-    cam_of = {iid: int(sub.images[iid].camera_id) for iid, _ in obs}
-    per_camera: dict[int, list[int]] = {}
-    for k, (iid, _) in enumerate(obs):
-        per_camera.setdefault(cam_of[iid], []).append(k)
+    obs = observation_keys(sub)
+    image_ids = (obs >> 32).astype(np.int64)
+    camera_of = {int(i): int(sub.images[int(i)].camera_id) for i in np.unique(image_ids)}
+    obs_camera = np.array([camera_of[int(i)] for i in image_ids], dtype=np.int64)
+    per_camera = {c: np.flatnonzero(obs_camera == c) for c in sorted(set(camera_of.values()))}
     candidates: list[str] = []
     for c in [*(sub.cameras[i].model_name for i in sorted(per_camera)), *rc.model_candidates]:
         if c not in candidates:
@@ -219,10 +209,10 @@ def refine(
         raise ModelError("the model has no registered images or no 3D points: nothing to refine")
     warnings = check_model(src)
     timings: dict[str, float] = {}
-    obs = input_observations(src)
+    obs = observation_keys(src)
     e_in = observation_errors(src, obs)
     sigma_in = noise_sigma(e_in, rc.max_error)
-    state_in = model_state(src, obs, rc.max_error, sigma_in)
+    state_in = model_state(src, e_in, rc.max_error, sigma_in)
     steps: list[dict[str, Any]] = []
 
     def say(msg: str) -> None:
@@ -254,11 +244,11 @@ def refine(
         e = observation_errors(rec_, obs)
         if sigma is None:
             sigma = noise_sigma(e, rc.max_error)
-        state = model_state(rec_, obs, rc.max_error, sigma)
+        state = model_state(rec_, e, rc.max_error, sigma)
         steps.append({"round": rnd, "step": step, **extra, **state})
         if not best or state["cost"] < best["cost"]:
             best.update(rec=pycolmap.Reconstruction(rec_), cost=state["cost"], round=rnd,
-                        step=step)  # fmt: skip
+                        step=step, errors=e, state=state)  # fmt: skip
         return float(state["cost"])
 
     if trusted:
@@ -333,12 +323,10 @@ def refine(
         if not cost < cost_prev * (1 - rc.min_improvement):
             break
         cost_prev = cost
-    best_rec = best["rec"]
     best_round = f"{best['round']}: {best['step']}"
     assert sigma is not None
-    final = best_rec
-    state_out = model_state(final, obs, rc.max_error, sigma)
-    state_in_same = model_state(src, obs, rc.max_error, sigma)
+    final, state_out, e_out = best["rec"], best["state"], best["errors"]
+    state_in_same = model_state(src, e_in, rc.max_error, sigma)
     kept_input = state_out["cost"] > state_in_same["cost"]
     if kept_input:
         warnings.append(
@@ -347,7 +335,7 @@ def refine(
             "unchanged"
         )
         final = pycolmap.Reconstruction(src)
-        state_out = state_in_same
+        state_out, e_out = state_in_same, e_in
     stats = {
         "camera_model": rc.camera_model,
         "selection": selection,
@@ -359,4 +347,4 @@ def refine(
         "sigma_px": sigma,
         "warnings": warnings,
     }
-    return RefineResult(final, stats, timings)
+    return RefineResult(final, stats, timings, errors_before=e_in, errors_after=e_out)
