@@ -24,7 +24,7 @@ uncertainty the report gives.
 
 Why not Ceres through pycolmap: a pycolmap.Reconstruction of 40 views x 7,000 matches takes
 ~2.6 s to build in Python (one ``add_point3D`` per observation) before Ceres starts; this LM takes
-a few tenths of a second on the same problem (``radsfm bench localize-shared``).
+a few tenths of a second on problems of that size (``shared_s`` in localize's report.json).
 """
 
 from __future__ import annotations
@@ -40,15 +40,6 @@ import pycolmap
 from radsfm import _core
 from radsfm.cameras import model_id_of
 from radsfm.geometry import rotation_from_vector
-
-
-def skew_batch(a: np.ndarray) -> np.ndarray:
-    """(N, 3) -> (N, 3, 3) cross-product matrices [a]x."""
-    S = np.zeros((len(a), 3, 3))
-    S[:, 0, 1], S[:, 0, 2], S[:, 1, 2] = -a[:, 2], a[:, 1], -a[:, 0]
-    S[:, 1, 0], S[:, 2, 0], S[:, 2, 1] = a[:, 2], -a[:, 1], a[:, 0]
-    return S
-
 
 MAX_ITERATIONS = 50
 
@@ -142,45 +133,8 @@ def refine_shared(
     lam = 1e-4
     it = 0
     converged = False
-    S_last = np.zeros((k, k))
     for it in range(1, max_iterations + 1):  # noqa: B007 (reported)
-        # Normal equations (Gauss-Newton with IRLS Cauchy weights w = 1 / (1 + s / c^2)).
-        U, Wb, g = [], [], []
-        V = np.zeros((k, k))
-        gp = np.zeros(k)
-        for R, t, v, r in zip(Rs, ts, views, res, strict=True):
-            RX = v.X @ R.T
-            Xc = np.ascontiguousarray(RX + t)
-            _, Jx, _ = _core.camera_img_from_cam_jacobian(*_camera_args(cam, params), Xc)
-            ok = np.all(np.isfinite(r), axis=1)
-            s = np.sum(np.where(np.isfinite(r), r, 0.0) ** 2, axis=1)
-            w = np.where(ok, 1.0 / (1.0 + s / c2), 0.0)
-            Jx = np.asarray(Jx)
-            # d pixel / d (w, t) = Jx [-[RX]x | I]
-            Jpose = np.empty((len(RX), 2, 6))
-            Jpose[:, :, 3:] = Jx
-            # Jx @ -[RX]x: -[a]x has the columns (0, -a2, a1), (a2, 0, -a0), (-a1, a0, 0)
-            a0, a1, a2 = RX[:, 0:1], RX[:, 1:2], RX[:, 2:3]
-            Jpose[:, :, 0] = Jx[:, :, 2] * a1 - Jx[:, :, 1] * a2
-            Jpose[:, :, 1] = Jx[:, :, 0] * a2 - Jx[:, :, 2] * a0
-            Jpose[:, :, 2] = Jx[:, :, 1] * a0 - Jx[:, :, 0] * a1
-            Jpose[~ok] = 0.0
-            rr = np.where(ok[:, None], r, 0.0)
-            A = Jpose.reshape(-1, 6)
-            ww = np.repeat(w, 2)
-            U.append(A.T @ (A * ww[:, None]))
-            g.append(-(A.T @ (ww * rr.ravel())))
-            if k:
-                uv = Xc[:, :2] / np.where(np.abs(Xc[:, 2:3]) > 1e-12, Xc[:, 2:3], 1e-12)
-                _, Jp, _ = _core.camera_params_jacobian(
-                    *_camera_args(cam, params), np.ascontiguousarray(uv)
-                )
-                Jp = np.asarray(Jp)[:, :, free]
-                Jp[~ok] = 0.0
-                B = Jp.reshape(-1, k)
-                Wb.append(A.T @ (B * ww[:, None]))
-                V += B.T @ (B * ww[:, None])
-                gp -= B.T @ (ww * rr.ravel())
+        U, Wb, g, V, gp = _normal_equations(cam, params, free, Rs, ts, views, res, c2)
         improved = False
         for _ in range(10):  # LM: raise the damping until a step lowers the cost
             Ud = [u + lam * np.diag(np.diag(u) + 1e-12) for u in U]
@@ -234,9 +188,12 @@ def refine_shared(
     )
     sigma = float(np.sqrt(np.sum(np.square(all_r)) / dof)) if dof > 0 else math.inf
     if k:
-        S_last = _schur(cam, params, free, Rs, ts, views, c2)
+        U, Wb, _, V, _ = _normal_equations(cam, params, free, Rs, ts, views, res, c2)
+        S = V - sum(
+            wi.T @ np.linalg.solve(u + 1e-12 * np.eye(6), wi) for u, wi in zip(U, Wb, strict=True)
+        )
         try:
-            cov = np.linalg.inv(S_last) * sigma**2
+            cov = np.linalg.inv(S) * sigma**2
             std = np.sqrt(np.where(np.diag(cov) > 0, np.diag(cov), np.inf))
         except np.linalg.LinAlgError:
             std = np.full(k, np.inf)
@@ -257,31 +214,47 @@ def refine_shared(
     )
 
 
-def _schur(cam, params, free, Rs, ts, views, c2) -> np.ndarray:
-    """The undamped Schur complement S = V - sum W_i^T U_i^-1 W_i at the given state."""
+def _normal_equations(cam, params, free, Rs, ts, views, res, c2):
+    """Gauss-Newton blocks of the module docstring with IRLS Cauchy weights w = 1 / (1 + s / c^2)
+    at the current residuals ``res``: per view U_i (6 x 6), W_i (6 x k), g_i, and the shared V
+    (k x k), g_p. Rows whose projection is invalid get weight 0."""
     k = len(free)
-    S = np.zeros((k, k))
-    for R, t, v in zip(Rs, ts, views, strict=True):
+    U, Wb, g = [], [], []
+    V = np.zeros((k, k))
+    gp = np.zeros(k)
+    for R, t, v, r in zip(Rs, ts, views, res, strict=True):
         RX = v.X @ R.T
         Xc = np.ascontiguousarray(RX + t)
-        px, Jx, ok = _core.camera_img_from_cam_jacobian(*_camera_args(cam, params), Xc)
-        ok = np.asarray(ok, dtype=bool)
-        r = np.asarray(px) - v.x
-        w = np.where(ok, 1.0 / (1.0 + np.sum(np.where(ok[:, None], r, 0) ** 2, axis=1) / c2), 0)
+        _, Jx, _ = _core.camera_img_from_cam_jacobian(*_camera_args(cam, params), Xc)
+        ok = np.all(np.isfinite(r), axis=1)
+        rr = np.where(ok[:, None], r, 0.0)
+        w = np.where(ok, 1.0 / (1.0 + np.sum(rr * rr, axis=1) / c2), 0.0)
         Jx = np.asarray(Jx)
-        Jpose = np.concatenate([np.einsum("nij,njk->nik", Jx, -skew_batch(RX)), Jx], axis=2)
-        uv = Xc[:, :2] / np.where(np.abs(Xc[:, 2:3]) > 1e-12, Xc[:, 2:3], 1e-12)
-        _, Jp, _ = _core.camera_params_jacobian(
-            *_camera_args(cam, params), np.ascontiguousarray(uv)
-        )
-        Jp = np.asarray(Jp)[:, :, free]
+        # d pixel / d (w, t) = Jx [-[RX]x | I]; -[a]x has the columns (0, -a2, a1),
+        # (a2, 0, -a0), (-a1, a0, 0)
+        Jpose = np.empty((len(RX), 2, 6))
+        Jpose[:, :, 3:] = Jx
+        a0, a1, a2 = RX[:, 0:1], RX[:, 1:2], RX[:, 2:3]
+        Jpose[:, :, 0] = Jx[:, :, 2] * a1 - Jx[:, :, 1] * a2
+        Jpose[:, :, 1] = Jx[:, :, 0] * a2 - Jx[:, :, 2] * a0
+        Jpose[:, :, 2] = Jx[:, :, 1] * a0 - Jx[:, :, 0] * a1
         Jpose[~ok] = 0.0
-        Jp[~ok] = 0.0
-        A, B = Jpose.reshape(-1, 6), Jp.reshape(-1, k)
-        ww = np.repeat(w, 2)[:, None]
-        U, W, V = A.T @ (A * ww), A.T @ (B * ww), B.T @ (B * ww)
-        S += V - W.T @ np.linalg.solve(U + 1e-12 * np.eye(6), W)
-    return S
+        A = Jpose.reshape(-1, 6)
+        ww = np.repeat(w, 2)
+        U.append(A.T @ (A * ww[:, None]))
+        g.append(-(A.T @ (ww * rr.ravel())))
+        if k:
+            uv = Xc[:, :2] / np.where(np.abs(Xc[:, 2:3]) > 1e-12, Xc[:, 2:3], 1e-12)
+            _, Jp, _ = _core.camera_params_jacobian(
+                *_camera_args(cam, params), np.ascontiguousarray(uv)
+            )
+            Jp = np.asarray(Jp)[:, :, free]
+            Jp[~ok] = 0.0
+            B = Jp.reshape(-1, k)
+            Wb.append(A.T @ (B * ww[:, None]))
+            V += B.T @ (B * ww[:, None])
+            gp -= B.T @ (ww * rr.ravel())
+    return U, Wb, g, V, gp
 
 
 def summary(ref: SharedRefinement) -> dict[str, Any]:
