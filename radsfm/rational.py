@@ -80,6 +80,14 @@ def parse_distortion(value: Any, key: str = "localize.distortion") -> str:
     return s
 
 
+def model_codes(code: str, candidates, key: str) -> list[str]:
+    """The models to solve for a requested ``code`` (from ``parse_distortion``): the candidates
+    (``key`` names them in errors), each once in order, for 'auto'; else the one model."""
+    if code != "auto":
+        return [code]
+    return list(dict.fromkeys(parse_distortion(c, key) for c in candidates))
+
+
 def project(
     X_cam_or_world: np.ndarray,
     R: np.ndarray,

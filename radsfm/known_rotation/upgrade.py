@@ -20,7 +20,7 @@ from radsfm.cameras import check_camera_model
 from radsfm.config import KnownRotationConfig
 from radsfm.known_rotation.problem import KnownRotationProblem
 from radsfm.localize.camera_fit import camera_for
-from radsfm.rational import auto_scores, paper_name, parse_distortion, project
+from radsfm.rational import auto_scores, model_codes, paper_name, parse_distortion, project
 from radsfm.report.stats import error_stats
 
 
@@ -38,11 +38,7 @@ def upgrade_camera(
 ) -> tuple[dict[str, Any] | None, dict[str, Any]]:
     """Best upgrade of one camera (``code_req`` or, for 'auto', the ``candidates`` compared by
     ``rational.auto_scores``); returns (solution or None, info)."""
-    codes = (
-        list(dict.fromkeys(parse_distortion(c, "known_rotation.candidates") for c in candidates))
-        if code_req == "auto"
-        else [code_req]
-    )
+    codes = model_codes(code_req, candidates, "known_rotation.candidates")
     xn = np.ascontiguousarray((xy - pp) / scale)
     Xc = np.ascontiguousarray(X, dtype=np.float64)
     Rc = np.ascontiguousarray(R, dtype=np.float64)

@@ -47,7 +47,7 @@ from radsfm.io.colmap import (
 from radsfm.localize.camera_fit import camera_for
 from radsfm.localize.degeneracy import degeneracy_warnings, focal_relative_std
 from radsfm.localize.shared import share_cameras
-from radsfm.rational import auto_scores, paper_name, parse_distortion, project
+from radsfm.rational import auto_scores, model_codes, paper_name, parse_distortion, project
 from radsfm.report.stats import error_stats
 
 
@@ -134,11 +134,7 @@ def localize_image(
 
     t0 = time.perf_counter()
     code_req = parse_distortion(cfg.distortion)
-    codes = (
-        list(dict.fromkeys(parse_distortion(c, "localize.candidates") for c in cfg.candidates))
-        if code_req == "auto"
-        else [code_req]
-    )
+    codes = model_codes(code_req, cfg.candidates, "localize.candidates")
     seed = _image_seed(cfg.seed, image_id)
     xc = np.ascontiguousarray(x, dtype=np.float64)
     Xc = np.ascontiguousarray(X, dtype=np.float64)

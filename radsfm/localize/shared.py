@@ -39,7 +39,7 @@ from radsfm.cameras import colmap_project
 from radsfm.config import LocalizeConfig
 from radsfm.localize.camera_fit import NATURAL_CAMERA, REFIT_TARGETS, camera_for
 from radsfm.localize.joint_refinement import View, refine_shared, refined_param_indices, summary
-from radsfm.rational import MIN_SIGMA_PX, RAYLEIGH_MEDIAN, paper_name, parse_distortion
+from radsfm.rational import MIN_SIGMA_PX, RAYLEIGH_MEDIAN, model_codes, paper_name, parse_distortion
 from radsfm.report.stats import error_stats
 
 MEDOID_CANDIDATES = 30  # images tried as the consensus start (most inliers first)
@@ -433,11 +433,7 @@ def share_cameras(
     selected images (``items``: the localisation tasks). Returns the per-camera records and the
     groups (image id -> ("camera", input camera id)) of the localised images, for the writer."""
     code_req = parse_distortion(cfg.distortion)
-    codes = (
-        list(dict.fromkeys(parse_distortion(c, "localize.candidates") for c in cfg.candidates))
-        if code_req == "auto"
-        else [code_req]
-    )
+    codes = model_codes(code_req, cfg.candidates, "localize.candidates")
     by_camera: dict[int, list[tuple[Any, ...]]] = {}
     for it in items:
         by_camera.setdefault(int(it[2].camera_id), []).append(it)
