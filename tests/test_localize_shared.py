@@ -195,3 +195,18 @@ def test_cli_default_keeps_the_cameras_and_reports_the_shared_estimate(tmp_path,
     assert len(pycolmap.Reconstruction(str(out2)).cameras) == 13  # input camera + 12 new
     r = CliRunner().invoke(cli, ["localize", str(d), str(tmp_path / "o3"), "--cameras", "both"])
     assert r.exit_code != 0 and "both" in r.output
+
+
+def test_shared_records_keep_the_own_estimate_apart(radial_scene):
+    """An image's top-level record describes what was written (the shared camera and pose); what
+    described its own estimate (its pose change, conversion fit, f) sits under own_estimate."""
+    rec, truth, truth_R = radial_scene
+    res = localize(Model.from_reconstruction(rec), LocalizeConfig(seed=0, plots=False), [2, 3])
+    for r in res.stats["images"]:
+        own = r["own_estimate"]
+        assert "rotation_change_deg" in own and "rotation_change_deg" not in r
+        assert not any(k.startswith("fit_") for k in r)
+        R = np.asarray(r["cam_from_world"]["R"])
+        written = res.reconstruction.images[r["image_id"]].cam_from_world().rotation.matrix()
+        np.testing.assert_allclose(R, written, atol=1e-12)
+        assert rotation_angle_deg(R, truth_R[r["image_id"]]) < 0.05

@@ -470,10 +470,18 @@ def share_cameras(
 def _apply_to_image(res, shared: SharedResult, i: int, x, X, cfg, warns, reject) -> None:
     """One image's record and arrays after the shared stage (its own estimate kept beside)."""
     r = res.record
+    # what describes the image's own estimate moves beside the shared one (no stale top level)
     own_keys = ("localized", "reason", "distortion", "camera_model", "f", "mu", "lambda",
-                "inliers", "degenerate", "warnings", "focal_rel_std",
-                "reprojection_error_after_px")  # fmt: skip
+                "inliers", "inlier_ratio", "degenerate", "warnings", "focal_rel_std",
+                "reprojection_error_after_px", "reprojection_error_after_all_px",
+                "cam_from_world", "rotation_change_deg", "center_change", "conversion",
+                "camera_params", "solver_error_px", "camera_vs_solver_inliers_max_px")  # fmt: skip
     r["own_estimate"] = {k: r[k] for k in own_keys if k in r}
+    r["own_estimate"].update({k: r[k] for k in list(r) if k.startswith("fit_")})
+    for k in ("rotation_change_deg", "center_change", "conversion", "camera_params",
+              "solver_error_px", "mu", "lambda", "camera_vs_solver_inliers_max_px",
+              *[k for k in r if k.startswith("fit_")]):  # fmt: skip
+        r.pop(k, None)
     if shared.camera is None or i not in shared.poses:
         r["localized"] = False
         r["reason"] = (
@@ -507,8 +515,6 @@ def _apply_to_image(res, shared: SharedResult, i: int, x, X, cfg, warns, reject)
             "warnings": list(warns),
         }
     )
-    for k in ("mu", "lambda", "camera_vs_solver_inliers_max_px"):
-        r.pop(k, None)
     if reject:
         r["localized"] = False
         r["reason"] = "degenerate: " + "; ".join(warns)
