@@ -81,6 +81,23 @@ def _evaluate(rec, truth_cam, truth_R, grid, wall: float, localized: int) -> dic
     }
 
 
+def _radsfm_rows(rec, truth, truth_R, grid, seed: int, **options) -> dict[str, Any]:
+    """radsfm localize with shared and with per-image cameras on ``rec``, evaluated."""
+    rows: dict[str, Any] = {}
+    for sharing in ("shared", "per-image"):
+        cfg = LocalizeConfig(cameras=sharing, seed=seed, threads=1, plots=False, **options)
+        t0 = time.perf_counter()
+        res = localize(Model.from_reconstruction(rec), cfg)
+        wall = time.perf_counter() - t0
+        rows[f"radsfm {sharing}"] = {
+            **_evaluate(
+                res.reconstruction, truth, truth_R, grid, wall, res.stats["images_localized"]
+            ),  # fmt: skip
+            "distortion_chosen": res.stats["distortion_chosen"],
+        }
+    return rows
+
+
 def handed_out_model(camera_model: str, seed: int, num_images: int = 40):
     """The synthetic scene of the module docstring: (model as handed out, true camera, true R)."""
     opts = SyntheticOptions(
@@ -123,17 +140,7 @@ def synthetic(seed: int, quick: bool) -> dict[str, Any]:
         rec, truth, truth_R = handed_out_model(model, seed, 20 if quick else 40)
         grid = _image_grid(int(truth.width), int(truth.height))
         row: dict[str, Any] = {}
-        for sharing in ("shared", "per-image"):
-            cfg = LocalizeConfig(
-                cameras=sharing, seed=seed, threads=1, plots=False, max_error=MAX_ERROR_PX
-            )
-            t0 = time.perf_counter()
-            res = localize(Model.from_reconstruction(rec), cfg)
-            wall = time.perf_counter() - t0
-            row[f"radsfm {sharing}"] = _evaluate(
-                res.reconstruction, truth, truth_R, grid, wall, res.stats["images_localized"]
-            )
-            row[f"radsfm {sharing}"]["distortion_chosen"] = res.stats["distortion_chosen"]
+        row.update(_radsfm_rows(rec, truth, truth_R, grid, seed, max_error=MAX_ERROR_PX))
         start = pycolmap.Reconstruction(rec)
         ba, wall = colmap_way(start, seed)
         row["colmap BA from true poses"] = _evaluate(
@@ -165,15 +172,7 @@ def chessboard(seed: int, data: str | Path | None) -> dict[str, Any]:
         f"{info.get('opencv_rms_px', float('nan')):.2f} px",
         "grid": "40 x 30 pixels over the bounding box of every image's corners",
     }
-    for sharing in ("shared", "per-image"):
-        cfg = LocalizeConfig(cameras=sharing, seed=seed, threads=1, plots=False)
-        t0 = time.perf_counter()
-        res = localize(Model.from_reconstruction(rec), cfg)
-        wall = time.perf_counter() - t0
-        out[f"radsfm {sharing}"] = _evaluate(
-            res.reconstruction, truth, truth_R, grid, wall, res.stats["images_localized"]
-        )
-        out[f"radsfm {sharing}"]["distortion_chosen"] = res.stats["distortion_chosen"]
+    out.update(_radsfm_rows(rec, truth, truth_R, grid, seed))
     return out
 
 
