@@ -195,7 +195,7 @@ def retriangulate(
         return result
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
-    warnings = check_model(model.reconstruction)
+    warnings = check_model(model)
     views, tracks = extract_arrays(model)
     timings["extract_s"] = time.perf_counter() - t0
 
@@ -272,7 +272,7 @@ def retriangulate(
         warnings.append(
             f"{int(T - keep_point.sum())} of {T} tracks failed (see tracks_failed_by_reason)"
         )
-    radius = observation_radius(views, tracks, model.reconstruction)
+    radius = observation_radius(views, tracks, model.cameras_and_poses)
     failed = {name: int(np.sum(status == code)) for code, name in TRACK_STATUS.items() if code}
     stats: dict[str, Any] = {
         "tracks_in": int(T),
@@ -285,7 +285,7 @@ def retriangulate(
         "observations_removed_with_failed_tracks": int(np.sum(~keep_point[owner])),
         "images_registered": int(len(views.image_ids)),
         "cameras": {
-            int(c): model.reconstruction.cameras[int(c)].model_name for c in views.camera_ids
+            int(c): model.cameras_and_poses.cameras[int(c)].model_name for c in views.camera_ids
         },
         "reprojection_error_before_px": error_stats(errors_before),
         "reprojection_error_before_kept_px": error_stats(errors_before[keep_obs]),
@@ -327,6 +327,34 @@ def write_outputs(
 ) -> None:
     """Model files + plots/*.png + points.ply into ``out_dir`` (report.json: ``run_command``)."""
     out_dir = Path(out_dir)
+    if config.plots:
+        # First, so that a plot process (report.plot_process) draws them while the model is
+        # written; without one they are drawn here, now.
+        from radsfm.report import plots  # matplotlib: only when drawing
+        from radsfm.report.plot_process import draw
+
+        t = time.perf_counter()
+        (out_dir / "plots").mkdir(exist_ok=True)
+        draw(
+            plots.plot_error_histograms,
+            out_dir / "plots" / "error_histogram.png",
+            result.errors_before,
+            result.errors_after[result.keep_obs],
+            config.max_error,
+        )
+        draw(
+            plots.plot_error_vs_radius,
+            out_dir / "plots" / "error_vs_radius.png",
+            result.stats["error_vs_radius"],
+        )
+        if result.stats["itd"]["iteration_histogram"]:
+            draw(
+                plots.plot_iteration_histogram,
+                out_dir / "plots" / "itd_iterations.png",
+                result.stats["itd"]["iteration_histogram"],
+                config.itd.max_iterations,
+            )
+        result.timings["plots_s"] = time.perf_counter() - t
     t = time.perf_counter()
     src = result.source
     if (
@@ -354,27 +382,6 @@ def write_outputs(
             out_dir / "points.ply", result.xyz[keep], error_colors(mean_err[keep], config.max_error)
         )
         result.timings["write_ply_s"] = time.perf_counter() - t
-    if config.plots:
-        from radsfm.report import plots  # matplotlib: only when drawing
-
-        t = time.perf_counter()
-        (out_dir / "plots").mkdir(exist_ok=True)
-        plots.plot_error_histograms(
-            out_dir / "plots" / "error_histogram.png",
-            result.errors_before,
-            result.errors_after[result.keep_obs],
-            config.max_error,
-        )
-        plots.plot_error_vs_radius(
-            out_dir / "plots" / "error_vs_radius.png", result.stats["error_vs_radius"]
-        )
-        if result.stats["itd"]["iteration_histogram"]:
-            plots.plot_iteration_histogram(
-                out_dir / "plots" / "itd_iterations.png",
-                result.stats["itd"]["iteration_histogram"],
-                config.itd.max_iterations,
-            )
-        result.timings["plots_s"] = time.perf_counter() - t
 
 
 def main(
@@ -405,4 +412,5 @@ def main(
         seed=config.seed,
         overwrite=overwrite,
         plots=config.plots,
+        points=False,  # the points come from the core's arrays: pycolmap reads the skeleton only
     )

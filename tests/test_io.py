@@ -348,3 +348,81 @@ def test_atomic_output_dir_replaces_a_symlinked_output(tmp_path):
     assert sorted(p.name for p in link.iterdir()) == ["new.txt"]
     assert sorted(p.name for p in target.iterdir()) == ["keep.txt"]
     assert _hidden(tmp_path) == []
+
+
+# --- the skeleton read (read_model(points=False)) ------------------------------------------------
+
+
+def _same_views(a: pycolmap.Reconstruction, b: pycolmap.Reconstruction) -> None:
+    assert sorted(a.cameras) == sorted(b.cameras)
+    for c, cam in a.cameras.items():
+        assert cam.model == b.cameras[c].model and cam.width == b.cameras[c].width
+        np.testing.assert_array_equal(cam.params, b.cameras[c].params)
+    assert sorted(a.images) == sorted(b.images)
+    assert a.num_reg_images() == b.num_reg_images()
+    for i, im in a.images.items():
+        assert im.name == b.images[i].name and im.camera_id == b.images[i].camera_id
+        assert im.has_pose == b.images[i].has_pose
+        if im.has_pose:
+            np.testing.assert_array_equal(
+                im.cam_from_world().matrix(), b.images[i].cam_from_world().matrix()
+            )
+
+
+@pytest.mark.parametrize("variant", ["colmap4", "colmap3", "deregistered"])
+def test_skeleton_read_has_the_views_of_the_whole_read(tmp_path, small_rec, write_model, variant):
+    rec = pycolmap.Reconstruction(small_rec)
+    if variant == "deregistered":
+        image_id = sorted(rec.images)[-1]
+        for k, p2d in enumerate(rec.images[image_id].points2D):
+            if p2d.has_point3D():
+                rec.delete_observation(image_id, k)
+        rec.deregister_frame(rec.images[image_id].frame_id)
+    d = write_model(rec, tmp_path / variant, "bin")
+    if variant == "colmap3":
+        (d / "rigs.bin").unlink()
+        (d / "frames.bin").unlink()
+    whole, skel = read_model(d), read_model(d, points=False)
+    assert skel._reconstruction is None and skel.skeleton is not None
+    if variant == "deregistered":
+        assert skel.skeleton.num_reg_images() == small_rec.num_reg_images() - 1
+    assert skel.skeleton.num_points3D() == 0
+    assert sum(im.num_points2D() for im in skel.skeleton.images.values()) == 0
+    assert skel.num_points3D == whole.reconstruction.num_points3D() > 0
+    _same_views(skel.cameras_and_poses, whole.reconstruction)
+    assert check_model(skel) == check_model(whole.reconstruction)
+    (va, ta), (vb, tb) = extract_arrays(skel), extract_arrays(whole)
+    for name in ("image_ids", "camera_ids", "model_ids", "params", "image_camera", "R", "t"):
+        np.testing.assert_array_equal(getattr(va, name), getattr(vb, name))
+    np.testing.assert_array_equal(ta.obs_xy, tb.obs_xy)
+    np.testing.assert_array_equal(ta.offsets, tb.offsets)
+    assert skel._reconstruction is None  # nothing above needed the whole model
+    full = skel.reconstruction  # read on first use
+    assert full.num_points3D() == whole.reconstruction.num_points3D()
+    _same_views(full, whole.reconstruction)
+
+
+def test_skeleton_read_of_a_real_model_and_of_text(sacre_coeur, tmp_path):
+    skel, whole = read_model(sacre_coeur, points=False), read_model(sacre_coeur)
+    _same_views(skel.cameras_and_poses, whole.reconstruction)
+    txt = tmp_path / "txt"
+    txt.mkdir()
+    whole.reconstruction.write_text(str(txt))
+    t = read_model(txt, points=False)  # text is read whole either way
+    assert t._reconstruction is not None and t.skeleton is None
+
+
+def test_retriangulate_reads_no_points_with_pycolmap(small_model_dir, tmp_path, monkeypatch):
+    from radsfm.io import colmap
+    from radsfm.retriangulate import main
+
+    inp = small_model_dir()
+    read = []
+    real = colmap._read_pycolmap
+    monkeypatch.setattr(
+        colmap, "_read_pycolmap", lambda p, *a, **k: read.append(p) or real(p, *a, **k)
+    )
+    main(inp, tmp_path / "out")
+    assert len(read) == 1 and read[0] != inp  # the skeleton's temporary folder only
+    back = pycolmap.Reconstruction(str(tmp_path / "out"))
+    assert back.num_points3D() > 0 and back.num_reg_images() == 5

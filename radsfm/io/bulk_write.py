@@ -67,15 +67,20 @@ def points3D_bin_bytes(
     return buf
 
 
-def images_bin_bytes(images: dict, point3D_ids: np.ndarray) -> bytes:
+def images_bin_bytes(images: dict, point3D_ids: np.ndarray | None) -> bytes:
     """images.bin as bytes: ``images`` as ``_core.read_images_bin`` returns it, with the point3D
-    link of every point2D replaced by ``point3D_ids`` (-1: none)."""
-    offsets = np.asarray(images["points2D_offsets"], np.int64)
-    p2d = np.zeros(len(point3D_ids), _POINT2D)
-    p2d["xy"] = images["xy"]
-    p2d["point3D_id"] = np.where(
-        point3D_ids < 0, np.uint64(2**64 - 1), point3D_ids.astype(np.uint64)
-    )
+    link of every point2D replaced by ``point3D_ids`` (-1: none); with None, the images without
+    their points2D (the poses, cameras and names only: ``io.colmap``'s skeleton read)."""
+    if point3D_ids is None:
+        offsets = np.zeros(len(images["image_ids"]) + 1, np.int64)
+        p2d = np.zeros(0, _POINT2D)
+    else:
+        offsets = np.asarray(images["points2D_offsets"], np.int64)
+        p2d = np.zeros(len(point3D_ids), _POINT2D)
+        p2d["xy"] = images["xy"]
+        p2d["point3D_id"] = np.where(
+            point3D_ids < 0, np.uint64(2**64 - 1), point3D_ids.astype(np.uint64)
+        )
     head = np.zeros(len(images["image_ids"]), _IMAGE_HEADER)
     head["id"], head["qvec"], head["tvec"] = images["image_ids"], images["qvec"], images["tvec"]
     head["camera_id"] = images["camera_ids"]

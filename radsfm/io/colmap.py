@@ -10,6 +10,7 @@ touched.
 
 from __future__ import annotations
 
+import shutil
 import struct
 import tempfile
 from dataclasses import dataclass, field
@@ -30,18 +31,47 @@ MAX_CAMERA_PARAMS = 16
 
 @dataclass
 class Model:
-    """A model in memory; ``path`` is the folder it was read from (None if built in memory)."""
+    """A model in memory; ``path`` is the folder it was read from (None if built in memory).
 
-    reconstruction: pycolmap.Reconstruction
+    ``reconstruction`` is the whole pycolmap model. A binary model read by
+    ``read_model(path, points=False)`` holds only its ``skeleton`` at first: its cameras, rigs,
+    frames and images with their poses, without points2D or points3D (pycolmap's read of those is
+    the largest part of reading a big model, and ``radsfm retriangulate`` takes them from the
+    core's arrays and writes from the arrays too). The whole model is then read on first access
+    of ``reconstruction``."""
+
+    _reconstruction: pycolmap.Reconstruction | None
     path: Path | None = None
     format: str = "bin"  # "bin" or "txt": the format of the files at ``path`` (and of the output)
     # The core's parse of images.bin / points3D.bin made while validating (reused by
     # extract_arrays, so the big files are parsed once).
     binary_arrays: tuple[dict, dict] | None = field(default=None, repr=False)
+    skeleton: pycolmap.Reconstruction | None = field(default=None, repr=False)
 
     @classmethod
     def from_reconstruction(cls, rec: pycolmap.Reconstruction) -> Model:
         return cls(rec, None, "bin")
+
+    @property
+    def reconstruction(self) -> pycolmap.Reconstruction:
+        if self._reconstruction is None:
+            assert self.path is not None, "a model built in memory has its reconstruction"
+            self._reconstruction = _read_pycolmap(self.path, self.format)
+        return self._reconstruction
+
+    @property
+    def cameras_and_poses(self) -> pycolmap.Reconstruction:
+        """A pycolmap model with the cameras, rigs, frames and image poses: the skeleton when
+        the whole model was not read (its images have no points2D, it has no points3D)."""
+        if self._reconstruction is not None or self.skeleton is None:
+            return self.reconstruction
+        return self.skeleton
+
+    @property
+    def num_points3D(self) -> int:
+        if self._reconstruction is None and self.binary_arrays is not None:
+            return len(self.binary_arrays[1]["point3D_ids"])
+        return self.reconstruction.num_points3D()
 
 
 @dataclass
@@ -169,8 +199,11 @@ def _validate_binary(path: Path) -> tuple[dict, dict]:
     return out[0], out[1]
 
 
-def read_model(path: str | Path) -> Model:
-    """Read a COLMAP model folder; raises ModelError with a one-line message on bad input."""
+def read_model(path: str | Path, points: bool = True) -> Model:
+    """Read a COLMAP model folder; raises ModelError with a one-line message on bad input.
+
+    ``points=False``: a binary model is read as its skeleton and bulk arrays, validated the
+    same way (see ``Model``); a text model is read whole either way."""
     path = Path(path)
     check_utf8_path(path, "the model")
     fmt = detect_format(path)
@@ -178,6 +211,21 @@ def read_model(path: str | Path) -> Model:
     arrays = _validate_binary(path) if fmt == "bin" else None
     if arrays is not None:  # before pycolmap's reader, whose checks end in raw C++ messages
         validate_tracks(arrays[0], arrays[1], path)
+        if not points:
+            skeleton = _read_skeleton(path, arrays[0])
+            validate_model(skeleton, None, None, path)
+            return Model(None, path, fmt, arrays, skeleton)
+    rec = _read_pycolmap(path, fmt)
+    if arrays is None:  # text: the bulk arrays of its binary form (extract_arrays reuses them)
+        arrays = _binary_arrays(rec)
+        validate_model(rec, arrays[0], arrays[1], path)
+    else:  # binary: its tracks were checked above, on the same arrays
+        validate_model(rec, None, None, path)
+    return Model(rec, path, fmt, arrays)
+
+
+def _read_pycolmap(path: Path, fmt: str, shown: Path | None = None) -> pycolmap.Reconstruction:
+    """pycolmap's reader, its exceptions as one-line ModelErrors naming ``shown`` (or path)."""
     try:
         rec = pycolmap.Reconstruction()
         if fmt == "bin":
@@ -187,14 +235,23 @@ def read_model(path: str | Path) -> Model:
     except (RuntimeError, ValueError, IndexError, KeyError, MemoryError, OSError) as e:
         msg = _reader_message(str(e).strip().splitlines()[-1] if str(e).strip() else "", fmt)
         raise ModelError(
-            f"cannot read the COLMAP model in {path}: {msg} (corrupt or truncated?)"
+            f"cannot read the COLMAP model in {shown or path}: {msg} (corrupt or truncated?)"
         ) from None
-    if arrays is None:  # text: the bulk arrays of its binary form (extract_arrays reuses them)
-        arrays = _binary_arrays(rec)
-        validate_model(rec, arrays[0], arrays[1], path)
-    else:  # binary: its tracks were checked above, on the same arrays
-        validate_model(rec, None, None, path)
-    return Model(rec, path, fmt, arrays)
+    return rec
+
+
+def _read_skeleton(path: Path, images: dict) -> pycolmap.Reconstruction:
+    """pycolmap's read of the model's cameras, rigs and frames with its images' poses, cameras
+    and names (images.bin re-emitted without points2D, an empty points3D.bin)."""
+    from radsfm.io.bulk_write import images_bin_bytes
+
+    with tempfile.TemporaryDirectory(prefix="radsfm-skeleton-") as d:
+        for name in ("cameras.bin", "rigs.bin", "frames.bin"):
+            if (path / name).is_file():
+                shutil.copyfile(path / name, Path(d) / name)
+        (Path(d) / "images.bin").write_bytes(images_bin_bytes(images, None))
+        (Path(d) / "points3D.bin").write_bytes(struct.pack("<Q", 0))
+        return _read_pycolmap(Path(d), "bin", shown=path)
 
 
 def _reader_message(msg: str, fmt: str) -> str:
@@ -230,10 +287,15 @@ def _binary_arrays(rec: pycolmap.Reconstruction, tmp_dir: str | Path | None = No
         )
 
 
-def check_model(rec: pycolmap.Reconstruction, drop_short_tracks: bool = False) -> list[str]:
-    """Checks a model for the core; raises ModelError, returns warnings for what it tolerates."""
+def check_model(model: Model | pycolmap.Reconstruction) -> list[str]:
+    """Checks a model for the core; raises ModelError, returns warnings for what it tolerates.
+    A ``Model`` is checked on its cameras and poses (the skeleton will do) and its points' count."""
     warnings: list[str] = []
-    if rec.num_points3D() == 0:
+    if isinstance(model, Model):
+        num_points, rec = model.num_points3D, model.cameras_and_poses
+    else:
+        num_points, rec = model.num_points3D(), model
+    if num_points == 0:
         raise ModelError("the model has no 3D points to re-triangulate")
     for _cam_id, cam in rec.cameras.items():
         try:
@@ -257,10 +319,11 @@ def extract_arrays(
     model: Model, tmp_dir: str | Path | None = None
 ) -> tuple[ViewArrays, TrackArrays]:
     """Views and tracks as flat arrays, without a per-observation Python loop."""
-    rec = model.reconstruction
     if model.binary_arrays is not None:
+        rec = model.cameras_and_poses
         images, points = model.binary_arrays
     else:  # built in memory: validated here, as read_model validates what it reads
+        rec = model.reconstruction
         images, points = _binary_arrays(rec, tmp_dir)
         validate_model(rec, images, points)
 

@@ -49,11 +49,9 @@ def write_outputs(
     """Model files + plots/*.png into ``out_dir`` (report.json: ``run_command``); what the plots
     cover goes into ``report["plots"]``."""
     out_dir = Path(out_dir)
-    t = time.perf_counter()
-    write_model(result.reconstruction, out_dir, model_format)
-    result.timings["write_model_s"] = time.perf_counter() - t
-    if config.plots:
+    if config.plots:  # first: a plot process draws them while the model is written
         from radsfm.report import plots  # matplotlib: only when drawing
+        from radsfm.report.plot_process import draw
 
         t = time.perf_counter()
         (out_dir / "plots").mkdir(exist_ok=True)
@@ -65,7 +63,8 @@ def write_outputs(
         }
         if result.images:
             imgs = list(result.images.values())
-            plots.plot_residual_histogram(
+            draw(
+                plots.plot_residual_histogram,
                 out_dir / "plots" / "all_images_residuals.png",
                 np.concatenate([r.errors_before for r in imgs]),
                 np.concatenate([r.errors_after for r in imgs]),
@@ -77,10 +76,14 @@ def write_outputs(
             base = out_dir / "plots" / _plot_name(image_id, r.record["name"])
             title = r.record["name"]
             if r.curves:
-                plots.plot_distortion_curve(
-                    base.with_name(base.name + "_distortion.png"), r.curves, title
+                draw(
+                    plots.plot_distortion_curve,
+                    base.with_name(base.name + "_distortion.png"),
+                    r.curves,
+                    title,
                 )
-            plots.plot_residual_histogram(
+            draw(
+                plots.plot_residual_histogram,
                 base.with_name(base.name + "_residuals.png"),
                 r.errors_before,
                 r.errors_after,
@@ -88,6 +91,9 @@ def write_outputs(
                 title + ("" if r.record["localized"] else " (not localised)"),
             )
         result.timings["plots_s"] = time.perf_counter() - t
+    t = time.perf_counter()
+    write_model(result.reconstruction, out_dir, model_format)
+    result.timings["write_model_s"] = time.perf_counter() - t
 
 
 def main(

@@ -19,16 +19,16 @@ MAX_LENS_PLOTS = 12
 
 
 def write_outputs(out_dir: Path, result: RefineResult, model_format: str, config: Config) -> None:
-    t = time.perf_counter()
-    write_model(result.reconstruction, out_dir, model_format)
-    result.timings["write_model_s"] = time.perf_counter() - t
     eb, ea = result.errors_before, result.errors_after
     if config.refine.plots and eb is not None and ea is not None:
+        # first: a plot process (report.plot_process) draws them while the model is written
         from radsfm.report import plots  # matplotlib: only when drawing
+        from radsfm.report.plot_process import draw
 
         t = time.perf_counter()
         (out_dir / "plots").mkdir(exist_ok=True)
-        plots.plot_residual_histogram(
+        draw(
+            plots.plot_residual_histogram,
             out_dir / "plots" / "residuals.png",
             eb[np.isfinite(eb)],
             ea[np.isfinite(ea)],
@@ -36,13 +36,22 @@ def write_outputs(out_dir: Path, result: RefineResult, model_format: str, config
             "input -> refined, the input's observations",
         )
         if result.stats.get("error_vs_radius"):
-            plots.plot_error_vs_radius(
-                out_dir / "plots" / "error_vs_radius.png", result.stats["error_vs_radius"]
+            draw(
+                plots.plot_error_vs_radius,
+                out_dir / "plots" / "error_vs_radius.png",
+                result.stats["error_vs_radius"],
             )
         curves = sorted(result.stats.get("lens_curves", []), key=lambda c: -c["images"])
         for rec in curves[:MAX_LENS_PLOTS]:
-            plots.plot_lens_curves(out_dir / "plots" / f"lens_camera{rec['camera_id']}.png", rec)
+            draw(
+                plots.plot_lens_curves,
+                out_dir / "plots" / f"lens_camera{rec['camera_id']}.png",
+                rec,
+            )
         result.timings["plots_s"] = time.perf_counter() - t
+    t = time.perf_counter()
+    write_model(result.reconstruction, out_dir, model_format)
+    result.timings["write_model_s"] = time.perf_counter() - t
 
 
 def main(

@@ -21,9 +21,10 @@ def _plt():
 
 
 def _log_y(ax) -> None:
-    """A log y axis labelled 1, 10, 100, 1k, ... in plain text: the default labels are
-    mathtext ($10^{3}$), whose parser took a quarter of a histogram's time."""
-    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+    """A log y axis labelled 1, 10, 100, 1k, ... in plain text, with no minor ticks: the default
+    labels are mathtext ($10^{3}$), whose parser took a quarter of a histogram's time, and the
+    eight unlabelled minor ticks per decade (a Tick object each) another 40%."""
+    from matplotlib.ticker import FuncFormatter, LogLocator, NullLocator
 
     def label(v, _pos):
         if v <= 0:
@@ -36,7 +37,7 @@ def _log_y(ax) -> None:
     ax.set_yscale("log")
     ax.yaxis.set_major_locator(LogLocator(base=10.0))
     ax.yaxis.set_major_formatter(FuncFormatter(label))
-    ax.yaxis.set_minor_formatter(NullFormatter())
+    ax.yaxis.set_minor_locator(NullLocator())
 
 
 def _savefig(fig, path: Path) -> None:

@@ -1,0 +1,140 @@
+"""Plots drawn by a forked child (radsfm.report.plot_process): the same files as drawn in
+process, failures drawn again by the parent, nothing left running after an error."""
+
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from radsfm.report import plot_process, plots
+
+pytestmark = pytest.mark.skipif(not hasattr(os, "fork"), reason="no os.fork on this platform")
+
+PARENT = os.getpid()
+
+
+def write_pid(path: Path) -> None:
+    """A job that records which process ran it."""
+    path.write_text(str(os.getpid()))
+
+
+def fails_in_child(path: Path) -> None:
+    if os.getpid() != PARENT:
+        raise RuntimeError("only the parent can draw this")
+    path.write_text(str(os.getpid()))
+
+
+def always_fails(path: Path) -> None:
+    raise ValueError(f"cannot draw {path.name}")
+
+
+def _histograms(out: Path) -> None:
+    rng = np.random.default_rng(0)
+    plot_process.draw(
+        plots.plot_error_histograms,
+        out / "h.png",
+        rng.gamma(2, 1, 5000),
+        rng.gamma(2, 0.5, 4000),
+        4.0,
+    )
+    plot_process.draw(plots.plot_iteration_histogram, out / "i.png", {1: 5, 2: 30, 3: 4}, 10)
+
+
+def slow_job(path: Path) -> None:
+    """Appends this process' id to ``path`` (a job drawn twice would show twice)."""
+    time.sleep(0.15)
+    with open(path, "a") as f:
+        f.write(f"{os.getpid()}\n")
+
+
+def test_the_child_draws_what_the_parent_would(tmp_path, monkeypatch):
+    if not plot_process.PlotProcess.available():
+        pytest.skip("other threads run in this test process: no fork")
+    monkeypatch.setattr(plot_process, "SHARE", False)
+    (tmp_path / "child").mkdir()
+    (tmp_path / "here").mkdir()
+    with plot_process.plots_off_critical_path(True) as proc:
+        assert isinstance(proc, plot_process.PlotProcess)
+        _histograms(tmp_path / "child")
+        plot_process.draw(write_pid, tmp_path / "child" / "pid.txt")
+        timings = proc.finish()
+    assert timings["plots_s"] > 0 and timings["plots_wait_s"] >= 0
+    assert int((tmp_path / "child" / "pid.txt").read_text()) == proc.pid != PARENT
+    _histograms(tmp_path / "here")  # no active process: drawn here
+    for name in ("h.png", "i.png"):
+        a, b = (tmp_path / "child" / name).read_bytes(), (tmp_path / "here" / name).read_bytes()
+        assert a[:8] == b"\x89PNG\r\n\x1a\n" and a == b  # same renderer, same bytes
+
+
+def test_a_job_the_child_cannot_draw_is_drawn_by_the_parent(tmp_path, monkeypatch):
+    if not plot_process.PlotProcess.available():
+        pytest.skip("other threads run in this test process: no fork")
+    monkeypatch.setattr(plot_process, "SHARE", False)
+    with plot_process.plots_off_critical_path(True) as proc:
+        plot_process.draw(fails_in_child, tmp_path / "a.txt")
+        plot_process.draw(write_pid, tmp_path / "b.txt")
+        proc.finish()
+    assert int((tmp_path / "a.txt").read_text()) == PARENT
+    assert int((tmp_path / "b.txt").read_text()) != PARENT
+    # a job that fails everywhere raises in the parent, as it would without the child
+    with pytest.raises(ValueError, match="cannot draw c.txt"):
+        with plot_process.plots_off_critical_path(True) as proc:
+            plot_process.draw(always_fails, tmp_path / "c.txt")
+            proc.finish()
+    with pytest.raises(ChildProcessError):
+        os.waitpid(proc.pid, 0)  # reaped: no zombie left
+
+
+def test_parent_and_child_share_many_jobs_each_drawn_once(tmp_path):
+    if not plot_process.PlotProcess.available():
+        pytest.skip("other threads run in this test process: no fork")
+    n = 16
+    with plot_process.plots_off_critical_path(True) as proc:
+        for k in range(n):
+            plot_process.draw(slow_job, tmp_path / f"{k}.txt")
+        timings = proc.finish()
+    owners = [(tmp_path / f"{k}.txt").read_text().split() for k in range(n)]
+    assert all(len(o) == 1 for o in owners)  # every job drawn exactly once
+    by_parent = [int(o[0]) == PARENT for o in owners]
+    assert any(by_parent) and not all(by_parent)  # both drew
+    first = by_parent.index(True)
+    assert all(by_parent[first:])  # the child from the start, the parent from the end
+    assert timings["plots_s"] >= n * 0.15  # the drawing time of both processes
+
+
+def test_an_error_abandons_the_child(tmp_path):
+    if not plot_process.PlotProcess.available():
+        pytest.skip("other threads run in this test process: no fork")
+    with pytest.raises(KeyError):
+        with plot_process.plots_off_critical_path(True) as proc:
+            raise KeyError("solve failed")
+    with pytest.raises(ChildProcessError):
+        os.waitpid(proc.pid, 0)
+    assert plot_process._active is None
+
+
+def test_without_fork_plots_are_drawn_in_process(tmp_path, monkeypatch):
+    monkeypatch.setenv("RADSFM_PLOT_PROCESS", "0")
+    with plot_process.plots_off_critical_path(True) as handle:
+        assert not isinstance(handle, plot_process.PlotProcess)
+        handle.ready()
+        plot_process.draw(write_pid, tmp_path / "pid.txt")
+        assert handle.finish() == {}
+    assert int((tmp_path / "pid.txt").read_text()) == PARENT
+
+
+def test_retriangulate_cli_plots_complete_in_the_output(tmp_path, small_model_dir):
+    from radsfm.retriangulate import main
+
+    forks = plot_process.PlotProcess.available()
+    _, report = main(small_model_dir(), tmp_path / "out")
+    names = sorted(p.name for p in (tmp_path / "out" / "plots").iterdir())
+    assert names == ["error_histogram.png", "error_vs_radius.png", "itd_iterations.png"]
+    for p in (tmp_path / "out" / "plots").iterdir():
+        assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and p.stat().st_size > 1000
+    assert report["timings_s"]["plots_s"] > 0
+    assert ("plots_wait_s" in report["timings_s"]) == forks  # drawn by the child when it can be
