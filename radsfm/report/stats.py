@@ -15,16 +15,34 @@ def error_stats(errors: np.ndarray) -> dict[str, Any]:
     if finite.size == 0:
         out.update({k: None for k in ("mean", "median", "p90", "p99", "max", "rms")})
         return out
+    median, p90, p99 = _order_statistics(finite, (50.0, 90.0, 99.0))
     out.update(
         {
             "mean": float(finite.mean()),
-            "median": float(np.median(finite)),
-            "p90": float(np.percentile(finite, 90)),
-            "p99": float(np.percentile(finite, 99)),
+            "median": median,
+            "p90": p90,
+            "p99": p99,
             "max": float(finite.max()),
             "rms": float(np.sqrt(np.mean(finite**2))),
         }
     )
+    return out
+
+
+def _order_statistics(x: np.ndarray, qs: tuple[float, ...]) -> list[float]:
+    """np.percentile(x, q) (its default linear method) for every q of ``qs``, with one
+    partition of a copy of ``x`` for all of them (np.median and np.percentile partition once
+    each); the same floats as numpy's, whose interpolation this repeats."""
+    n = x.size
+    pos = [q / 100.0 * (n - 1) for q in qs]
+    lo = [int(np.floor(p)) for p in pos]
+    kth = sorted({k for k0 in lo for k in (k0, min(k0 + 1, n - 1))})
+    part = np.partition(x, kth)
+    out = []
+    for p, k0 in zip(pos, lo, strict=True):
+        a, b, t = part[k0], part[min(k0 + 1, n - 1)], p - k0
+        d = b - a
+        out.append(float(b - d * (1 - t) if t >= 0.5 else a + d * t))  # numpy's _lerp
     return out
 
 
