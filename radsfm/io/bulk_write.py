@@ -9,8 +9,8 @@ detached observations cleared, and a new points3D.bin. Both files are variable-l
   images.bin    u64 n; n x [u32 id, 4 f64 qvec, 3 f64 tvec, u32 camera, name NUL,
                             u64 P, P x (f64 x, f64 y, u64 point3D id; 2^64 - 1: none)]
 
-They are assembled with numpy: one structured array per record kind, scattered into one byte
-buffer at the records' offsets (no Python step per point or observation; one per image).
+They are assembled with numpy: one structured array per record kind, put into one byte buffer
+(no Python step per point or observation; one per image).
 """
 
 from __future__ import annotations
@@ -30,15 +30,6 @@ _IMAGE_HEADER = np.dtype(
 )
 
 
-def _scatter(buf: np.ndarray, starts: np.ndarray, records: np.ndarray) -> None:
-    """Copies the records (N,) (a structured array) into ``buf`` at byte offsets ``starts``."""
-    if len(records) == 0:
-        return
-    width = records.dtype.itemsize
-    raw = np.ascontiguousarray(records).view(np.uint8).reshape(len(records), width)
-    buf[starts[:, None] + np.arange(width)] = raw
-
-
 def points3D_bin_bytes(
     point3D_ids: np.ndarray,
     xyz: np.ndarray,
@@ -48,22 +39,32 @@ def points3D_bin_bytes(
     track_image_ids: np.ndarray,
     track_point2D_idxs: np.ndarray,
 ) -> np.ndarray:
-    """points3D.bin as bytes (uint8 array) from CSR tracks."""
+    """points3D.bin as bytes (uint8 array) from CSR tracks.
+
+    Each point's record is its 51-byte header followed by its track's 8-byte elements, so the
+    file is the headers and the track elements, each in order, interleaved: a mask of the header
+    bytes (a running sum of +1 at each header's start and -1 at its end) puts both in place with
+    two masked assignments (a scatter with one index per byte was 3x slower)."""
     n = len(point3D_ids)
-    lengths = np.diff(np.asarray(track_offsets, np.int64)).astype(np.int64)
-    sizes = _POINT_HEADER.itemsize + _TRACK_ELEMENT.itemsize * lengths
-    starts = 8 + np.cumsum(sizes) - sizes  # (n,): where each record begins
-    buf = np.zeros(8 + int(sizes.sum()), np.uint8)
-    buf[:8] = np.array([n], "<u8").view(np.uint8)
+    offsets = np.asarray(track_offsets, np.int64)
+    lengths = np.diff(offsets).astype(np.int64)
     head = np.zeros(n, _POINT_HEADER)
     head["id"], head["xyz"], head["rgb"] = point3D_ids, xyz, rgb
     head["error"], head["length"] = error, lengths
-    _scatter(buf, starts, head)
     track = np.zeros(len(track_image_ids), _TRACK_ELEMENT)
     track["image_id"], track["point2D_idx"] = track_image_ids, track_point2D_idxs
-    k = np.arange(len(track)) - np.repeat(np.asarray(track_offsets[:-1], np.int64), lengths)
-    at = np.repeat(starts + _POINT_HEADER.itemsize, lengths) + _TRACK_ELEMENT.itemsize * k
-    _scatter(buf, at, track)
+    hsize, tsize = _POINT_HEADER.itemsize, _TRACK_ELEMENT.itemsize
+    total = 8 + hsize * n + tsize * len(track)
+    buf = np.empty(total, np.uint8)
+    buf[:8] = np.array([n], "<u8").view(np.uint8)
+    starts = 8 + hsize * np.arange(n, dtype=np.int64) + tsize * offsets[:-1]
+    edge = np.zeros(total + 1, np.int8)
+    edge[starts] = 1
+    edge[starts + hsize] -= 1
+    in_header = np.cumsum(edge[:-1], dtype=np.int8).view(bool)
+    buf[in_header] = head.view(np.uint8)
+    in_header[:8] = True  # the count, written above
+    buf[~in_header] = track.view(np.uint8)
     return buf
 
 
