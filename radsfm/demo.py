@@ -91,13 +91,16 @@ def run_demo(
         result, _ = retriangulate.main(
             tmp / "input", tmp / "retriangulated", config, progress=progress
         )
-        rows["radsfm (ITD)"] = _metrics(result.reconstruction, gt, time.perf_counter() - t)
-        if compare_colmap:
+        seconds = time.perf_counter() - t  # read, solve, write, report, plots, PLY
+        rows["radsfm (ITD)"] = _metrics(result.reconstruction, gt, seconds)
+        if compare_colmap:  # the same on COLMAP's side: read, solve, write
             t = time.perf_counter()
             rec = pycolmap.Reconstruction(str(tmp / "input"))
             crec, _ = colmap_retriangulate(
                 rec, max_error_px=config.max_error, min_tri_angle_deg=config.min_tri_angle
             )
+            (tmp / "colmap_retriangulated").mkdir()
+            crec.write_binary(str(tmp / "colmap_retriangulated"))
             rows["COLMAP (DLT + BA)"] = _metrics(crec, gt, time.perf_counter() - t)
         loc = _demo_localize(tmp, synth, demo) if demo.localize else None
         kr = _demo_known_rotation(tmp, demo) if demo.known_rotation else None

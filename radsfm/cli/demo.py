@@ -24,7 +24,8 @@ def command(output_path, camera_model, no_colmap, config_file, set_, overwrite):
     Writes OUTPUT/input (the noisy synthetic COLMAP model: 1 px noise, 5% error on the distortion,
     noisy points, 2% outliers) and OUTPUT/retriangulated (radsfm's result with report.json, plots/
     and points.ply), then prints the 3D error against the ground truth for the input, radsfm and
-    COLMAP's way (estimate_triangulation + point-only bundle adjustment). Then OUTPUT/localized:
+    COLMAP's way (estimate_triangulation + point-only bundle adjustment; its model in
+    OUTPUT/colmap_retriangulated), each timed from reading to writing. Then OUTPUT/localized:
     every image localised from its 2D-3D matches with unknown pose, focal length and distortion;
     and OUTPUT/known_rotation: positions and points of a smaller scene solved from its rotations
     alone (its input, with garbage positions, in OUTPUT/known_rotation_input). Skip those with
