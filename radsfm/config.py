@@ -598,7 +598,9 @@ class RefineConfig:
         "retriangulate is skipped",
     )
     refine_principal_point: bool = _opt(
-        True, "localize's joint refinement of each shared camera refines its principal point"
+        True,
+        "localize's joint refinement of each shared camera refines its principal point; with "
+        "fix_points (a calibration target determines it) the bundle adjustments refine it too",
     )
     known_rotation: bool = _opt(
         False,

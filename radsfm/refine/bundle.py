@@ -1,8 +1,8 @@
 """Bundle adjustment steps of ``radsfm refine``, through pycolmap (COLMAP's Ceres adjuster).
 
 ``bundle_adjust`` refines every registered pose, every point and each camera's focal length and
-distortion (the principal point stays), with a Cauchy loss at ``max_error``, then COLMAP's
-filter (observations above ``max_error`` or of points under ``min_tri_angle``, and behind a
+distortion (the principal point stays unless asked), with a Cauchy loss at ``max_error``, then
+COLMAP's filter (observations above ``max_error`` or of points under ``min_tri_angle``, and behind a
 camera) and a second adjustment, as ``colmap bundle_adjuster`` + the mapper's filter do.
 ``convert_camera`` switches a camera to another model at the same focal length and principal
 point with zero distortion; ``observation_errors`` measures a model on another's observations
@@ -25,13 +25,17 @@ from radsfm.rational import MIN_SIGMA_PX, RAYLEIGH_MEDIAN
 
 
 def _options(
-    max_error: float, iterations: int, threads: int, fix_points: bool = False
+    max_error: float,
+    iterations: int,
+    threads: int,
+    fix_points: bool = False,
+    principal_point: bool = False,
 ) -> pycolmap.BundleAdjustmentOptions:
     o = pycolmap.BundleAdjustmentOptions()
     o.print_summary = False
     o.refine_focal_length = True
     o.refine_extra_params = True
-    o.refine_principal_point = False
+    o.refine_principal_point = bool(principal_point)
     o.refine_points3D = not fix_points
     o.ceres.loss_function_type = pycolmap.LossFunctionType.CAUCHY
     o.ceres.loss_function_scale = float(max_error)
@@ -67,10 +71,12 @@ def bundle_adjust(
     iterations: int = 100,
     threads: int = 0,
     fix_points: bool = False,
+    principal_point: bool = False,
 ) -> dict[str, Any]:
     """Adjust, filter, adjust (module docstring), in place; a JSON-able summary. ``fix_points``:
-    the points stay (known 3D points, e.g. a calibration target)."""
-    opts = _options(max_error, iterations, threads, fix_points)
+    the points stay (known 3D points, e.g. a calibration target); ``principal_point``: it is
+    refined too (what a calibration target determines; SfM data rarely do, so COLMAP keeps it)."""
+    opts = _options(max_error, iterations, threads, fix_points, principal_point)
     first = _adjust_once(rec, opts)
     filtered = int(pycolmap.ObservationManager(rec).filter_all_points3D(max_error, min_tri_angle))
     second = _adjust_once(rec, opts)

@@ -145,6 +145,14 @@ def _subsample(rec: pycolmap.Reconstruction, n: int) -> pycolmap.Reconstruction:
     return sub
 
 
+def _ba_principal_point(rc) -> bool:
+    """The adjustments refine the principal point on a calibration target (``fix_points``: known
+    3D points determine it) when localize refines it (``refine_principal_point``). On SfM data
+    it stays, as in COLMAP: the model selection then compares the candidates at one principal
+    point."""
+    return bool(rc.fix_points and rc.refine_principal_point)
+
+
 def select_camera_models(rec, cfg, threads: int) -> dict[str, Any]:
     """Step 1 of the module docstring, in place on ``rec``; the scores in the returned record."""
     rc = cfg.refine
@@ -168,7 +176,8 @@ def select_camera_models(rec, cfg, threads: int) -> dict[str, Any]:
         for cid in per_camera:
             trial.cameras[cid] = convert_camera(trial.cameras[cid], m)
         try:
-            bundle_adjust(trial, rc.max_error, rc.min_tri_angle, SELECT_ITERATIONS, threads)
+            bundle_adjust(trial, rc.max_error, rc.min_tri_angle, SELECT_ITERATIONS, threads,
+                          rc.fix_points, _ba_principal_point(rc))  # fmt: skip
         except (RuntimeError, ValueError) as e:
             failed[m] = f"{type(e).__name__}: {e}"
             continue
@@ -361,9 +370,8 @@ def refine(
     say("bundle adjustment")
     t = time.perf_counter()
     before_ba = pycolmap.Reconstruction(rec)
-    ba0 = bundle_adjust(
-        rec, rc.max_error, rc.min_tri_angle, rc.ba_max_iterations, rc.threads, rc.fix_points
-    )
+    ba0 = bundle_adjust(rec, rc.max_error, rc.min_tri_angle, rc.ba_max_iterations, rc.threads,
+                        rc.fix_points, _ba_principal_point(rc))  # fmt: skip
     bad = invalid_camera(rec)
     if bad is not None:  # diverged: the rounds start from the model before it
         ba0["undone"] = bad
@@ -417,6 +425,7 @@ def refine(
                         rc.ba_max_iterations,
                         rc.threads,
                         rc.fix_points,
+                        _ba_principal_point(rc),
                     )
                 }
             timings[f"{step}_{r}_s"] = time.perf_counter() - t
