@@ -203,7 +203,7 @@ refine:
   select_points: 400
   # the 3D points are known (a calibration target): bundle adjustment keeps them, and retriangulate is skipped
   fix_points: false
-  # localize's joint refinement of each shared camera refines its principal point
+  # localize's joint refinement of each shared camera refines its principal point; with fix_points (a calibration target determines it) the bundle adjustments refine it too
   refine_principal_point: true
   # start from radsfm known-rotation (positions and points solved from the input's rotations; the known_rotation section applies) instead of the input's positions and points: for rotations you trust (IMU, rotation averaging) and positions you do not
   known_rotation: false
