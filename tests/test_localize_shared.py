@@ -231,3 +231,39 @@ def test_camera_model_input_keeps_each_cameras_own_model(radial_scene):
         worst = max(grid_error_px(res.reconstruction.cameras[c], truth, grid) for c in cams)
         assert worst < (0.2 if mode == "shared" else 3.0), (mode, worst)
     assert LocalizeConfig(camera_model="INPUT").check() is None
+
+
+def _noisy_views(truth, rng, n_views=8, n_points=200, noise=0.5):
+    views = []
+    for _ in range(n_views):
+        R = rotation_from_vector(rng.normal(scale=0.3, size=3))
+        t = rng.normal(scale=0.3, size=3)
+        Xc = np.column_stack([rng.uniform(-0.6, 0.6, (n_points, 2)), np.ones(n_points)])
+        Xc *= rng.uniform(2, 8, (n_points, 1))
+        x = np.asarray(truth.img_from_cam(Xc)) + rng.normal(scale=noise, size=(n_points, 2))
+        views.append(View(R, t, x, (Xc - t) @ R))
+    return views
+
+
+@pytest.mark.parametrize("offset_px", [0.0, 6.0])
+def test_principal_point_is_refined_only_where_the_data_determine_its_move(offset_px):
+    """The start's principal point is the image centre; the true one is there (offset 0) or
+    6 px away. Refined, a pure-noise move is put back (Wald test against 2 ln N: the input's
+    value exactly, as COLMAP would keep it); a real offset is recovered."""
+    rng = np.random.default_rng(11)
+    truth = pycolmap.Camera.create_from_model_name(1, "SIMPLE_RADIAL", 700.0, 1200, 1000)
+    truth.params = [700.0, 600.0 + offset_px, 500.0 - 0.5 * offset_px, -0.04]
+    views = _noisy_views(truth, rng)
+    start = copy.copy(truth)
+    start.params = [700.0, 600.0, 500.0, -0.04]
+    ref = refine_shared(start, views, loss_scale=4.0, refine_principal_point=True)
+    pp = np.asarray(ref.camera.params[1:3])
+    if offset_px == 0.0:
+        assert ref.principal_point.startswith("kept")
+        assert list(pp) == [600.0, 500.0]
+        assert len(ref.param_indices) == 2  # f and k: the fit redone with it fixed
+    else:
+        assert ref.principal_point.startswith("refined")
+        assert np.linalg.norm(pp - np.asarray(truth.params[1:3])) < 1.0
+    free = refine_shared(start, views, loss_scale=4.0)
+    assert free.principal_point == "fixed"

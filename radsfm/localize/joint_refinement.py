@@ -67,6 +67,8 @@ class SharedRefinement:
     param_std: np.ndarray  # their standard deviations (poses marginalised); inf if undetermined
     sigma_px: float  # residual scale of the covariance
     residuals: list[np.ndarray] = field(default_factory=list)  # per view, px (final)
+    # "fixed" (not asked), "refined", or why a refined one was put back (see refine_shared)
+    principal_point: str = "fixed"
 
 
 def refined_param_indices(camera: pycolmap.Camera, principal_point: bool = False) -> list[int]:
@@ -116,7 +118,14 @@ def refine_shared(
 ) -> SharedRefinement:
     """Joint LM (module docstring) from ``camera`` and the views' poses; nothing is modified in
     place. ``loss_scale`` is the Cauchy scale in px. ``refine_intrinsics=False`` refines the poses
-    only (each view independently: the Schur complement is empty)."""
+    only (each view independently: the Schur complement is empty).
+
+    ``refine_principal_point``: the principal point is refined too, and kept only if the data
+    determine its move: its Wald statistic d^T C^-1 d (d the move, C its covariance with the
+    poses marginalised; for a quadratic cost, the chi^2 its two parameters gain) must exceed
+    2 ln N, N the residuals, the parameter penalty of the auto score (BIC). Otherwise the fit is
+    redone with it fixed. SfM data rarely determine it (so COLMAP keeps it); a calibration
+    target, or a camera with a principal point off the image centre and many views, does."""
     cam = copy.copy(camera)
     params = np.asarray(cam.params, dtype=np.float64).copy()
     free = refined_param_indices(cam, refine_principal_point) if refine_intrinsics else []
@@ -181,6 +190,7 @@ def refine_shared(
 
     # Covariance of the intrinsics with the poses marginalised: sigma^2 S^-1 at the solution.
     std = np.zeros(0)
+    cov: np.ndarray | None = None
     n_res = sum(2 * int(np.all(np.isfinite(r), axis=1).sum()) for r in res)
     dof = n_res - 6 * len(views) - k
     all_r: Any = (
@@ -197,6 +207,28 @@ def refine_shared(
             std = np.sqrt(np.where(np.diag(cov) > 0, np.diag(cov), np.inf))
         except np.linalg.LinAlgError:
             std = np.full(k, np.inf)
+    pp_note = "fixed"
+    if refine_intrinsics and refine_principal_point and k:
+        pos = [free.index(i) for i in camera.principal_point_idxs()]
+        d = (
+            params[camera.principal_point_idxs()]
+            - np.asarray(camera.params)[camera.principal_point_idxs()]
+        )
+        wald = 0.0  # undetermined (no covariance): no evidence for the move
+        if cov is not None and np.all(np.isfinite(std[pos])):
+            try:
+                wald = float(d @ np.linalg.solve(cov[np.ix_(pos, pos)], d))
+            except np.linalg.LinAlgError:
+                pass
+        threshold = 2.0 * math.log(max(n_res, 2))
+        if not wald > threshold:
+            fixed = refine_shared(camera, views, loss_scale, True, max_iterations, False)
+            fixed.principal_point = (
+                f"kept (its move of {float(np.linalg.norm(d)):.3g} px is not determined by the "
+                f"data: Wald {wald:.3g} <= 2 ln N = {threshold:.3g})"
+            )
+            return fixed
+        pp_note = f"refined (Wald {wald:.3g} > 2 ln N = {threshold:.3g})"
     cam.params = params
     names = [n.strip() for n in str(cam.params_info).split(",")]
     return SharedRefinement(
@@ -211,6 +243,7 @@ def refine_shared(
         param_std=std,
         sigma_px=sigma,
         residuals=res,
+        principal_point=pp_note,
     )
 
 
@@ -265,6 +298,7 @@ def summary(ref: SharedRefinement) -> dict[str, Any]:
         "cost_initial": float(ref.cost_initial),
         "cost_final": float(ref.cost_final),
         "sigma_px": float(ref.sigma_px),
+        "principal_point": ref.principal_point,
         "params": {
             n: {"value": float(ref.camera.params[i]), "std": float(s)}
             for n, i, s in zip(ref.param_names, ref.param_indices, ref.param_std, strict=False)
