@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import os
 import pickle
+import queue
 import signal
 import struct
 import threading
@@ -74,10 +75,26 @@ def _write_all(fd: int, data: bytes) -> None:
         view = view[os.write(fd, view) :]
 
 
+def _receive(jobs_fd: int, inbox: queue.SimpleQueue) -> None:
+    """The child's reader thread: every job into ``inbox`` as it arrives, then None at EOF. The
+    pipe is drained at once, so the parent's writes never wait for a plot to be drawn."""
+    try:
+        while True:
+            head = _read_exact(jobs_fd, _HEADER.size)
+            body = None if head is None else _read_exact(jobs_fd, _HEADER.unpack(head)[0])
+            if body is None:
+                break
+            inbox.put(body)
+    finally:
+        inbox.put(None)
+
+
 def _child(jobs_fd: int, result_fd: int, slots, lock) -> None:
     """The child's whole life: import matplotlib, draw what arrives until EOF, report, exit."""
     status = 0
     try:
+        inbox: queue.SimpleQueue = queue.SimpleQueue()
+        threading.Thread(target=_receive, args=(jobs_fd, inbox), daemon=True).start()
         from radsfm.report import plots
 
         plots._plt()
@@ -85,10 +102,7 @@ def _child(jobs_fd: int, result_fd: int, slots, lock) -> None:
         seconds = 0.0
         index = 0
         while True:
-            head = _read_exact(jobs_fd, _HEADER.size)
-            if head is None:
-                break
-            body = _read_exact(jobs_fd, _HEADER.unpack(head)[0])
+            body = inbox.get()
             if body is None:
                 break
             if _claim(slots, lock, index, _CHILD):
