@@ -199,6 +199,8 @@ refine:
   min_tri_angle: 1.5
   # bundle adjustment: Ceres iterations
   ba_max_iterations: 100
+  # Ceres iterations of the first bundle adjustment (before the rounds, which continue it): from the model selection's start it crawls (on a 60-image room, 2% of the cost in 100 iterations of ~1 s) where a round's localisation and re-triangulation move further
+  first_ba_iterations: 25
   # camera_model: auto: 3D points (evenly subsampled) of the model-selection runs
   select_points: 400
   # the 3D points are known (a calibration target): bundle adjustment keeps them, and retriangulate is skipped

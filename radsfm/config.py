@@ -589,6 +589,12 @@ class RefineConfig:
     )
     min_tri_angle: float = _opt(1.5, "COLMAP's filter: points below this angle are removed (deg)")
     ba_max_iterations: int = _opt(100, "bundle adjustment: Ceres iterations")
+    first_ba_iterations: int = _opt(
+        25,
+        "Ceres iterations of the first bundle adjustment (before the rounds, which continue it): "
+        "from the model selection's start it crawls (on a 60-image room, 2% of the cost in 100 "
+        "iterations of ~1 s) where a round's localisation and re-triangulation move further",
+    )
     select_points: int = _opt(
         400, "camera_model: auto: 3D points (evenly subsampled) of the model-selection runs"
     )
@@ -638,8 +644,11 @@ class RefineConfig:
             raise ConfigError("refine.max_error must be a finite number > 0 px")
         if not 0 <= self.min_tri_angle < 90:
             raise ConfigError("refine.min_tri_angle must be in [0, 90) deg")
-        if self.ba_max_iterations < 1 or self.select_points < 100:
-            raise ConfigError("refine.ba_max_iterations must be >= 1, select_points >= 100")
+        if self.ba_max_iterations < 1 or self.first_ba_iterations < 1 or self.select_points < 100:
+            raise ConfigError(
+                "refine.ba_max_iterations and first_ba_iterations must be >= 1, select_points "
+                ">= 100"
+            )
         if not 0 <= self.min_improvement < 1:
             raise ConfigError("refine.min_improvement must be in [0, 1)")
         if not 0 <= self.min_kept_inliers <= 1:

@@ -11,7 +11,8 @@ points and intrinsics only as a start):
    (truncated squared errors over the subsample's observations + parameters x ln(observations));
    a model name is used for every camera;
 2. a bundle adjustment with those models (``bundle.bundle_adjust``: poses, points, focal length
-   and distortion, Cauchy loss, COLMAP's filter, again), started from the chosen model's fit on
+   and distortion, Cauchy loss, COLMAP's filter, again; ``first_ba_iterations``, as the rounds
+   continue it), started from the chosen model's fit on
    the subsample (its camera and poses; every track re-triangulated with them);
 3. rounds of ``refine.steps``: ``localize`` (shared cameras: one camera per input camera, the
    rational model voted by its images; exact or refitted COLMAP camera), ``retriangulate`` (ITD
@@ -370,7 +371,10 @@ def refine(
     say("bundle adjustment")
     t = time.perf_counter()
     before_ba = pycolmap.Reconstruction(rec)
-    ba0 = bundle_adjust(rec, rc.max_error, rc.min_tri_angle, rc.ba_max_iterations, rc.threads,
+    first_iterations = (
+        min(rc.first_ba_iterations, rc.ba_max_iterations) if rc.rounds else (rc.ba_max_iterations)
+    )  # without rounds, the first adjustment is the last one
+    ba0 = bundle_adjust(rec, rc.max_error, rc.min_tri_angle, first_iterations, rc.threads,
                         rc.fix_points, _ba_principal_point(rc))  # fmt: skip
     bad = invalid_camera(rec)
     if bad is not None:  # diverged: the rounds start from the model before it
