@@ -212,9 +212,13 @@ def read_model(path: str | Path, points: bool = True) -> Model:
     if arrays is not None:  # before pycolmap's reader, whose checks end in raw C++ messages
         validate_tracks(arrays[0], arrays[1], path)
         if not points:
-            skeleton = _read_skeleton(path, arrays[0])
-            validate_model(skeleton, None, None, path)
-            return Model(None, path, fmt, arrays, skeleton)
+            try:
+                skeleton = _read_skeleton(path, arrays[0])
+            except OSError:  # no room for the temporary files: the whole model, as usual
+                skeleton = None
+            if skeleton is not None:
+                validate_model(skeleton, None, None, path)
+                return Model(None, path, fmt, arrays, skeleton)
     rec = _read_pycolmap(path, fmt)
     if arrays is None:  # text: the bulk arrays of its binary form (extract_arrays reuses them)
         arrays = _binary_arrays(rec)
