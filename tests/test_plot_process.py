@@ -138,3 +138,48 @@ def test_retriangulate_cli_plots_complete_in_the_output(tmp_path, small_model_di
         assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and p.stat().st_size > 1000
     assert report["timings_s"]["plots_s"] > 0
     assert ("plots_wait_s" in report["timings_s"]) == forks  # drawn by the child when it can be
+
+
+def hangs_in_child(path: Path) -> None:
+    if os.getpid() != PARENT:
+        time.sleep(600)
+    path.write_text(str(os.getpid()))
+
+
+def test_a_child_that_hangs_is_killed_and_its_jobs_drawn_here(tmp_path, monkeypatch):
+    if not plot_process.PlotProcess.available():
+        pytest.skip("other threads run in this test process: no fork")
+    monkeypatch.setattr(plot_process, "SHARE", False)
+    monkeypatch.setattr(plot_process, "CHILD_TIMEOUT_S", 1.0)
+    monkeypatch.setattr(plot_process, "JOB_TIMEOUT_S", 0.0)
+    with plot_process.plots_off_critical_path(True) as proc:
+        plot_process.draw(hangs_in_child, tmp_path / "a.txt")
+        t = time.perf_counter()
+        proc.finish()
+    assert int((tmp_path / "a.txt").read_text()) == PARENT
+    assert time.perf_counter() - t < 60  # not the child's 600 s
+    with pytest.raises(ChildProcessError):
+        os.waitpid(proc.pid, 0)
+
+
+def test_rich_progress_bars_do_not_prevent_the_fork():
+    """The CLI's progress bar runs a refresh thread; a fork is still safe (the child never uses
+    the console), another thread is not."""
+    import threading
+
+    from rich.progress import Progress
+
+    if threading.active_count() > 1:
+        pytest.skip("other threads run in this test process")
+    with Progress(auto_refresh=True, transient=True) as bar:
+        bar.add_task("x", total=1)
+        assert threading.active_count() == 2
+        assert plot_process.PlotProcess.available()
+    stop = threading.Event()
+    other = threading.Thread(target=stop.wait)
+    other.start()
+    try:
+        assert not plot_process.PlotProcess.available()
+    finally:
+        stop.set()
+        other.join()

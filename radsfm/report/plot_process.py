@@ -46,6 +46,11 @@ MAX_SHARED_JOBS = 4096  # jobs beyond are drawn by the child only
 SHARE = True  # the parent draws pending jobs too (see the module docstring)
 SHARE_MIN_PENDING = 4  # the parent helps when this many are pending (or matplotlib is loaded)
 _PENDING, _CHILD, _PARENT = 0, 1, 2
+# Threads a fork may leave behind: rich's progress-bar refresh thread. The child never uses
+# what it could hold (the console: the child's stdout and stderr go to /dev/null).
+BENIGN_THREADS = ("_RefreshThread",)
+CHILD_TIMEOUT_S = 60.0  # the parent waits at most this (+ JOB_TIMEOUT_S a job), then draws
+JOB_TIMEOUT_S = 10.0
 
 
 def _claim(slots, lock, k: int, who: int) -> bool:
@@ -93,6 +98,11 @@ def _child(jobs_fd: int, result_fd: int, slots, lock) -> None:
     """The child's whole life: import matplotlib, draw what arrives until EOF, report, exit."""
     status = 0
     try:
+        import sys
+        import warnings
+
+        sys.stdout = sys.stderr = open(os.devnull, "w")  # noqa: SIM115 (until os._exit)
+        warnings.simplefilter("ignore")
         inbox: queue.SimpleQueue = queue.SimpleQueue()
         threading.Thread(target=_receive, args=(jobs_fd, inbox), daemon=True).start()
         from radsfm.report import plots
@@ -139,7 +149,10 @@ class PlotProcess:
         return (
             hasattr(os, "fork")
             and os.environ.get("RADSFM_PLOT_PROCESS", "1") != "0"
-            and threading.active_count() == 1
+            and all(
+                t is threading.main_thread() or type(t).__name__ in BENIGN_THREADS
+                for t in threading.enumerate()
+            )
         )
 
     @classmethod
@@ -212,14 +225,7 @@ class PlotProcess:
         t = time.perf_counter()
         mine = self._share() if alive else []
         shared = time.perf_counter() - t
-        raw = b""
-        while True:
-            b = os.read(self._result_fd, 1 << 16)
-            if not b:
-                break
-            raw += b
-        os.close(self._result_fd)
-        os.waitpid(self.pid, 0)
+        raw = self._read_result(CHILD_TIMEOUT_S + JOB_TIMEOUT_S * len(self._sent))
         wait = time.perf_counter() - t
         try:
             res = pickle.loads(raw) if raw else None
@@ -236,6 +242,31 @@ class PlotProcess:
             "plots_s": seconds + shared + here,  # drawing, in both processes
             "plots_wait_s": wait + here,  # what the plots added to the command's wall time
         }
+
+    def _read_result(self, timeout: float) -> bytes:
+        """The child's report; b"" if it died or did not answer within ``timeout`` seconds (then
+        it is killed, and the parent draws what it did not report)."""
+        import select
+
+        raw = b""
+        deadline = time.monotonic() + timeout
+        while True:
+            left = deadline - time.monotonic()
+            ready = select.select([self._result_fd], [], [], max(left, 0.0))[0] if left > 0 else []
+            if not ready:
+                raw = b""
+                try:
+                    os.kill(self.pid, signal.SIGKILL)
+                except ProcessLookupError:
+                    pass
+                break
+            b = os.read(self._result_fd, 1 << 16)
+            if not b:
+                break
+            raw += b
+        os.close(self._result_fd)
+        os.waitpid(self.pid, 0)
+        return raw
 
     def _share(self) -> list[int]:
         """Draws pending jobs from the end while the child works from the start (see the
