@@ -15,6 +15,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <stdexcept>
 #include <type_traits>
 
 #include "misc/dual.h"
@@ -507,6 +508,81 @@ bool project_with_jacobian(const double* p, double u, double v, Eigen::Vector2d*
   return px->allFinite() && J->allFinite();
 }
 
+// CameraProjector's functions (see models.h).
+template <class M>
+bool projector_value(const double* p, const double* q, double* px) {
+  return project_point<M>(p, q, &px[0], &px[1]) && std::isfinite(px[0]) && std::isfinite(px[1]);
+}
+
+// Pixel and J = d pixel / d q (row-major 2 x 3) at the camera-frame point q.
+template <class M>
+bool projector_jacobian(const double* p, const double* q, double* px, double* J) {
+  if (!(q[2] > kMinDepth)) return false;
+  constexpr int nf = M::kNumFocal;
+  const double fx = p[0], fy = p[nf - 1];
+  if constexpr (HasDistortPoint<M>::value) {
+    // Division model on the point: pixel = f (x, y) s + c with s = 2 / W, W = z + sqrt(D),
+    // D = z^2 - 4 k (x^2 + y^2). ds/dq = -(s^2 / 2) dW/dq, dW/dq = (-4 k x, -4 k y, z) / sqrt(D)
+    // + (0, 0, 1); at D = 0 the derivative is infinite (the projection's fold): rejected below.
+    const double k = p[nf + 2], x = q[0], y = q[1], z = q[2];
+    const double disc = z * z - 4.0 * k * (x * x + y * y);
+    if (disc < 0.0) return false;
+    const double sd = sqrt(disc), s = 2.0 / (z + sd), h = -0.5 * s * s / sd;
+    const double ds[3] = {-4.0 * k * x * h, -4.0 * k * y * h, z * h - 0.5 * s * s};
+    px[0] = fx * x * s + p[nf];
+    px[1] = fy * y * s + p[nf + 1];
+    for (int c = 0; c < 3; ++c) J[c] = fx * x * ds[c], J[3 + c] = fy * y * ds[c];
+    J[0] += fx * s;
+    J[4] += fy * s;
+  } else {
+    // pixel(uv(q)) with uv = (x / z, y / z): J = d pixel / d uv * [1 0 -u; 0 1 -v] / z.
+    const double iz = 1.0 / q[2], u = q[0] * iz, v = q[1] * iz;
+    double j00, j01, j10, j11;
+    if constexpr (std::is_base_of_v<NoDistortion, M> && !M::kFisheye) {  // pinhole
+      px[0] = fx * u + p[nf];
+      px[1] = fy * v + p[nf + 1];
+      j00 = fx, j01 = 0.0, j10 = 0.0, j11 = fy;
+    } else {
+      Dual<2> a, b;
+      if (!project<M>(p, Dual<2>::variable(u, 0), Dual<2>::variable(v, 1), &a, &b)) return false;
+      px[0] = a.a, px[1] = b.a;
+      j00 = a.v[0], j01 = a.v[1], j10 = b.v[0], j11 = b.v[1];
+    }
+    J[0] = j00 * iz, J[1] = j01 * iz, J[2] = -(j00 * u + j01 * v) * iz;
+    J[3] = j10 * iz, J[4] = j11 * iz, J[5] = -(j10 * u + j11 * v) * iz;
+  }
+  bool finite = std::isfinite(px[0]) && std::isfinite(px[1]);
+  for (int c = 0; c < 6; ++c) finite &= std::isfinite(J[c]);
+  return finite;
+}
+
+// p = R X + t, R column-major (Eigen's storage): p_r = sum_c R[r + 3 c] X_c + t_r.
+RADSFM_INLINE void camera_point(const double* R, const double* t, const double* X, double* p) {
+  for (int r = 0; r < 3; ++r) p[r] = R[r] * X[0] + R[r + 3] * X[1] + R[r + 6] * X[2] + t[r];
+}
+
+template <class M>
+bool projector_world_value(const double* p, const double* R, const double* t, const double* X,
+                           double* px) {
+  double q[3];
+  camera_point(R, t, X, q);
+  return projector_value<M>(p, q, px);
+}
+
+// J_X = J_p R (2 x 3 row-major times 3 x 3 column-major).
+template <class M>
+bool projector_world_jacobian(const double* p, const double* R, const double* t, const double* X,
+                              double* px, double* J) {
+  double q[3], Jq[6];
+  camera_point(R, t, X, q);
+  if (!projector_jacobian<M>(p, q, px, Jq)) return false;
+  for (int r = 0; r < 2; ++r)
+    for (int c = 0; c < 3; ++c)
+      J[3 * r + c] =
+          Jq[3 * r] * R[3 * c] + Jq[3 * r + 1] * R[3 * c + 1] + Jq[3 * r + 2] * R[3 * c + 2];
+  return true;
+}
+
 }  // namespace
 
 // ---------------------------------------------------------------------------------------------
@@ -604,6 +680,22 @@ bool img_from_cam(const Camera& cam, const Eigen::Vector3d& p, Eigen::Vector2d* 
   Jp << iz, 0.0, -uv.x() * iz, 0.0, iz, -uv.y() * iz;
   *J = Juv * Jp;
   return J->allFinite();
+}
+
+CameraProjector camera_projector(const Camera& cam) {
+  CameraProjector pr;
+  pr.params = cam.params.data();
+  if (!visit_model(cam.model_id, [&](auto m) {
+        using M = decltype(m);
+        pr.project_fn = &projector_value<M>;
+        pr.jacobian_fn = &projector_jacobian<M>;
+        pr.world_fn = &projector_world_value<M>;
+        pr.world_jacobian_fn = &projector_world_jacobian<M>;
+        return true;
+      }))
+    throw std::invalid_argument("unsupported camera model id " +
+                                std::to_string(static_cast<int>(cam.model_id)));
+  return pr;
 }
 
 bool img_from_cam_uv_params_jacobian(const Camera& cam, const Eigen::Vector2d& uv,

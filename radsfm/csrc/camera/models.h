@@ -79,6 +79,43 @@ bool cam_from_img_uv(const Camera& cam, const Eigen::Vector2d& px, Eigen::Vector
 bool img_from_cam(const Camera& cam, const Eigen::Vector3d& p, Eigen::Vector2d* px,
                   Eigen::Matrix<double, 2, 3>* J = nullptr);
 
+// A camera's projection with the model resolved once (per view), for loops over many observations
+// (scoring, point refinement): plain function pointers into the model's templated code, so each
+// call pays neither the model switch nor the uv-level Jacobian's second dispatch, and the world
+// versions fuse the pose (p = R X + t, J_X = J_p R) into the same call. Same semantics as
+// img_from_cam: false if z <= kMinDepth, outside the model's domain or not finite. J is d pixel /
+// d p (or d X), row-major 2 x 3, exact: hand-derived for the division and pinhole models,
+// forward-mode dual numbers through the model's distortion for the others. `cam` must outlive the
+// projector.
+struct CameraProjector {
+  using Rotation = Eigen::Matrix3d;  // cam_from_world rotation (column-major storage)
+  const double* params = nullptr;
+  bool (*project_fn)(const double* params, const double* p, double* px) = nullptr;
+  bool (*jacobian_fn)(const double* params, const double* p, double* px, double* J) = nullptr;
+  bool (*world_fn)(const double* params, const double* R, const double* t, const double* X,
+                   double* px) = nullptr;
+  bool (*world_jacobian_fn)(const double* params, const double* R, const double* t, const double* X,
+                            double* px, double* J) = nullptr;
+  bool project(const Eigen::Vector3d& p, Eigen::Vector2d* px) const {
+    return project_fn(params, p.data(), px->data());
+  }
+  bool project(const Eigen::Vector3d& p, Eigen::Vector2d* px,
+               Eigen::Matrix<double, 2, 3, Eigen::RowMajor>* J) const {
+    return jacobian_fn(params, p.data(), px->data(), J->data());
+  }
+  // World point X seen from pose (R, t).
+  bool project(const Rotation& R, const Eigen::Vector3d& t, const Eigen::Vector3d& X,
+               Eigen::Vector2d* px) const {
+    return world_fn(params, R.data(), t.data(), X.data(), px->data());
+  }
+  bool project(const Rotation& R, const Eigen::Vector3d& t, const Eigen::Vector3d& X,
+               Eigen::Vector2d* px, Eigen::Matrix<double, 2, 3, Eigen::RowMajor>* J) const {
+    return world_jacobian_fn(params, R.data(), t.data(), X.data(), px->data(), J->data());
+  }
+};
+// Throws std::invalid_argument for an unsupported model.
+CameraProjector camera_projector(const Camera& cam);
+
 // d pixel / d params at normalised point uv (2 x num_camera_params, row-major into J_params, which
 // must hold 2 * kMaxCameraParams doubles). For the localisation and bundle-adjustment code.
 bool img_from_cam_uv_params_jacobian(const Camera& cam, const Eigen::Vector2d& uv,
