@@ -223,9 +223,14 @@ class ViewSet:
     @property
     def num_images(self) -> int: ...
 
+    def project(self, image: int, X: Annotated[NDArray[numpy.float64], dict(order='C', device='cpu', writable=False)]) -> tuple:
+        """
+        The inner loops' projection (ViewKernel: the camera model resolved once) of world points X (N,3) into an image: pixels (N,2), d pixel / d X (N,2,3) and valid (N,) (NaN where invalid).
+        """
+
     def triangulate_tracks(self, offsets: Annotated[NDArray[numpy.int64], dict(order='C', device='cpu', writable=False)], obs_image: Annotated[NDArray[numpy.int32], dict(order='C', device='cpu', writable=False)], obs_xy: Annotated[NDArray[numpy.float64], dict(order='C', device='cpu', writable=False)], begin: int, end: int, options: TrackTriangulationOptions) -> dict:
         """
-        Robust re-triangulation of tracks [begin, end). Returns per-track xyz and status (0 ok, 1 too short, 2 no valid pair, 3 too few inliers, 4 small angle, 5 refine failed) and per-observation inlier flags and reprojection errors for that range.
+        Robust re-triangulation of tracks [begin, end). Returns per-track xyz and status (0 ok, 1 too short, 2 no valid pair, 3 too few inliers, 4 small angle, 5 refine failed) and per-observation inlier flags and reprojection errors for that range, and counters: itd_calls, hypotheses, scored, lo_runs, final_refinements, lm_runs, lm_evaluations, ...
         """
 
     def reprojection_errors(self, offsets: Annotated[NDArray[numpy.int64], dict(order='C', device='cpu', writable=False)], obs_image: Annotated[NDArray[numpy.int32], dict(order='C', device='cpu', writable=False)], obs_xy: Annotated[NDArray[numpy.float64], dict(order='C', device='cpu', writable=False)], xyz: Annotated[NDArray[numpy.float64], dict(order='C', device='cpu', writable=False)], threads: int = 0) -> NDArray[numpy.float64]:

@@ -50,8 +50,11 @@ ViewSet make_views(const CArray<int32_t>& model_ids, const CArray<int32_t>& widt
   return v;
 }
 
+// Checks the offsets and observation images of tracks [begin, end) (all tracks by default): a
+// chunked caller pays for its chunk only.
 TrackSet make_tracks(const ViewSet& v, const CArray<int64_t>& offsets,
-                     const CArray<int32_t>& obs_image, const CArray<double>& obs_xy) {
+                     const CArray<int32_t>& obs_image, const CArray<double>& obs_xy,
+                     int64_t begin = 0, int64_t end = -1) {
   if (offsets.ndim() != 1 || offsets.shape(0) < 1)
     throw std::invalid_argument("offsets must be a 1-d array of num_tracks + 1 entries");
   const long m = static_cast<long>(obs_image.shape(0));
@@ -63,9 +66,14 @@ TrackSet make_tracks(const ViewSet& v, const CArray<int64_t>& offsets,
   t.obs_xy = obs_xy.data();
   if (t.offsets[0] != 0 || t.offsets[t.num_tracks] != m)
     throw std::invalid_argument("offsets must start at 0 and end at the number of observations");
-  for (int64_t k = 0; k < t.num_tracks; ++k)
+  if (end < 0) end = t.num_tracks;
+  if (begin < 0 || end > t.num_tracks || begin > end)
+    throw std::invalid_argument("track range out of bounds");
+  for (int64_t k = begin; k < end; ++k)
     if (t.offsets[k + 1] < t.offsets[k]) throw std::invalid_argument("offsets must not decrease");
-  for (long o = 0; o < m; ++o)
+  if (t.offsets[begin] < 0 || t.offsets[end] > m)
+    throw std::invalid_argument("offsets out of range of the observations");
+  for (int64_t o = t.offsets[begin]; o < t.offsets[end]; ++o)
     if (obs_image.data()[o] < 0 || obs_image.data()[o] >= v.num_images())
       throw std::invalid_argument("obs_image index out of range");
   return t;
@@ -339,36 +347,61 @@ void register_triangulation(nb::module_& m) {
           "cam_from_world R (I,3,3), t (I,3).")
       .def_prop_ro("num_images", &ViewSet::num_images)
       .def(
+          "project",
+          [](const ViewSet& v, int image, const CArray<double>& X) {
+            if (image < 0 || image >= v.num_images())
+              throw std::invalid_argument("image index out of range");
+            const long n = static_cast<long>(X.shape(0));
+            check_shape(X, {n, 3}, "X");
+            const ViewKernel k = v.kernels()[image];
+            std::vector<double> px(2 * n, NAN), J(6 * n, NAN);
+            std::vector<uint8_t> valid(n, 0);
+            for (long i = 0; i < n; ++i) {
+              const Eigen::Vector3d Xi(X.data()[3 * i], X.data()[3 * i + 1], X.data()[3 * i + 2]);
+              Eigen::Vector2d p;
+              Eigen::Matrix<double, 2, 3, Eigen::RowMajor> JR;
+              if (!k.camera.project(k.R, k.t, Xi, &p, &JR)) continue;
+              for (int c = 0; c < 2; ++c) px[2 * i + c] = p(c);
+              for (int c = 0; c < 6; ++c) J[6 * i + c] = JR(c / 3, c % 3);
+              valid[i] = 1;
+            }
+            const size_t m = static_cast<size_t>(n);
+            return nb::make_tuple(to_numpy(std::move(px), {m, 2}),
+                                  to_numpy(std::move(J), {m, 2, 3}),
+                                  to_numpy(std::move(valid), {m}));
+          },
+          nb::arg("image"), nb::arg("X"),
+          "The inner loops' projection (ViewKernel: the camera model resolved once) of world "
+          "points "
+          "X (N,3) into an image: pixels (N,2), d pixel / d X (N,2,3) and valid (N,) (NaN where "
+          "invalid).")
+      .def(
           "triangulate_tracks",
           [](const ViewSet& v, const CArray<int64_t>& offsets, const CArray<int32_t>& obs_image,
              const CArray<double>& obs_xy, int64_t begin, int64_t end,
              const TrackTriangulationOptions& opt) {
-            const TrackSet tracks = make_tracks(v, offsets, obs_image, obs_xy);
-            if (begin < 0 || end > tracks.num_tracks || begin > end)
+            // Checks, and the outputs, for the requested range only.
+            if (offsets.ndim() == 1 && (begin < 0 || end >= offsets.shape(0) || begin > end))
               throw std::invalid_argument("track range out of bounds");
+            const TrackSet tracks = make_tracks(v, offsets, obs_image, obs_xy, begin, end);
             opt.check();
             const size_t nt = static_cast<size_t>(end - begin);
             const int64_t o0 = tracks.offsets[begin], o1 = tracks.offsets[end];
             const size_t no = static_cast<size_t>(o1 - o0);
-            std::vector<double> xyz(3 * tracks.num_tracks), err(obs_image.shape(0));
-            std::vector<int8_t> status(tracks.num_tracks);
-            std::vector<uint8_t> inl(obs_image.shape(0));
+            std::vector<double> xyz(3 * nt), err(no);
+            std::vector<int8_t> status(nt);
+            std::vector<uint8_t> inl(no);
             TrackTriangulationStats st;
             {
               nb::gil_scoped_release release;
               TrackTriangulationOutput out{xyz.data(), status.data(), inl.data(), err.data()};
               st = triangulate_tracks(v, tracks, begin, end, opt, out);
             }
-            // Return only the requested range.
-            std::vector<double> xyz_r(xyz.begin() + 3 * begin, xyz.begin() + 3 * end);
-            std::vector<int8_t> st_r(status.begin() + begin, status.begin() + end);
-            std::vector<uint8_t> in_r(inl.begin() + o0, inl.begin() + o1);
-            std::vector<double> er_r(err.begin() + o0, err.begin() + o1);
             nb::dict d;
-            d["xyz"] = to_numpy(std::move(xyz_r), {nt, 3});
-            d["status"] = to_numpy(std::move(st_r), {nt});
-            d["inlier"] = to_numpy(std::move(in_r), {no});
-            d["error"] = to_numpy(std::move(er_r), {no});
+            d["xyz"] = to_numpy(std::move(xyz), {nt, 3});
+            d["status"] = to_numpy(std::move(status), {nt});
+            d["inlier"] = to_numpy(std::move(inl), {no});
+            d["error"] = to_numpy(std::move(err), {no});
             d["itd_iteration_histogram"] = st.itd_iteration_histogram;
             d["itd_calls"] = st.itd_calls;
             d["itd_not_converged"] = st.itd_not_converged;
@@ -376,13 +409,20 @@ void register_triangulation(nb::module_& m) {
             d["hypotheses"] = st.hypotheses;
             d["rejected_cheirality"] = st.rejected_cheirality;
             d["rejected_angle"] = st.rejected_angle;
+            d["scored"] = st.scored;
+            d["lo_runs"] = st.lo_runs;
+            d["final_refinements"] = st.final_refinements;
+            d["lm_runs"] = st.lm_runs;
+            d["lm_evaluations"] = st.lm_evaluations;
             return d;
           },
           nb::arg("offsets"), nb::arg("obs_image"), nb::arg("obs_xy"), nb::arg("begin"),
           nb::arg("end"), nb::arg("options"),
           "Robust re-triangulation of tracks [begin, end). Returns per-track xyz and status "
           "(0 ok, 1 too short, 2 no valid pair, 3 too few inliers, 4 small angle, 5 refine failed) "
-          "and per-observation inlier flags and reprojection errors for that range.")
+          "and per-observation inlier flags and reprojection errors for that range, and counters: "
+          "itd_calls, hypotheses, scored, lo_runs, final_refinements, lm_runs, lm_evaluations, "
+          "...")
       .def(
           "reprojection_errors",
           [](const ViewSet& v, const CArray<int64_t>& offsets, const CArray<int32_t>& obs_image,

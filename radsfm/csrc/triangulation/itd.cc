@@ -344,23 +344,17 @@ namespace radsfm {
 
 namespace {
 constexpr int kLanes = 4;
-}  // namespace
 
 // Lock-step lanes in structure-of-arrays form: every phase of an ITD iteration runs for the
-// kLanes instances together (independent operations the CPU overlaps and the compiler can
+// W instances together (independent operations the CPU overlaps and the compiler can
 // vectorise), with a fixed number of Halley steps (two in the first iteration, from lambda = 0,
 // one afterwards, from the previous lambda); lanes that have converged are frozen, a lane whose
-// final step was not yet tiny is polished on its own, as in itd_division.
-void itd_division_batch(const DivisionInstance* instances, int n, const ITDOptions& options,
-                        ITDResult* out) {
-  if (options.lambda_solver == LambdaSolver::kQuartic) {
-    for (int i = 0; i < n; ++i) {
-      const DivisionInstance& d = instances[i];
-      out[i] = itd_division(d.F, d.x1, d.x2, d.a1, d.b1, d.a2, d.b2, options);
-    }
-    return;
-  }
-  constexpr int W = kLanes;
+// final step was not yet tiny is polished on its own, as in itd_division. No operation mixes
+// lanes, so a lane's result does not depend on W or on its neighbours: W < kLanes serves the
+// short groups (a track's first pair alone) without computing padding lanes.
+template <int W>
+void division_lanes(const DivisionInstance* instances, int n, const ITDOptions& options,
+                    ITDResult* out) {
   const bool newton = options.lambda_solver == LambdaSolver::kNewton;
   for (int base = 0; base < n; base += W) {
     const int m = std::min(W, n - base);
@@ -481,6 +475,24 @@ void itd_division_batch(const DivisionInstance* instances, int n, const ITDOptio
       r.status = done[l] ? ITDStatus::kConverged : ITDStatus::kMaxIterations;
     }
   }
+}
+
+}  // namespace
+
+void itd_division_batch(const DivisionInstance* instances, int n, const ITDOptions& options,
+                        ITDResult* out) {
+  if (options.lambda_solver == LambdaSolver::kQuartic) {
+    for (int i = 0; i < n; ++i) {
+      const DivisionInstance& d = instances[i];
+      out[i] = itd_division(d.F, d.x1, d.x2, d.a1, d.b1, d.a2, d.b2, options);
+    }
+    return;
+  }
+  const int full = n / kLanes * kLanes;
+  division_lanes<kLanes>(instances, full, options, out);
+  const int rest = n - full;
+  if (rest >= 2) division_lanes<2>(instances + full, 2, options, out + full);
+  if (rest % 2) division_lanes<1>(instances + n - 1, 1, options, out + n - 1);
 }
 
 namespace {

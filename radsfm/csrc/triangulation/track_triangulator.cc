@@ -74,13 +74,14 @@ bool angle_below(const Eigen::Vector3d& X, const Eigen::Vector3d& C1, const Eige
   return !(nn > 0.0) || (d > 0.0 && d * d > cos_min * cos_min * nn);
 }
 
-bool in_front(const ViewSet& views, int image, const Eigen::Vector3d& X) {
-  return (views.R[image] * X + views.t[image])(2) > kMinDepth;
+bool in_front(const ViewKernel& v, const Eigen::Vector3d& X) {
+  return (v.R * X + v.t)(2) > kMinDepth;
 }
 
 // Worker state: scratch buffers reused across tracks, and per-thread statistics.
 struct Worker {
   const ViewSet& views;
+  const ViewKernel* kv;  // views.kernels(): poses, centres, projectors resolved once
   const TrackTriangulationOptions& opt;
   TrackTriangulationStats stats;
   std::vector<std::pair<int, int>> pairs, sorted_pairs;
@@ -93,7 +94,8 @@ struct Worker {
   std::vector<int> in_image;
   std::vector<Eigen::Vector2d> in_xy;
 
-  Worker(const ViewSet& v, const TrackTriangulationOptions& o) : views(v), opt(o) {
+  Worker(const ViewSet& v, const ViewKernel* k, const TrackTriangulationOptions& o)
+      : views(v), kv(k), opt(o) {
     stats.itd_iteration_histogram.assign(o.itd.max_iterations + 1, 0);
   }
 
@@ -145,7 +147,7 @@ struct Worker {
     baseline.resize(pairs.size());
     for (size_t k = 0; k < pairs.size(); ++k)
       baseline[k] =
-          (views.center(img[pairs[k].first]) - views.center(img[pairs[k].second])).squaredNorm();
+          (kv[img[pairs[k].first]].center - kv[img[pairs[k].second]].center).squaredNorm();
     pair_order.resize(pairs.size());
     for (size_t k = 0; k < pairs.size(); ++k) pair_order[k] = static_cast<int>(k);
     std::stable_sort(pair_order.begin(), pair_order.end(),
@@ -179,13 +181,13 @@ struct Worker {
     bool added = false;
     for (int tries = 0; k > 0 && sample_left > 0 && tries < 8 * k; ++tries) {
       const int i0 = static_cast<int>(rng.uniform_int(n));
-      const Eigen::Vector3d Ci = views.center(img[i0]);
+      const Eigen::Vector3d& Ci = kv[img[i0]].center;
       int j0 = -1;
       double best = -1.0;
       for (int c = 0; c < 3; ++c) {
         int j = static_cast<int>(rng.uniform_int(n - 1));
         if (j >= i0) ++j;
-        const double d = (views.center(img[j]) - Ci).squaredNorm();
+        const double d = (kv[img[j]].center - Ci).squaredNorm();
         if (d > best) best = d, j0 = j;
       }
       const std::pair<int, int> pr(std::min(i0, j0), std::max(i0, j0));
@@ -200,7 +202,7 @@ struct Worker {
   void errors(const int32_t* img, const Eigen::Vector2d* xy, int n, const Eigen::Vector3d& X,
               std::vector<double>* e) {
     e->resize(n);
-    for (int i = 0; i < n; ++i) (*e)[i] = views.reprojection_error(img[i], X, xy[i]);
+    for (int i = 0; i < n; ++i) (*e)[i] = kv[img[i]].reprojection_error(X, xy[i]);
   }
 
   // True if some pair of inliers (distinct images) sees X under an angle >= the minimum.
@@ -210,21 +212,24 @@ struct Worker {
     const double thr = opt.max_error_px;
     for (int i = 0; i < n; ++i) {
       if (!(e[i] < thr)) continue;
-      const Eigen::Vector3d Ci = views.center(img[i]);
+      const Eigen::Vector3d& Ci = kv[img[i]].center;
       for (int j = i + 1; j < n; ++j) {
         if (!(e[j] < thr) || img[i] == img[j]) continue;
-        if (!angle_below(X, Ci, views.center(img[j]), cos_min)) return true;
+        if (!angle_below(X, Ci, kv[img[j]].center, cos_min)) return true;
       }
     }
     return false;
   }
 
   // LM on the inliers of *e (e_k < max_error), inliers re-selected and re-refined until the set
-  // is stable (at most 3 rounds); updates X and e. False if a refinement fails.
+  // is stable (at most 3 rounds); updates X and e. False if a refinement fails. *converged: the
+  // last LM stopped by its tolerances (not its iteration limit) and the inlier set is stable, so
+  // refining again from X would not move it.
   bool refine_inliers(const int32_t* img, const Eigen::Vector2d* xy, int n,
                       const PointRefinementOptions& ropt, Eigen::Vector3d* X,
-                      std::vector<double>* e) {
+                      std::vector<double>* e, bool* converged = nullptr) {
     const double thr = opt.max_error_px;
+    if (converged) *converged = false;
     for (int round = 0; round < 3; ++round) {
       in_image.clear();
       in_xy.clear();
@@ -232,37 +237,50 @@ struct Worker {
         if ((*e)[k] < thr) in_image.push_back(img[k]), in_xy.push_back(xy[k]);
       if (in_image.size() < 2) return true;
       Eigen::Vector3d Xr = *X;
-      if (!refine_point(views, in_image.data(), in_xy.data(), static_cast<int>(in_image.size()),
-                        ropt, &Xr))
-        return false;
+      PointRefinementSummary summary;
+      ++stats.lm_runs;
+      const bool ok = refine_point(kv, in_image.data(), in_xy.data(),
+                                   static_cast<int>(in_image.size()), ropt, &Xr, &summary);
+      stats.lm_evaluations += summary.evaluations;
+      if (!ok) return false;
       errors(img, xy, n, Xr, &err);
       bool same = true;
       for (int k = 0; k < n; ++k) same &= (err[k] < thr) == ((*e)[k] < thr);
       *X = Xr;
       e->swap(err);
-      if (same) break;
+      if (same) {
+        if (converged) *converged = summary.converged;
+        break;
+      }
     }
     return true;
   }
 
-  // Errors of X on every observation and their MSAC score; stops early (returns false) once
-  // more than max_outliers observations are outliers: such a hypothesis cannot have more inliers
-  // than the best so far.
+  // Errors of X on every observation and their MSAC score; stops early (returns false) once X
+  // cannot beat the best hypothesis (best_inliers, best_msac): with prefer_inliers once more than
+  // n - best_inliers observations are outliers (fewer inliers), or exactly that many while the
+  // partial MSAC sum already reaches best_msac (a tie on inliers loses on MSAC: the terms are >= 0,
+  // so the partial sum bounds the final one from below); by MSAC alone once the partial sum reaches
+  // best_msac. A hypothesis stopped early could never become the best, so the result is the same.
   bool score(const int32_t* img, const Eigen::Vector2d* xy, int n, const Eigen::Vector3d& X,
-             int max_outliers, std::vector<double>* e, int* inliers, double* msac) {
+             int best_inliers, double best_msac, std::vector<double>* e, int* inliers,
+             double* msac) {
     const double thr = opt.max_error_px, thr2 = thr * thr;
+    const int max_outliers = opt.prefer_inliers ? n - best_inliers : n;
     e->resize(n);
+    double* ev = e->data();
     int out = 0;
     double sum = 0.0;
     for (int k = 0; k < n; ++k) {
-      const double v = views.reprojection_error(img[k], X, xy[k]);
-      (*e)[k] = v;
+      const double v = kv[img[k]].reprojection_error(X, xy[k]);
+      ev[k] = v;
       if (v < thr) {
         sum += v * v;
       } else {
         sum += thr2;
         if (++out > max_outliers) return false;
       }
+      if (sum >= best_msac && (!opt.prefer_inliers || out == max_outliers)) return false;
     }
     *inliers = n - out;
     *msac = sum;
@@ -312,20 +330,36 @@ struct Worker {
     double best_score = kInf;
     Eigen::Vector3d X_best;
     std::vector<double>& e_best = best_err;
-    bool any = false, refine_failed = false;
+    bool any = false, refine_failed = false, best_converged = false;
     int drawn = 0, valid = 0, angle_rejected = 0;
     seen_sets.clear();
     PointRefinementOptions lo_refinement = opt.refinement;
     lo_refinement.max_iterations = std::min(opt.refinement.max_iterations, opt.lo_iterations);
+    // The stopping rule, checked before every hypothesis and before solving a group (a group
+    // solved past the stop would be wasted: lanes are independent, so the group sizes do not
+    // change any result).
+    auto done = [&]() {
+      const int best_w = std::max(hyp_inliers, best_inliers);
+      return (sampled && valid >= opt.max_pairs) ||
+             (any && drawn >= min_drawn && drawn >= needed(best_w));
+    };
     // ITD hypotheses are solved in lock-step groups (itd_cameras_many): the first pair alone
-    // (it often ends the search), then kGroup at a time; the other methods one by one.
+    // (it often ends the search), then as many as the stopping rule still asks for, at most kGroup
+    // at a time; the other methods one by one.
     constexpr int kGroup = 4;
     const bool grouped = opt.method == TriangulationMethod::kITD;
     bool stop = false;
     for (size_t g = 0; !stop;) {
+      if (done()) break;
       if (sampled && g + kGroup > pairs.size()) more_pairs(img, n, 2 * kGroup);
       if (g >= pairs.size()) break;
-      const int want = grouped ? (g == 0 ? 1 : kGroup) : 1;
+      int want = 1;
+      if (grouped && g > 0) {
+        double rest = kGroup;  // pairs the stopping rule still needs (all, before a valid best)
+        if (any)
+          rest = std::max<double>(min_drawn, needed(std::max(hyp_inliers, best_inliers))) - drawn;
+        want = static_cast<int>(std::clamp(std::ceil(rest), 1.0, static_cast<double>(kGroup)));
+      }
       const int gm = static_cast<int>(std::min<size_t>(want, pairs.size() - g));
       bool solved[kGroup] = {false, false, false, false};
       Eigen::Vector3d Xg[kGroup];
@@ -349,9 +383,7 @@ struct Worker {
         }
       }
       for (int q = 0; q < gm; ++q) {
-        const int best_w = std::max(hyp_inliers, best_inliers);
-        if ((sampled && valid >= opt.max_pairs) ||
-            (any && drawn >= min_drawn && drawn >= needed(best_w))) {
+        if (done()) {
           stop = true;
           break;
         }
@@ -366,11 +398,11 @@ struct Worker {
         } else if (!hypothesis(img[i], xy[i], img[j], xy[j], &X)) {
           continue;
         }
-        if (!in_front(views, img[i], X) || !in_front(views, img[j], X)) {
+        if (!in_front(kv[img[i]], X) || !in_front(kv[img[j]], X)) {
           ++stats.rejected_cheirality;
           continue;
         }
-        if (angle_below(X, views.center(img[i]), views.center(img[j]), cos_min_angle)) {
+        if (angle_below(X, kv[img[i]].center, kv[img[j]].center, cos_min_angle)) {
           ++stats.rejected_angle;
           ++angle_rejected;
           continue;
@@ -378,10 +410,8 @@ struct Worker {
         ++valid;
         int inl = 0;
         double sc = 0.0;
-        // Early exit: with prefer_inliers a hypothesis with fewer inliers than the best can
-        // never become the best; by MSAC alone every hypothesis is scored in full.
-        const int max_out = opt.prefer_inliers ? n - hyp_inliers : n;
-        if (!score(img, xy, n, X, max_out, &err, &inl, &sc)) continue;
+        ++stats.scored;
+        if (!score(img, xy, n, X, hyp_inliers, hyp_score, &err, &inl, &sc)) continue;
         const bool new_best = opt.prefer_inliers
                                   ? (inl > hyp_inliers || (inl == hyp_inliers && sc < hyp_score))
                                   : sc < hyp_score;
@@ -391,6 +421,7 @@ struct Worker {
         // Local optimisation of the new best, once per inlier set.
         Eigen::Vector3d Xh = X;
         cand_err = err;
+        bool cand_converged = false;
         if (opt.refine) {
           uint64_t set_hash = 1469598103934665603ULL;
           for (int k = 0; k < n; ++k)
@@ -399,7 +430,8 @@ struct Worker {
           if (std::find(seen_sets.begin(), seen_sets.end(), set_hash) != seen_sets.end()) continue;
           if (static_cast<int>(seen_sets.size()) >= opt.lo_candidates) continue;  // LO budget
           seen_sets.push_back(set_hash);
-          if (!refine_inliers(img, xy, n, lo_refinement, &Xh, &cand_err)) {
+          ++stats.lo_runs;
+          if (!refine_inliers(img, xy, n, lo_refinement, &Xh, &cand_err, &cand_converged)) {
             refine_failed = true;
             continue;
           }
@@ -415,6 +447,7 @@ struct Worker {
           best_inliers = inl;
           X_best = Xh;
           e_best = cand_err;
+          best_converged = cand_converged;
           any = true;
         }
       }
@@ -425,8 +458,11 @@ struct Worker {
         return angle_rejected > 0 ? TrackStatus::kSmallAngle : TrackStatus::kNoValidPair;
       return refine_failed ? TrackStatus::kRefineFailed : TrackStatus::kTooFewInliers;
     }
-    // The winner of the (short) local optimisation is refined once, to convergence.
-    if (opt.refine) {
+    // The winner of the (short) local optimisation is refined once, to convergence, unless its
+    // local optimisation already converged (within lo_iterations, on a stable inlier set): the
+    // same LM from the same point would stop at once.
+    if (opt.refine && !best_converged) {
+      ++stats.final_refinements;
       Eigen::Vector3d Xf = X_best;
       cand_err = e_best;
       if (refine_inliers(img, xy, n, opt.refinement, &Xf, &cand_err) &&
@@ -456,6 +492,11 @@ void merge(TrackTriangulationStats* into, const TrackTriangulationStats& s) {
   into->hypotheses += s.hypotheses;
   into->rejected_cheirality += s.rejected_cheirality;
   into->rejected_angle += s.rejected_angle;
+  into->scored += s.scored;
+  into->lo_runs += s.lo_runs;
+  into->final_refinements += s.final_refinements;
+  into->lm_runs += s.lm_runs;
+  into->lm_evaluations += s.lm_evaluations;
 }
 
 }  // namespace
@@ -469,15 +510,19 @@ TrackTriangulationStats triangulate_tracks(const ViewSet& views, const TrackSet&
   total.itd_iteration_histogram.assign(options.itd.max_iterations + 1, 0);
   std::mutex mutex;
   const auto* xy_all = reinterpret_cast<const Eigen::Vector2d*>(tracks.obs_xy);
-  parallel_for(end - begin, options.num_threads, 256, [&](int64_t b, int64_t e) {
-    Worker w(views, options);
+  const std::vector<ViewKernel> kernels = views.kernels();
+  const int64_t obs0 = tracks.offsets[begin];
+  // Small chunks taken from a shared counter keep both cores busy to the end of the range however
+  // long and short tracks are mixed (a chunk of 64 tracks is a few ms at most).
+  parallel_for(end - begin, options.num_threads, 64, [&](int64_t b, int64_t e) {
+    Worker w(views, kernels.data(), options);
     for (int64_t k = begin + b; k < begin + e; ++k) {
       const int64_t o0 = tracks.offsets[k], o1 = tracks.offsets[k + 1];
       Eigen::Vector3d X;
       const TrackStatus st = w.run(k, tracks.obs_image + o0, xy_all + o0, static_cast<int>(o1 - o0),
-                                   &X, out.inlier + o0, out.error + o0);
-      out.status[k] = static_cast<int8_t>(st);
-      for (int c = 0; c < 3; ++c) out.xyz[3 * k + c] = X(c);
+                                   &X, out.inlier + (o0 - obs0), out.error + (o0 - obs0));
+      out.status[k - begin] = static_cast<int8_t>(st);
+      for (int c = 0; c < 3; ++c) out.xyz[3 * (k - begin) + c] = X(c);
     }
     std::lock_guard<std::mutex> lock(mutex);
     merge(&total, w.stats);
@@ -488,11 +533,12 @@ TrackTriangulationStats triangulate_tracks(const ViewSet& views, const TrackSet&
 void track_reprojection_errors(const ViewSet& views, const TrackSet& tracks, const double* xyz,
                                int num_threads, double* errors) {
   const auto* xy_all = reinterpret_cast<const Eigen::Vector2d*>(tracks.obs_xy);
+  const std::vector<ViewKernel> kv = views.kernels();
   parallel_for(tracks.num_tracks, num_threads, 1024, [&](int64_t b, int64_t e) {
     for (int64_t k = b; k < e; ++k) {
       const Eigen::Vector3d X(xyz[3 * k], xyz[3 * k + 1], xyz[3 * k + 2]);
       for (int64_t o = tracks.offsets[k]; o < tracks.offsets[k + 1]; ++o)
-        errors[o] = X.allFinite() ? views.reprojection_error(tracks.obs_image[o], X, xy_all[o])
+        errors[o] = X.allFinite() ? kv[tracks.obs_image[o]].reprojection_error(X, xy_all[o])
                                   : std::numeric_limits<double>::quiet_NaN();
     }
   });

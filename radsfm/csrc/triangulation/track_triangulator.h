@@ -7,8 +7,8 @@
 //     baselines. ITD (paper 000), Lindstrom's niter2 on undistorted points, or DLT; each must be
 //     in front of both cameras with a triangulation angle >= min_tri_angle_deg;
 //  2. MSAC score of each hypothesis on all the track's observations, by the distorted reprojection
-//     error in pixels: sum_i min(e_i^2, max_error^2), with an early exit once it has more outliers
-//     than the best hypothesis so far;
+//     error in pixels: sum_i min(e_i^2, max_error^2), with an early exit once it cannot beat the
+//     best hypothesis so far (more outliers, or as many with a partial sum already above its);
 //  3. local optimisation on every new best hypothesis (more inliers, then lower MSAC), once per
 //     inlier set and at most lo_candidates times: Levenberg-Marquardt on its inliers
 //     (lo_iterations steps, inliers re-selected until stable, at most 3 rounds), re-scored; the
@@ -17,10 +17,15 @@
 //  4. adaptive stop for every track: once N = log(1 - confidence) / log(1 - w^2) pairs were drawn
 //     for the best inlier ratio w (N = 0 when every observation is an inlier: the first pair that
 //     explains the whole track ends the search), at least min_pairs for sampled tracks, at most
-//     max_pairs valid hypotheses; the winner is refined once more, to convergence;
+//     max_pairs valid hypotheses; the winner is refined once more, to convergence (unless its local
+//     optimisation already converged on a stable inlier set);
 //  5. a track is kept when >= 2 inliers remain with a triangulation angle >= min_tri_angle_deg
 //  among
 //     them; the other observations are outliers (to detach). Failed tracks carry a status.
+//
+// Inner loops (scoring, LM) run on ViewKernel (views.h): poses, centres and the camera's projector
+// resolved once per view and call, so no model dispatch, virtual call or allocation per
+// observation; the worker's scratch buffers are reused across tracks.
 #pragma once
 
 #include <Eigen/Core>
@@ -84,6 +89,11 @@ struct TrackTriangulationStats {
   int64_t hypotheses = 0;         // pair hypotheses evaluated
   int64_t rejected_cheirality = 0;
   int64_t rejected_angle = 0;
+  int64_t scored = 0;             // hypotheses scored on the track (valid ones)
+  int64_t lo_runs = 0;            // local optimisations (new best on an unrefined inlier set)
+  int64_t final_refinements = 0;  // winners refined to convergence (LO not already converged)
+  int64_t lm_runs = 0;            // LM solves (LO and final, each inlier re-selection round)
+  int64_t lm_evaluations = 0;     // cost + Jacobian evaluations of those LM solves
 };
 
 // Tracks in CSR form: observations of track k are [offsets[k], offsets[k+1]).
@@ -94,6 +104,8 @@ struct TrackSet {
   const double* obs_xy = nullptr;      // 2 doubles per observation (pixels)
 };
 
+// Indexed from the range's start: xyz[3 (k - begin) + c], status[k - begin], and per observation
+// o of those tracks inlier / error[o - offsets[begin]].
 struct TrackTriangulationOutput {
   double* xyz = nullptr;      // 3 per track (NaN for failed tracks)
   int8_t* status = nullptr;   // 1 per track

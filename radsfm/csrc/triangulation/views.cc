@@ -23,4 +23,11 @@ double ViewSet::reprojection_error(int image, const Eigen::Vector3d& X,
   return std::isfinite(e) ? e : std::numeric_limits<double>::infinity();
 }
 
+std::vector<ViewKernel> ViewSet::kernels() const {
+  std::vector<ViewKernel> k(num_images());
+  for (int i = 0; i < num_images(); ++i)
+    k[i] = ViewKernel{R[i], t[i], center(i), camera_projector(camera(i))};
+  return k;
+}
+
 }  // namespace radsfm

@@ -3,11 +3,31 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <cmath>
+#include <limits>
 #include <vector>
 
 #include "camera/models.h"
 
 namespace radsfm {
+
+// One image resolved for the inner loops (scoring, point refinement): pose, camera centre and the
+// camera's projector (model dispatched once, see CameraProjector). Built from a ViewSet by
+// ViewSet::kernels(), valid while the ViewSet lives.
+struct ViewKernel {
+  Eigen::Matrix3d R;
+  Eigen::Vector3d t;
+  Eigen::Vector3d center;
+  CameraProjector camera;
+  // Distorted reprojection error (px) of world point X at observation xy; +inf if X cannot be
+  // projected (as ViewSet::reprojection_error).
+  double reprojection_error(const Eigen::Vector3d& X, const Eigen::Vector2d& xy) const {
+    Eigen::Vector2d px;
+    if (!camera.project(R, t, X, &px)) return std::numeric_limits<double>::infinity();
+    const double e = (px - xy).norm();
+    return std::isfinite(e) ? e : std::numeric_limits<double>::infinity();
+  }
+};
 
 struct ViewSet {
   std::vector<Camera> cameras;     // distinct cameras
@@ -23,6 +43,8 @@ struct ViewSet {
   // Distorted reprojection error (px) of world point X in image i at observation xy; +inf if the
   // point is behind the camera or cannot be projected.
   double reprojection_error(int image, const Eigen::Vector3d& X, const Eigen::Vector2d& xy) const;
+  // One ViewKernel per image (index as the images).
+  std::vector<ViewKernel> kernels() const;
 };
 
 }  // namespace radsfm
