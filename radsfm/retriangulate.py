@@ -237,6 +237,11 @@ def retriangulate(
             "hypotheses",
             "rejected_cheirality",
             "rejected_angle",
+            "scored",
+            "lo_runs",
+            "final_refinements",
+            "lm_runs",
+            "lm_evaluations",
         )
     }
     t2 = time.perf_counter()
@@ -300,6 +305,13 @@ def retriangulate(
         "hypotheses": counters["hypotheses"],
         "hypotheses_rejected_cheirality": counters["rejected_cheirality"],
         "hypotheses_rejected_angle": counters["rejected_angle"],
+        # the core's work per track (issue 12): ITD solves, hypotheses, scoring passes, local
+        # optimisations, final refinements, LM solves and their cost + Jacobian evaluations
+        "work_per_track": {
+            k: counters[k] / max(T, 1)
+            for k in ("itd_calls", "hypotheses", "scored", "lo_runs", "final_refinements")
+            + ("lm_runs", "lm_evaluations")
+        },
         "warnings": warnings,
         "engine": (executor.describe() if executor else {"engine": "local", "workers": 1})
         | {"chunks": n_chunks},

@@ -230,7 +230,10 @@ def end_to_end(
         ]
         subprocess.run(cmd, check=True)
         t_ours = time.perf_counter() - t
-        stages = json.loads((Path(tmp) / "ours" / "report.json").read_text())["timings_s"]
+        report = json.loads((Path(tmp) / "ours" / "report.json").read_text())
+        stages = report["timings_s"]
+        work = report["stats"].get("work_per_track")
+        tri_us = 1e6 * stages.get("triangulate_s", 0.0) / max(1, out["points"])
         t = time.perf_counter()
         rec = pycolmap.Reconstruction(str(inp))
         colmap, stats = colmap_retriangulate(rec)
@@ -250,6 +253,9 @@ def end_to_end(
         {
             "radsfm_cli_s": t_ours,
             "radsfm_stage_s": stages,
+            # triangulate stage per track (us of wall time) and the core's work per track
+            "radsfm_triangulate_us_per_track": tri_us,
+            "radsfm_work_per_track": work,
             "colmap_way_s": t_colmap,
             "speedup": t_colmap / t_ours,
             "colmap_stage_s": {k: v for k, v in stats.items() if k.endswith("_s")}
@@ -361,6 +367,18 @@ def _e2e_table(e: dict[str, Any], name: str, derr: float):
             f"{k.removesuffix('_s')} {st[k]:.2f}"
             for k in ("read_model_s", "triangulate_s", "write_model_s", "plots_s")
             if k in st
+        ),
+        "",
+    )
+    w = e.get("radsfm_work_per_track") or {}
+    t.add_row(
+        "triangulate per track",
+        f"{e.get('radsfm_triangulate_us_per_track', float('nan')):.1f} us"
+        + (
+            f" ({w['itd_calls']:.1f} ITD solves, {w['hypotheses']:.1f} hypotheses, "
+            f"{w['lo_runs']:.2f} LO)"
+            if w
+            else ""
         ),
         "",
     )
