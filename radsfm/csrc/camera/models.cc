@@ -510,13 +510,13 @@ bool project_with_jacobian(const double* p, double u, double v, Eigen::Vector2d*
 
 // CameraProjector's functions (see models.h).
 template <class M>
-bool projector_value(const double* p, const double* q, double* px) {
+RADSFM_INLINE bool projector_value(const double* p, const double* q, double* px) {
   return project_point<M>(p, q, &px[0], &px[1]) && std::isfinite(px[0]) && std::isfinite(px[1]);
 }
 
 // Pixel and J = d pixel / d q (row-major 2 x 3) at the camera-frame point q.
 template <class M>
-bool projector_jacobian(const double* p, const double* q, double* px, double* J) {
+RADSFM_INLINE bool projector_jacobian(const double* p, const double* q, double* px, double* J) {
   if (!(q[2] > kMinDepth)) return false;
   constexpr int nf = M::kNumFocal;
   const double fx = p[0], fy = p[nf - 1];
