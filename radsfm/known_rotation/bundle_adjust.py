@@ -121,7 +121,8 @@ def guard_bundle_adjustment(
     rec.update_point_3d_errors()
     med_before, med_after = median_error(before), median_error(rec)
     ba["median_error_before_px"], ba["median_error_after_px"] = med_before, med_after
-    if not ba.get("usable", True) or not med_after <= med_before * (1 + 1e-6):
+    # A re-run on a converged model can move the median by rounding: 0.1% is not "worse".
+    if not ba.get("usable", True) or not med_after <= med_before * (1 + 1e-3):
         why = (
             "Ceres reported an unusable solution"
             if not ba.get("usable", True)

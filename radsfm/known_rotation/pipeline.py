@@ -44,7 +44,6 @@ from typing import Any
 import numpy as np
 import pycolmap
 
-from radsfm.cameras import colmap_project
 from radsfm.config import KnownRotationConfig
 from radsfm.errors import KnownRotationError, ModelError
 from radsfm.io.colmap import (
@@ -61,10 +60,21 @@ from radsfm.known_rotation.degeneracy import (
     PARALLEL_AXES_DEG,
     axes_common_point,
     axis_spread_deg,
+    determined_points,
 )
 from radsfm.known_rotation.problem import problem_from_model
 from radsfm.known_rotation.radial_ba import adjust_lp_solution
+from radsfm.known_rotation.summary import bisection_stats
+from radsfm.known_rotation.summary import per_image as outliers_per_image
 from radsfm.known_rotation.upgrade import resolve_pinhole, upgrade_cameras
+from radsfm.known_rotation.writing import (
+    behind_cameras,
+    complete_model,
+    observation_errors,
+    set_poses,
+    triangulate_with_cameras,
+    unregister,
+)
 from radsfm.report.stats import error_stats
 
 # Upgraded cameras whose median reprojection error exceeds this times max_error join the bundle
@@ -86,58 +96,8 @@ class KnownRotationSfMResult:
     errors_after_ba: np.ndarray | None = None
     point_xyz: np.ndarray | None = None  # (K, 3) of the written points
     point_errors: np.ndarray | None = None  # (K,) mean reprojection error per written point
-
-
-def _observation_errors(
-    rec: pycolmap.Reconstruction,
-    image_ids: np.ndarray,
-    obs_cam: np.ndarray,
-    obs_point: np.ndarray,
-    xy: np.ndarray,
-    X: np.ndarray,
-    use: np.ndarray,
-) -> np.ndarray:
-    """Pixel reprojection error per observation through the model's cameras (NaN where unused)."""
-    err = np.full(len(xy), np.nan)
-    for k, iid in enumerate(image_ids):
-        m = use & (obs_cam == k)
-        if not m.any():
-            continue
-        im = rec.images[int(iid)]
-        P = im.cam_from_world().matrix()
-        Xc = X[obs_point[m]] @ P[:, :3].T + P[:, 3]
-        err[m] = np.linalg.norm(colmap_project(im.camera, Xc) - xy[m], axis=1)
-    return err
-
-
-def _set_poses(rec: pycolmap.Reconstruction, poses: dict[int, pycolmap.Rigid3d]) -> None:
-    """Poses of images alone in their frame with a trivial rig (the input cameras kept)."""
-    direct, moved = {}, {}
-    for iid, pose in poses.items():
-        im = rec.images[iid]
-        frame = rec.frames[im.frame_id]
-        rig = rec.rigs[frame.rig_id]
-        if len(list(frame.data_ids)) == 1 and rig.num_sensors() == 1:
-            direct[iid] = pose
-        else:  # a multi-sensor frame: the image gets its own frame (and a copy of its camera)
-            moved[iid] = (pycolmap.Camera(im.camera), pose)
-    for iid, pose in direct.items():
-        rec.frames[rec.images[iid].frame_id].rig_from_world = pose
-    if moved:
-        apply_localizations(rec, moved)
-
-
-def _unregister(rec: pycolmap.Reconstruction, image_ids: set[int]) -> None:
-    """Deregisters the frames holding only ``image_ids`` (their observations must be detached
-    already; COLMAP then writes none of these images). Solved images never share a frame with
-    them: ``_set_poses`` / ``apply_localizations`` gave those frames of their own."""
-    for fid in sorted({rec.images[i].frame_id for i in image_ids}):
-        frame = rec.frames[fid]
-        if not frame.has_pose:
-            continue
-        ids = {d.id for d in frame.data_ids if d.sensor_id.type == pycolmap.SensorType.CAMERA}
-        if ids <= image_ids:
-            rec.deregister_frame(fid)
+    # (J,) points the radial views determine (degeneracy.determined_points)
+    point_determined: np.ndarray | None = None
 
 
 def known_rotation_sfm(
@@ -282,11 +242,52 @@ def _known_rotation_sfm(
             "lengths written are not determined by the data"
         )
     keep_point = lp.point_solved.copy()
+    # Points the radial views do not determine (degeneracy.point_uncertainty) would feed the
+    # upgrade arbitrary depths: each camera is upgraded on its determined points, or on all of
+    # its points (then as a poor upgrade, re-solved after a first adjustment) with too few.
+    pt = problem.obs_point
+    det, rel = determined_points(problem.R, t12_all, X, obs_cam[use], pt[use],
+                                 problem.centred()[use], lp.point_solved, lp.eps)  # fmt: skip
+    few = np.bincount(obs_cam[use & det[pt]], minlength=n_cams) < config.min_observations
+    use_up = use & (det[pt] | few[obs_cam])
+    undet = lp.point_solved & ~det
     t0 = time.perf_counter()
     cam_records, poses, new_cams, ba_images = upgrade_cameras(
-        rec_in, views.image_ids, problem, lp.camera_solved, t12_all, X, use, radial_res, config,
+        rec_in, views.image_ids, problem, lp.camera_solved, t12_all, X, use_up, radial_res, config,
         progress,
     )  # fmt: skip
+    use &= use_up | ~(use & (det[pt] | few[obs_cam]))  # behind an upgraded camera: detached
+    for c, f in zip(cam_records, few, strict=True):
+        c["few_determined_points"] = bool(f and c["upgraded"] and undet.any())
+    point_stats = {"solved": int(lp.point_solved.sum()), "determined_radial": int(det.sum())}
+    # Points the LP dropped with too few radial views (not outliers) are triangulated too.
+    extra = lp.dropped_obs & ~lp.point_solved[pt] & lp.camera_solved[obs_cam]
+    cand = undet | (np.bincount(pt[extra], minlength=len(X)) >= 2)
+    if cand.any() and not config.no_upgrade:
+        tri = {c["image_id"]: new_cams[c["image_id"]] for c in cam_records if c["upgraded"]
+               and not c["few_determined_points"] and not _poor(c, config)}  # fmt: skip
+        Xt, ok = triangulate_with_cameras(
+            tri, views.image_ids, obs_cam, pt, xy, use | extra, np.flatnonzero(cand), len(X),
+            config.max_error,
+        )  # fmt: skip
+        X[ok] = Xt[ok]
+        added = ok & ~lp.point_solved
+        use |= extra & added[pt]
+        # Undetermined by the radial views and not triangulated: not written.
+        keep_point = (keep_point & ~(undet & ~ok)) | added
+        point_stats.update(triangulated_undetermined=int((ok & undet).sum()),
+                           dropped_undetermined=int((undet & ~ok).sum()),
+                           triangulated_few_views=int(added.sum()))  # fmt: skip
+        if undet.sum() > 0.1 * lp.point_solved.sum():
+            warnings.append(
+                f"{int(undet.sum())} of {int(lp.point_solved.sum())} points are not determined "
+                "by their radial views (their planes through the optical axes nearly share a "
+                "line: e.g. cameras moving along their own optical axes): their LP positions are "
+                f"arbitrary; {int((ok & undet).sum())} were triangulated with the upgraded "
+                f"cameras, {int((undet & ~ok).sum())} dropped; "
+                f"{int(np.sum(few & lp.camera_solved))} camera(s) see too few determined points "
+                "and are re-solved after a first adjustment"
+            )
     timings["upgrade_s"] = time.perf_counter() - t0
 
     # The model: poses (input rotations), cameras, points (outliers detached, dropped deleted).
@@ -302,13 +303,13 @@ def _known_rotation_sfm(
     use &= ~np.isin(views.image_ids[obs_cam], np.array(sorted(undetermined), np.int64))
     for c in cam_records:
         c["registered"] = c["image_id"] not in undetermined
-    _set_poses(rec, {k: v for k, v in poses.items() if k not in new_cams and k not in undetermined})
+    set_poses(rec, {k: v for k, v in poses.items() if k not in new_cams and k not in undetermined})
     if new_cams:
         apply_localizations(rec, new_cams)
     keep_obs = use & keep_point[problem.obs_point]
     keep_point = apply_points(rec, tracks, X, keep_point, keep_obs)
     keep_obs &= keep_point[problem.obs_point]
-    _unregister(rec, undetermined)
+    unregister(rec, undetermined)
     timings["model_s"] = time.perf_counter() - t0
 
     stats: dict[str, Any] = {
@@ -320,14 +321,15 @@ def _known_rotation_sfm(
         "outliers_removed": int(len(lp.outliers)),
         "outlier_method": lp.outlier_method,
         "outliers_readmitted": int(len(lp.readmitted)),
-        "outliers_removed_per_image": _per_image(lp.outliers, obs_cam, views.image_ids),
+        "outliers_removed_per_image": outliers_per_image(lp.outliers, obs_cam, views.image_ids),
         "observations_dropped_underdetermined": int(np.sum(lp.dropped_obs)),
         "points_dropped": int(lp.num_points_dropped),
         "cameras_dropped": int(lp.num_cameras_dropped),
         "num_components": len(lp.components),
-        "bisection": _bisection_stats(lp),
+        "bisection": bisection_stats(lp),
         "radial_residuals_px": error_stats(lp.residuals[use]),
         "radial_ba": radial_ba_stats,
+        "points": point_stats,
         "radial_residuals_after_radial_ba_px": error_stats(radial_res[use]),
         "no_upgrade": bool(config.no_upgrade),
         "upgraded_cameras": len(new_cams),
@@ -335,7 +337,7 @@ def _known_rotation_sfm(
         "warnings": warnings,
     }
     out = KnownRotationSfMResult(
-        rec, lp, stats, timings, cam_records, radial_residuals=lp.residuals
+        rec, lp, stats, timings, cam_records, radial_residuals=lp.residuals, point_determined=det
     )
     if not config.no_upgrade:
         failed = [c for c in cam_records if c["solved"] and not c["upgraded"]]
@@ -345,7 +347,7 @@ def _known_rotation_sfm(
                 "of the output (unregistered); see cameras[].reason"
             )
         keep_obs_up = keep_obs & np.isin(views.image_ids[obs_cam], np.array(ba_images, np.int64))
-        out.errors_before_ba = _observation_errors(
+        out.errors_before_ba = observation_errors(
             rec, views.image_ids, obs_cam, problem.obs_point, xy, X, keep_obs_up
         )
         stats["reprojection_error_before_ba_px"] = error_stats(out.errors_before_ba[keep_obs_up])
@@ -354,15 +356,16 @@ def _known_rotation_sfm(
             # Cameras whose upgrade fits poorly (e.g. the pinhole fallback of a narrow-angle
             # photo) would drag the points: first adjust without them, then re-solve their
             # pose and focal length on the adjusted points, then adjust everything.
-            poor = [
-                c
-                for c in cam_records
-                if c["upgraded"]
-                and c["upgrade_error_px"]["median"] > POOR_UPGRADE_FACTOR * config.max_error
-            ]
+            poor = [c for c in cam_records if c["upgraded"]
+                    and (_poor(c, config) or c.get("few_determined_points"))]  # fmt: skip
             poor_ids = {c["image_id"] for c in poor}
             first = [iid for iid in ba_images if iid not in poor_ids]
             if poor and first:
+                gone = behind_cameras(rec, tracks, views.image_ids, obs_cam, problem.obs_point,
+                                      keep_obs)  # fmt: skip
+                keep_point = detach_observations(rec, tracks, keep_point, keep_obs, gone)
+                keep_obs &= ~gone & keep_point[problem.obs_point]
+                keep_obs_up &= keep_obs
                 stats["ba_first_stage"] = bundle_adjust(
                     rec, first, config, problem.R, views.image_ids
                 )
@@ -380,16 +383,41 @@ def _known_rotation_sfm(
                     keep_point = detach_observations(rec, tracks, keep_point, keep_obs, gone)
                     keep_obs &= ~gone & keep_point[problem.obs_point]
                     keep_obs_up &= keep_obs
-                    _unregister(rec, set(lost))
+                    unregister(rec, set(lost))
                     warnings.append(
                         f"{len(lost)} camera(s) found no valid pose after the first adjustment: "
                         "left out of the output (unregistered)"
                     )
+            gone = behind_cameras(rec, tracks, views.image_ids, obs_cam, problem.obs_point,
+                                  keep_obs)  # fmt: skip
+            stats["observations_detached_behind"] = int(gone.sum())
+            keep_point = detach_observations(rec, tracks, keep_point, keep_obs, gone)
+            keep_obs &= ~gone & keep_point[problem.obs_point]
+            keep_obs_up &= keep_obs
             before_ba = pycolmap.Reconstruction(rec)
             stats["ba"] = bundle_adjust(rec, ba_images, config, problem.R, views.image_ids)
             rec = guard_bundle_adjustment(
                 rec, before_ba, ba_images, cam_records, config, stats["ba"], warnings
             )
+            # Points still missing (no two good rays before the adjustment, or not within
+            # max_error of the upgraded cameras) triangulated with the adjusted cameras, then one
+            # more adjustment (guarded as the first).
+            added, new_obs, stats["points"]["after_ba"] = complete_model(
+                rec, tracks, views.image_ids, obs_cam, problem.obs_point, xy, keep_obs,
+                config.max_error,
+            )  # fmt: skip
+            if new_obs.any():
+                keep_point |= added
+                keep_obs |= new_obs
+                keep_obs_up |= new_obs
+                before_ba = pycolmap.Reconstruction(rec)
+                stats["ba_completion"] = bundle_adjust(
+                    rec, ba_images, config, problem.R, views.image_ids
+                )
+                rec = guard_bundle_adjustment(
+                    rec, before_ba, ba_images, cam_records, config, stats["ba_completion"],
+                    warnings,
+                )  # fmt: skip
             out.reconstruction = rec
             rec.update_point_3d_errors()
             timings["ba_s"] = time.perf_counter() - t0
@@ -402,7 +430,7 @@ def _known_rotation_sfm(
         ids = tracks.point3D_ids
         for k in np.flatnonzero(keep_point):
             Xa[k] = rec.points3D[int(ids[k])].xyz
-        out.errors_after_ba = _observation_errors(
+        out.errors_after_ba = observation_errors(
             rec, views.image_ids, obs_cam, problem.obs_point, xy, Xa, keep_obs_up
         )
         if config.ba and ba_images:
@@ -453,39 +481,6 @@ def _known_rotation_sfm(
     return out
 
 
-def _per_image(outliers: np.ndarray, obs_cam: np.ndarray, image_ids: np.ndarray) -> dict[str, int]:
-    """Removed outlier observations per image id (JSON keys: strings), images with none left
-    out."""
-    counts = np.bincount(obs_cam[outliers], minlength=len(image_ids))
-    return {str(int(image_ids[k])): int(counts[k]) for k in np.flatnonzero(counts)}
-
-
-def _bisection_stats(lp: KnownRotationResult) -> list[dict[str, Any]]:
-    """Per connected component: its LP's size and method, eps, and every bisection step."""
-    return [
-        {
-            "component": c,
-            "cameras": len(comp.cameras),
-            "points": comp.num_points,
-            "observations": comp.num_observations,
-            "lp_rows": comp.lp_rows,
-            "lp_cols": comp.lp_cols,
-            "lp_nonzeros": comp.lp_nonzeros,
-            "lp_method": comp.lp_method,
-            "eps": comp.eps,
-            "eps_lower": comp.eps_lower,
-            "outlier_rounds": comp.outlier_rounds,
-            "steps": [
-                {
-                    "eps": s.eps,
-                    "feasible": s.feasible,
-                    "max_residual": s.max_residual,
-                    "slack": s.slack,
-                    "lp_time_s": s.lp_time,
-                    "status": s.status,
-                }
-                for s in comp.steps
-            ],
-        }
-        for c, comp in enumerate(lp.components)
-    ]
+def _poor(c: dict[str, Any], config: KnownRotationConfig) -> bool:
+    """An upgraded camera whose median upgrade error exceeds POOR_UPGRADE_FACTOR x max_error."""
+    return bool(c["upgrade_error_px"]["median"] > POOR_UPGRADE_FACTOR * config.max_error)
