@@ -9,7 +9,10 @@ and renders):
    002): per camera t1, t2 and per point X, bisection to ``tolerance`` px, outlier rounds until
    the radial error is <= ``max_error`` px; removed outliers are detached, under-determined
    points dropped.
-2. Unless ``no_upgrade``: per camera the upgrade of paper 001 (``_core.radial_upgrade``) with R,
+2. Points the radial views do not determine (``degeneracy.determined_points``: their planes
+   through the optical axes nearly share a line, e.g. cameras moving along their own axes) are
+   said (warning), kept out of the upgrade and triangulated with the upgraded cameras instead.
+   Unless ``no_upgrade``: per camera the upgrade of paper 001 (``_core.radial_upgrade``) with R,
    t1, t2 known from the LP on that camera's inlier observations gives t3, f and the distortion
    ``distortion`` (or ``auto``: the auto score of ``radsfm.rational`` over the candidates); of
    the solver's solutions the one with the lowest pixel reprojection error wins. Each image gets
@@ -22,6 +25,9 @@ and renders):
 3. A full bundle adjustment through pycolmap (Ceres) of points, translations and intrinsics
    (focal length and distortion; principal point fixed) with the rotations held constant
    (``constant_rig_from_world_rotation``): the rotations of the output are the input's exactly.
+   Then the points still missing are triangulated with the adjusted cameras, detached
+   observations within ``max_error`` readmitted (``writing.complete_model``) and one more
+   adjustment runs; each adjustment is guarded (``guard_bundle_adjustment``).
 
 The LP solution has a global scale (the cheirality bound of the LP sets it); it is kept.
 
@@ -98,6 +104,7 @@ class KnownRotationSfMResult:
     point_errors: np.ndarray | None = None  # (K,) mean reprojection error per written point
     # (J,) points the radial views determine (degeneracy.determined_points)
     point_determined: np.ndarray | None = None
+    radial_points: np.ndarray | None = None  # (J, 3) the radial solution the upgrade used
 
 
 def known_rotation_sfm(
@@ -152,10 +159,7 @@ def _known_rotation_sfm(
     progress: Callable[[int, int], None] | None = None,
     lp: KnownRotationResult | None = None,
 ) -> KnownRotationSfMResult:
-    """Positions and points from the input's rotations (L-infinity LP), then full cameras and BA.
-
-    Raises ModelError for unusable input (no registered images, nothing determined, LP/HiGHS
-    failures) and ConfigError for bad options."""
+    """One start of ``known_rotation_sfm`` (same errors); ``lp``: an LP solution to reuse."""
     config.check()
     timings: dict[str, float] = {}
     warnings: list[str] = []
@@ -251,6 +255,7 @@ def _known_rotation_sfm(
     few = np.bincount(obs_cam[use & det[pt]], minlength=n_cams) < config.min_observations
     use_up = use & (det[pt] | few[obs_cam])
     undet = lp.point_solved & ~det
+    X_radial = np.where(lp.point_solved[:, None], X, np.nan)
     t0 = time.perf_counter()
     cam_records, poses, new_cams, ba_images = upgrade_cameras(
         rec_in, views.image_ids, problem, lp.camera_solved, t12_all, X, use_up, radial_res, config,
@@ -337,7 +342,14 @@ def _known_rotation_sfm(
         "warnings": warnings,
     }
     out = KnownRotationSfMResult(
-        rec, lp, stats, timings, cam_records, radial_residuals=lp.residuals, point_determined=det
+        rec,
+        lp,
+        stats,
+        timings,
+        cam_records,
+        radial_residuals=lp.residuals,
+        point_determined=det,
+        radial_points=X_radial,
     )
     if not config.no_upgrade:
         failed = [c for c in cam_records if c["solved"] and not c["upgraded"]]

@@ -87,6 +87,40 @@ def upgrade_camera(
     return best, {"candidates": tried}
 
 
+def refit_on_inliers(
+    sol: dict[str, Any],
+    code_req: str,
+    xy: np.ndarray,
+    X: np.ndarray,
+    R: np.ndarray,
+    t12: np.ndarray,
+    pp: np.ndarray,
+    scale: float,
+    config: KnownRotationConfig,
+) -> dict[str, Any]:
+    """One re-solve of an upgrade on the observations it fits within max(max_error, 3 x its
+    median pixel error): an observation on its radial line can still be far off along it (the
+    LP does not see the distance from the principal point), and the upgrade's least squares
+    follows it. The re-solve is kept if its RMS on those observations is lower; its errors are
+    then those of every observation (``refit`` set)."""
+    e = sol["errors"]
+    fin = np.isfinite(e)
+    if not fin.any():
+        return sol
+    inl = e <= max(config.max_error, 3.0 * float(np.median(e[fin])))
+    if inl.all() or inl.sum() < config.min_observations:
+        return sol
+    new, _ = upgrade_camera(code_req, xy[inl], X[inl], R, t12, pp, scale, config.candidates,
+                            config.max_error, config.auto_penalty)  # fmt: skip
+    if new is None:
+        return sol
+    uv, valid = project(X, R, new["t"], new["f"], new["mu"], new["lambda"], new["code"], pp)
+    e2 = np.where(valid, np.linalg.norm(np.nan_to_num(uv) - xy, axis=1), np.inf)
+    if not np.sqrt(np.mean(e2[inl] ** 2)) < np.sqrt(np.mean(e[inl] ** 2)):
+        return sol
+    return {**new, "errors": e2, "refit": True}
+
+
 def focal_rel_std(
     sol: dict[str, Any], xy: np.ndarray, X: np.ndarray, R: np.ndarray, pp: np.ndarray
 ) -> float:
@@ -287,6 +321,9 @@ def upgrade_cameras(
             config.candidates, config.max_error, config.auto_penalty,
         )  # fmt: skip
         rec_i.update(info)
+        if sol is not None:
+            sol = refit_on_inliers(sol, code_req, xy[m], Xi, R, t12, pp, scale, config)
+            rec_i["refit_on_inliers"] = bool(sol.get("refit"))
         diag = math.hypot(width, height)
         lo, hi = config.focal_range
         if sol is not None and not lo * diag <= sol["f"] <= hi * diag:
