@@ -230,6 +230,39 @@ def outlier_model(rec, seed: int, fraction: float = OUTLIER_FRACTION, max_error:
     return Model.from_reconstruction(out), truth
 
 
+def shipped_model(rec, max_error: float = 4.0):
+    """A model as shipped (its own observations, no injection) with its own geometry as the
+    truth: the points, the focal lengths and, as outliers, the observations whose radial
+    residual under the model's own cameras exceeds ``max_error`` (its gross outliers)."""
+    model = Model.from_reconstruction(rec)
+    views, tracks = extract_arrays(model)
+    problem = problem_from_model(model)
+    X = np.array([rec.points3D[int(p)].xyz for p in tracks.point3D_ids]).reshape(-1, 3)
+    r = radial_residuals(views.R, views.t[:, :2], X, problem.obs_cam, problem.obs_point,
+                         problem.centred())  # fmt: skip
+    bad = np.flatnonzero(~(r <= max_error))
+    img, p2d = tracks.obs_image_ids, tracks.obs_point2D_idxs
+    truth = {
+        "X": {int(p): X[k] for k, p in enumerate(tracks.point3D_ids)},
+        "focal": {int(i): float(rec.images[int(i)].camera.mean_focal_length())
+                  for i in views.image_ids},
+        "outliers": {(int(img[k]), int(p2d[k])) for k in bad},
+        "moved": 0,
+        "observations": int(problem.num_observations),
+    }  # fmt: skip
+    return model, truth
+
+
+def synthetic_outlier_options(seed: int):
+    """The synthetic outlier row's scene: 40 images, one RADIAL camera each, 1000 points (~16k
+    observations)."""
+    from radsfm.synthetic import SyntheticOptions
+
+    return SyntheticOptions(num_images=40, num_points=1000, width=1600, height=1200,
+                            focal=900.0, camera_model="RADIAL", noise_px=0.0,
+                            shared_camera=False, seed=seed)  # fmt: skip
+
+
 def evaluate_outliers(model, truth, method: str, seed: int, max_error: float = 4.0) -> dict:
     """The whole ``known_rotation_sfm`` (LP with outlier removal, upgrade, bundle adjustment)
     with ``outliers`` = method, measured against the truth of ``outlier_model``."""
@@ -254,6 +287,25 @@ def evaluate_outliers(model, truth, method: str, seed: int, max_error: float = 4
     solved = np.flatnonzero(res.lp.point_solved)
     X_true = np.array([truth["X"][int(tracks.point3D_ids[k])] for k in solved]).reshape(-1, 3)
     reg = similarity_registration(res.lp.X[solved], X_true, seed=seed)
+    # The points the radial views determine (degeneracy.determined_points), and the written ones.
+    det = solved[res.point_determined[solved]] if res.point_determined is not None else solved
+    X_det = np.array([truth["X"][int(tracks.point3D_ids[k])] for k in det]).reshape(-1, 3)
+    radial = res.radial_points if res.radial_points is not None else res.lp.X
+    # The threshold of every registration: 0.1 x the std of the truth of all solved points (a
+    # subset's own std would make it stricter).
+    std = float(np.mean(np.std(X_true, axis=0)))
+
+    def register(est: np.ndarray, ref: np.ndarray):
+        if len(ref) < 3:
+            return None
+        factor = 0.1 * std / max(float(np.mean(np.std(ref, axis=0))), 1e-300)
+        return similarity_registration(est, ref, threshold_factor=factor, seed=seed)
+
+    reg_det = register(radial[det], X_det)
+    pts = res.reconstruction.points3D
+    ids_w = sorted(pts.keys())
+    reg_w = register(np.array([pts[p].xyz for p in ids_w]).reshape(-1, 3),
+                     np.array([truth["X"][int(p)] for p in ids_w]).reshape(-1, 3))  # fmt: skip
     f_err = []
     for c in res.cameras:
         if c.get("upgraded"):
@@ -280,6 +332,14 @@ def evaluate_outliers(model, truth, method: str, seed: int, max_error: float = 4
         "good_dropped": int((res.lp.dropped_obs & ~is_bad).sum()),
         "linf_px": float(st["linf_radial_error_px"]),
         "points_registered_pct": 100.0 * reg.num_inliers / max(len(solved), 1),
+        "points_determined_pct": 100.0 * len(det) / max(len(solved), 1),
+        "points_registered_determined_pct": (
+            100.0 * reg_det.num_inliers / len(det) if reg_det is not None else float("nan")
+        ),
+        "points_written": len(ids_w),
+        "points_registered_written_pct": (
+            100.0 * reg_w.num_inliers / len(ids_w) if reg_w is not None else float("nan")
+        ),
         "rms_inliers": reg.rms_inliers,
         "cameras_upgraded": f"{st['upgraded_cameras']}/{len(res.cameras)}",
         "focal_rel_err_median": float(np.median(f_err_a)),
@@ -314,6 +374,16 @@ def outliers_section(quick: bool, seed: int, data_root: Path = DATA_ROOT) -> lis
     methods = ("duality",) if quick else ("duality", "witness")
     rows += [{"dataset": "BAL ladybug-49 + (18) + 2% random",
               **evaluate_outliers(model, truth, m, seed)} for m in methods]  # fmt: skip
+    if not quick:
+        shipped, shipped_truth = shipped_model(rec)
+        rows.append({"dataset": "BAL ladybug-49 as shipped (own outliers, own cameras)",
+                     **evaluate_outliers(shipped, shipped_truth, "duality", seed)})  # fmt: skip
+        from radsfm.synthetic import make_synthetic_model
+
+        syn = make_synthetic_model(synthetic_outlier_options(seed))
+        s_model, s_truth = outlier_model(syn.reconstruction, seed)
+        rows.append({"dataset": f"synthetic {s_truth['observations']} obs + (18) + 2% random",
+                     **evaluate_outliers(s_model, s_truth, "duality", seed)})  # fmt: skip
     return rows
 
 
@@ -372,6 +442,8 @@ OUTLIER_COLUMNS = (
         ("recall", "recall", "{:.3f}"), ("recall in LP", "recall_in_lp", "{:.3f}"),
         ("good removed", "good_removed", "{}"), ("good %", "good_removed_pct", "{:.2f}"),
         ("L-inf px", "linf_px", "{:.3g}"), ("pts reg %", "points_registered_pct", "{:.1f}"),
+        ("determined %", "points_determined_pct", "{:.1f}"),
+        ("det reg %", "points_registered_determined_pct", "{:.1f}"),
     ),
     (
         ("method", "method", "{}"), ("upgraded", "cameras_upgraded", "{}"),
@@ -380,6 +452,8 @@ OUTLIER_COLUMNS = (
         ("input-f", "input_focal_fallbacks", "{}"), ("reproj px", "reproj_mean_px", "{:.3g}"),
         ("obs kept", "observations_kept", "{}"),
         ("kept % good", "observations_kept_pct_of_good", "{:.1f}"),
+        ("pts written", "points_written", "{}"),
+        ("written reg %", "points_registered_written_pct", "{:.1f}"),
     ),
 )  # fmt: skip
 
