@@ -188,3 +188,27 @@ def test_forward_motion_pipeline_against_truth(scene):
     written = sum(p.track.length() for p in out.points3D.values())
     assert written >= 0.95 * determined, (written, determined)
     assert res.stats["reprojection_error_after_ba_px"]["mean"] < 1.0
+
+
+def test_no_upgrade_says_the_points_are_not_determined(scene):
+    """Without the upgrade the LP points are written as solved: the warning still says that most
+    of them are not determined, and the result flags them (point_determined) against the truth:
+    the flagged-determined ones lie close to the truth after a similarity, the others do not."""
+    rec, R, t, X, fwd = scene
+    model = Model.from_reconstruction(rec)
+    res = known_rotation_sfm(
+        model, KnownRotationConfig(max_error=4.0, plots=False, no_upgrade=True)
+    )
+    assert any("not determined by their radial views" in w for w in res.stats["warnings"])
+    det = res.point_determined
+    solved = res.lp.point_solved
+    assert 10 < det.sum() < 0.5 * solved.sum()
+    est, ref = res.radial_points[det], X[det]
+    reg = similarity_registration(est, ref, threshold_factor=0.1 * np.std(X[solved], 0).mean()
+                                  / np.std(ref, 0).mean())  # fmt: skip
+    assert reg.num_inliers > 0.9 * det.sum()
+    un = solved & ~det
+    reg_un = similarity_registration(res.radial_points[un], X[un],
+                                     threshold_factor=0.1 * np.std(X[solved], 0).mean()
+                                     / np.std(X[un], 0).mean())  # fmt: skip
+    assert reg_un.num_inliers < 0.7 * un.sum()

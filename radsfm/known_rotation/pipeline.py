@@ -283,16 +283,17 @@ def _known_rotation_sfm(
         point_stats.update(triangulated_undetermined=int((ok & undet).sum()),
                            dropped_undetermined=int((undet & ~ok).sum()),
                            triangulated_few_views=int(added.sum()))  # fmt: skip
-        if undet.sum() > 0.1 * lp.point_solved.sum():
-            warnings.append(
-                f"{int(undet.sum())} of {int(lp.point_solved.sum())} points are not determined "
-                "by their radial views (their planes through the optical axes nearly share a "
-                "line: e.g. cameras moving along their own optical axes): their LP positions are "
-                f"arbitrary; {int((ok & undet).sum())} were triangulated with the upgraded "
-                f"cameras, {int((undet & ~ok).sum())} dropped; "
-                f"{int(np.sum(few & lp.camera_solved))} camera(s) see too few determined points "
-                "and are re-solved after a first adjustment"
-            )
+    if undet.sum() > 0.1 * lp.point_solved.sum():
+        warnings.append(
+            f"{int(undet.sum())} of {int(lp.point_solved.sum())} points are not determined by "
+            "their radial views (their planes through the optical axes nearly share a line: e.g. "
+            "cameras moving along their own optical axes): their LP positions are arbitrary"
+            + ("" if config.no_upgrade else
+               f"; {point_stats['triangulated_undetermined']} were triangulated with the upgraded "
+               f"cameras, {point_stats['dropped_undetermined']} dropped; "
+               f"{int(np.sum(few & lp.camera_solved))} camera(s) see too few determined points "
+               "and are re-solved after a first adjustment")
+        )  # fmt: skip
     timings["upgrade_s"] = time.perf_counter() - t0
 
     # The model: poses (input rotations), cameras, points (outliers detached, dropped deleted).
