@@ -3,7 +3,10 @@ process, failures drawn again by the parent, nothing left running after an error
 
 from __future__ import annotations
 
+import functools
 import os
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -15,6 +18,36 @@ from radsfm.report import plot_process, plots
 pytestmark = pytest.mark.skipif(not hasattr(os, "fork"), reason="no os.fork on this platform")
 
 PARENT = os.getpid()
+FRESH = "RADSFM_TEST_FRESH_PROCESS"
+
+
+_FRESH_TESTS: list[str] = []
+_fresh_results: dict[str, str] = {}
+
+
+def in_fresh_process(test):
+    """Runs ``test`` here when a fork is allowed (no other threads), else in a new pytest
+    process (earlier tests of a full run, e.g. dask's, leave threads behind), whose outcome is
+    this test's. The first such test runs all of them there at once (one interpreter start)."""
+    _FRESH_TESTS.append(test.__name__)
+
+    @functools.wraps(test)
+    def run(*args, **kwargs):
+        if os.environ.get(FRESH) or plot_process.PlotProcess.available():
+            assert plot_process.PlotProcess.available(), "threads in a fresh test process"
+            return test(*args, **kwargs)
+        if test.__name__ not in _fresh_results:
+            r = subprocess.run(
+                [sys.executable, "-m", "pytest", "-q", "-rA", "-p", "no:cacheprovider",
+                 __file__, "-k", " or ".join(_FRESH_TESTS)],
+                capture_output=True, text=True, env={**os.environ, FRESH: "1"}, timeout=900,
+            )  # fmt: skip
+            for name in _FRESH_TESTS:
+                ok = f"PASSED {Path(__file__).name}::{name}" in r.stdout.replace("tests/", "")
+                _fresh_results[name] = "" if ok else r.stdout[-3000:] + r.stderr[-2000:]
+        assert not _fresh_results[test.__name__], _fresh_results[test.__name__]
+
+    return run
 
 
 def write_pid(path: Path) -> None:
@@ -51,9 +84,8 @@ def slow_job(path: Path) -> None:
         f.write(f"{os.getpid()}\n")
 
 
+@in_fresh_process
 def test_the_child_draws_what_the_parent_would(tmp_path, monkeypatch):
-    if not plot_process.PlotProcess.available():
-        pytest.skip("other threads run in this test process: no fork")
     monkeypatch.setattr(plot_process, "SHARE", False)
     (tmp_path / "child").mkdir()
     (tmp_path / "here").mkdir()
@@ -70,9 +102,8 @@ def test_the_child_draws_what_the_parent_would(tmp_path, monkeypatch):
         assert a[:8] == b"\x89PNG\r\n\x1a\n" and a == b  # same renderer, same bytes
 
 
+@in_fresh_process
 def test_a_job_the_child_cannot_draw_is_drawn_by_the_parent(tmp_path, monkeypatch):
-    if not plot_process.PlotProcess.available():
-        pytest.skip("other threads run in this test process: no fork")
     monkeypatch.setattr(plot_process, "SHARE", False)
     with plot_process.plots_off_critical_path(True) as proc:
         plot_process.draw(fails_in_child, tmp_path / "a.txt")
@@ -89,9 +120,8 @@ def test_a_job_the_child_cannot_draw_is_drawn_by_the_parent(tmp_path, monkeypatc
         os.waitpid(proc.pid, 0)  # reaped: no zombie left
 
 
+@in_fresh_process
 def test_parent_and_child_share_many_jobs_each_drawn_once(tmp_path):
-    if not plot_process.PlotProcess.available():
-        pytest.skip("other threads run in this test process: no fork")
     n = 16
     with plot_process.plots_off_critical_path(True) as proc:
         for k in range(n):
@@ -106,9 +136,8 @@ def test_parent_and_child_share_many_jobs_each_drawn_once(tmp_path):
     assert timings["plots_s"] >= n * 0.15  # the drawing time of both processes
 
 
+@in_fresh_process
 def test_an_error_abandons_the_child(tmp_path):
-    if not plot_process.PlotProcess.available():
-        pytest.skip("other threads run in this test process: no fork")
     with pytest.raises(KeyError):
         with plot_process.plots_off_critical_path(True) as proc:
             raise KeyError("solve failed")
@@ -146,9 +175,8 @@ def hangs_in_child(path: Path) -> None:
     path.write_text(str(os.getpid()))
 
 
+@in_fresh_process
 def test_a_child_that_hangs_is_killed_and_its_jobs_drawn_here(tmp_path, monkeypatch):
-    if not plot_process.PlotProcess.available():
-        pytest.skip("other threads run in this test process: no fork")
     monkeypatch.setattr(plot_process, "SHARE", False)
     monkeypatch.setattr(plot_process, "CHILD_TIMEOUT_S", 1.0)
     monkeypatch.setattr(plot_process, "JOB_TIMEOUT_S", 0.0)
@@ -162,6 +190,7 @@ def test_a_child_that_hangs_is_killed_and_its_jobs_drawn_here(tmp_path, monkeypa
         os.waitpid(proc.pid, 0)
 
 
+@in_fresh_process
 def test_rich_progress_bars_do_not_prevent_the_fork():
     """The CLI's progress bar runs a refresh thread; a fork is still safe (the child never uses
     the console), another thread is not."""
@@ -169,8 +198,6 @@ def test_rich_progress_bars_do_not_prevent_the_fork():
 
     from rich.progress import Progress
 
-    if threading.active_count() > 1:
-        pytest.skip("other threads run in this test process")
     with Progress(auto_refresh=True, transient=True) as bar:
         bar.add_task("x", total=1)
         assert threading.active_count() == 2
