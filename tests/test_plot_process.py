@@ -210,3 +210,36 @@ def test_rich_progress_bars_do_not_prevent_the_fork():
     finally:
         stop.set()
         other.join()
+
+
+def test_the_entry_point_prestarts_the_child_only_for_plotting_commands():
+    from radsfm.cli.entry import will_plot
+
+    assert will_plot(["retriangulate", "in", "out"])
+    assert will_plot(["localize", "in", "out", "--set", "max_error=3"])
+    assert not will_plot(["retriangulate", "in", "out", "--set", "plots=false"])
+    assert not will_plot(["refine", "in", "out", "--set", "refine.plots=false"])
+    assert not will_plot(["retriangulate", "--help"])
+    assert not will_plot(["demo", "out"]) and not will_plot([])
+
+
+def test_the_command_line_draws_with_the_prestarted_child(tmp_path, small_model_dir):
+    """``python -m radsfm.cli`` (the console script's path): the child forked before the CLI's
+    imports draws the plots; with plots off it is ended and nothing is drawn."""
+    import json
+
+    inp = small_model_dir()
+    cmd = [sys.executable, "-m", "radsfm.cli", "retriangulate", str(inp)]
+    subprocess.run([*cmd, str(tmp_path / "a"), "-q"], check=True, timeout=300)
+    report = json.loads((tmp_path / "a" / "report.json").read_text())
+    assert "plots_wait_s" in report["timings_s"]  # drawn by a child
+    assert len(list((tmp_path / "a" / "plots").glob("*.png"))) == 3
+    r = subprocess.run([*cmd, str(tmp_path / "b"), "-q", "--set", "plots=false"], timeout=300)
+    assert r.returncode == 0 and not (tmp_path / "b" / "plots").exists()
+    # plots off in a config file: the command line said nothing, the child was started and the
+    # command ends it
+    cfg = tmp_path / "noplots.yaml"
+    cfg.write_text("retriangulate:\n  plots: false\n")
+    r = subprocess.run([*cmd, str(tmp_path / "c"), "-q", "--config", str(cfg)], timeout=300)
+    assert r.returncode == 0 and not (tmp_path / "c" / "plots").exists()
+    assert (tmp_path / "c" / "points3D.bin").is_file()

@@ -1,3 +1,3 @@
-from radsfm.cli import main
+from radsfm.cli.entry import main
 
 main()

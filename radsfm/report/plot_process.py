@@ -306,6 +306,19 @@ class PlotProcess:
             pass
 
 
+_prestarted: PlotProcess | None = None
+
+
+def prestart() -> None:
+    """Forks the plotting child now, before the caller's own imports (the ``radsfm`` entry
+    point calls this first for a command that will draw): matplotlib's import in the child then
+    overlaps the interpreter's start-up too. The next ``plots_off_critical_path`` takes it; one
+    that draws nothing ends it; if none comes, it ends at this process's exit (EOF)."""
+    global _prestarted
+    if _prestarted is None:
+        _prestarted = PlotProcess.start()
+
+
 def draw(fn: Callable[..., Any], *args: Any) -> None:
     """Draws ``fn(*args)`` (a module-level plotting function and picklable arguments) in the
     active plot process, or here and now when there is none."""
@@ -337,8 +350,11 @@ def plots_off_critical_path(enabled: bool) -> Iterator[PlotProcess | _InProcess 
     used, a background thread imports matplotlib and ``draw`` draws in this process. The caller
     calls ``finish()`` (timings for the report) on what is yielded before its output is complete;
     on an exception the child is abandoned. Yields None when ``enabled`` is false."""
-    global _active
-    proc = PlotProcess.start() if enabled else None
+    global _active, _prestarted
+    early, _prestarted = _prestarted, None
+    if early is not None and not enabled:
+        early.abandon()
+    proc = (early or PlotProcess.start()) if enabled else None
     handle: PlotProcess | _InProcess | None = proc
     if enabled and proc is None:
         handle = _InProcess()
