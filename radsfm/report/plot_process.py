@@ -9,7 +9,8 @@ imports matplotlib while the parent reads and solves, then draws the plots the p
 the command returns.
 
 Where a child cannot be used, plots are drawn in this process exactly as before (``draw`` with no
-active process calls the function): no ``os.fork`` (Windows), other threads running in this
+active process calls the function): no ``os.fork`` or not Linux (Windows; macOS, where a
+fork after system frameworks are loaded is unsafe), other threads running in this
 process (a fork copies only the calling thread, so a lock another thread holds could never be
 released in the child: e.g. inside a dask worker), or ``RADSFM_PLOT_PROCESS=0``. A job the child
 could not draw (it raised, or the child died) is drawn again here, so its exception surfaces as it
@@ -34,6 +35,7 @@ import pickle
 import queue
 import signal
 import struct
+import sys
 import threading
 import time
 from collections.abc import Callable, Iterator
@@ -98,7 +100,6 @@ def _child(jobs_fd: int, result_fd: int, slots, lock) -> None:
     """The child's whole life: import matplotlib, draw what arrives until EOF, report, exit."""
     status = 0
     try:
-        import sys
         import warnings
 
         sys.stdout = sys.stderr = open(os.devnull, "w")  # noqa: SIM115 (until os._exit)
@@ -148,6 +149,7 @@ class PlotProcess:
     def available() -> bool:
         return (
             hasattr(os, "fork")
+            and sys.platform.startswith("linux")  # macOS: fork after its frameworks load is unsafe
             and os.environ.get("RADSFM_PLOT_PROCESS", "1") != "0"
             and all(
                 t is threading.main_thread() or type(t).__name__ in BENIGN_THREADS
@@ -271,8 +273,6 @@ class PlotProcess:
     def _share(self) -> list[int]:
         """Draws pending jobs from the end while the child works from the start (see the
         module docstring); returns the indices drawn here."""
-        import sys
-
         n = min(len(self._sent), MAX_SHARED_JOBS)
         pending = sum(self._slots[k] == _PENDING for k in range(n))
         if not SHARE or (pending < SHARE_MIN_PENDING and "matplotlib.pyplot" not in sys.modules):
