@@ -292,13 +292,23 @@ def test_write_error_leaves_nothing(tmp_path, monkeypatch):
     assert not (tmp_path / "out").exists() and leftovers(tmp_path, "out") == []
 
 
+@pytest.fixture(scope="module")
+def signal_model(tmp_path_factory):
+    """A model whose retriangulation runs for several seconds after the imports (512k
+    observations, one thread), so that a signal at 2.5 s lands inside the run."""
+    return _write_model(
+        _small_reconstruction(num_points=60000, num_images=10), tmp_path_factory.mktemp("sig") / "m"
+    )
+
+
 @pytest.mark.parametrize("sig, code, word", [(signal.SIGTERM, 143, "Terminated"),
                                              (signal.SIGINT, 130, "Interrupted")])  # fmt: skip
 @pytest.mark.parametrize("overwrite", [False, True])
-def test_signal_during_a_run_exits_cleanly(tmp_path, sig, code, word, overwrite):
+def test_signal_during_a_run_exits_cleanly(tmp_path, signal_model, sig, code, word, overwrite):
     """A real process interrupted while it solves: one line, exit 130 / 143, OUTPUT untouched
-    (absent, or the old one with --overwrite), nothing beside it; no glog stack dump."""
-    model = _write_model(_small_reconstruction(num_points=20000, num_images=10), tmp_path / "m")
+    (absent, or the old one with --overwrite), nothing beside it; no glog stack dump. Should the
+    signal come after OUTPUT was renamed into place, the line says it was written, and it is the
+    complete new model."""
     out = tmp_path / "out"
     old = None
     if overwrite:
@@ -308,7 +318,7 @@ def test_signal_during_a_run_exits_cleanly(tmp_path, sig, code, word, overwrite)
         "-m",
         "radsfm.cli",
         "retriangulate",
-        str(model),
+        str(signal_model),
         str(out),
         "--threads",
         "1",
@@ -325,10 +335,28 @@ def test_signal_during_a_run_exits_cleanly(tmp_path, sig, code, word, overwrite)
     lines = [line for line in stderr.splitlines() if line.strip()]
     assert lines[-1].startswith(word) and "Traceback" not in stderr and "SIGTERM" not in stderr
     assert leftovers(tmp_path, "out") == []
-    if overwrite:
+    if "written completely" in lines[-1]:  # the signal came after the rename: the new OUTPUT
+        assert pycolmap.Reconstruction(str(out)).num_points3D() > 0
+        assert (out / "report.json").is_file()
+    elif overwrite:
+        assert lines[-1].endswith("nothing was written.")
         assert _tree_hashes(out) == old
     else:
+        assert lines[-1].endswith("nothing was written.")
         assert not out.exists()
+
+
+def test_a_signal_after_the_output_is_in_place_says_so(tmp_path, monkeypatch):
+    """The interrupt line names an OUTPUT renamed into place before the signal."""
+    from radsfm import cli as cli_module
+    from radsfm.io import output
+
+    monkeypatch.setattr(output, "COMMITTED", [])
+    assert cli_module._what_was_written() == "nothing was written"
+    with atomic_output_dir(tmp_path / "o") as tmp:
+        (tmp / "x").write_text("1")
+    assert output.COMMITTED == [tmp_path / "o"]
+    assert "had been written completely" in cli_module._what_was_written()
 
 
 # --- no silent nonsense in the output ---------------------------------------------------------

@@ -87,6 +87,15 @@ def _install_signal_handlers() -> None:
     signal.signal(signal.SIGTERM, _on_sigterm)
 
 
+def _what_was_written() -> str:
+    """For an interrupt: nothing, or the OUTPUT completed before it arrived."""
+    from radsfm.io.output import COMMITTED
+
+    if not COMMITTED:
+        return "nothing was written"
+    return f"{COMMITTED[-1]} had been written completely before the signal"
+
+
 def main() -> None:
     """The ``radsfm`` entry point: one line and a non-zero exit for every failure (1: bad input or
     options, 2: usage, 70: internal error, 130: Ctrl-C, 143: SIGTERM); nothing is left behind
@@ -100,10 +109,10 @@ def main() -> None:
         e.show()
         sys.exit(e.exit_code)
     except (click.exceptions.Abort, KeyboardInterrupt):
-        click.echo("Interrupted; nothing was written.", err=True)
+        click.echo(f"Interrupted; {_what_was_written()}.", err=True)
         sys.exit(130)
     except Terminated:
-        click.echo("Terminated; nothing was written.", err=True)
+        click.echo(f"Terminated; {_what_was_written()}.", err=True)
         sys.exit(143)
     except SystemExit:
         raise

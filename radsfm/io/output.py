@@ -65,6 +65,11 @@ def check_output(input_path: Path, output: Path, overwrite: bool) -> None:
         raise ModelError(f"OUTPUT {output} cannot be created: no permission to write in {ancestor}")
 
 
+# The OUTPUT folders this process has renamed into place, complete (an interrupt that arrives
+# later, e.g. during the swap or the final summary, must not be reported as "nothing written").
+COMMITTED: list[Path] = []
+
+
 @contextlib.contextmanager
 def _signals_deferred() -> Iterator[None]:
     """SIGINT / SIGTERM held back while the block runs and delivered after it (their handlers
@@ -114,6 +119,7 @@ def atomic_output_dir(output: str | Path, overwrite: bool = False) -> Iterator[P
         yield tmp
         with _signals_deferred():
             _swap_into_place(tmp, output, parent, overwrite)
+            COMMITTED.append(output)  # before a deferred signal is delivered
     finally:
         if tmp.exists():
             shutil.rmtree(tmp, ignore_errors=True)
