@@ -142,6 +142,19 @@ def observation_errors(
     return err
 
 
+def point_xyz(rec: pycolmap.Reconstruction, ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(J, 3) positions of the points ``ids`` in ``rec`` (NaN for absent ones) and the (J,)
+    mask of those present: one step per point, so that the per-observation work that follows is
+    a numpy gather."""
+    X = np.full((len(ids), 3), np.nan)
+    present = np.zeros(len(ids), bool)
+    for j, pid in enumerate(ids):
+        if rec.exists_point3D(int(pid)):
+            X[j] = rec.points3D[int(pid)].xyz
+            present[j] = True
+    return X, present
+
+
 def set_poses(rec: pycolmap.Reconstruction, poses: dict[int, pycolmap.Rigid3d]) -> None:
     """Poses of images alone in their frame with a trivial rig (the input cameras kept)."""
     direct, moved = {}, {}
@@ -233,21 +246,12 @@ def readmit_observations(
     ``max_error`` px: attached back. A radial observation near the principal point (forward
     motion: the focus of expansion) has an unstable line direction and can be a radial outlier
     while its pixel is exact. Returns the readmitted (M,)."""
-    index = {int(i): k for k, i in enumerate(image_ids)}
     ids = tracks.point3D_ids
-    present = np.array([rec.exists_point3D(int(p)) for p in ids], bool)
-    back = np.zeros(len(obs_cam), bool)
-    for iid in rec.reg_image_ids():
-        if int(iid) not in index:
-            continue
-        m = np.flatnonzero(~attached & present[obs_point] & (obs_cam == index[int(iid)]))
-        if not len(m):
-            continue
-        im = rec.images[int(iid)]
-        X = np.array([rec.points3D[int(ids[j])].xyz for j in obs_point[m]]).reshape(-1, 3)
-        Xc = X @ im.cam_from_world().rotation.matrix().T + im.cam_from_world().translation
-        err = np.linalg.norm(colmap_project(im.camera, Xc) - xy[m], axis=1)
-        back[m[err <= max_error]] = True
+    X, present = point_xyz(rec, ids)
+    registered = np.array([rec.images[int(i)].has_pose for i in image_ids], bool)
+    candidates = ~attached & present[obs_point] & registered[obs_cam]
+    err = observation_errors(rec, image_ids, obs_cam, obs_point, xy, X, candidates)
+    back = candidates & (err <= max_error)
     for o in np.flatnonzero(back):  # one step per readmitted observation
         rec.add_observation(
             int(ids[obs_point[o]]),
@@ -293,14 +297,14 @@ def behind_cameras(
     """The ``attached`` observations whose point lies behind (or in the plane of) its registered
     camera: Ceres cannot evaluate them (a re-solved pose keeps >= 90% of its points in front,
     not all). (M,) bool."""
-    ids = tracks.point3D_ids
+    X, _ = point_xyz(rec, tracks.point3D_ids)
     out = np.zeros(len(obs_cam), bool)
-    for k, iid in enumerate(image_ids):
+    for k, iid in enumerate(image_ids):  # one step per image
         m = np.flatnonzero(attached & (obs_cam == k))
         if not len(m) or not rec.images[int(iid)].has_pose:
             continue
         pose = rec.images[int(iid)].cam_from_world()
-        X = np.array([rec.points3D[int(ids[j])].xyz for j in obs_point[m]]).reshape(-1, 3)
-        z = X @ pose.rotation.matrix()[2] + pose.translation[2]
-        out[m[~(z > 1e-9 * max(float(np.abs(X).max(initial=0.0)), 1.0))]] = True
+        Xm = X[obs_point[m]]
+        z = Xm @ pose.rotation.matrix()[2] + pose.translation[2]
+        out[m[~(z > 1e-9 * max(float(np.nanmax(np.abs(Xm), initial=0.0)), 1.0))]] = True
     return out
