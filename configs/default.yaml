@@ -73,7 +73,7 @@ localize:
   cameras: shared
   # cameras: shared: joint refinements with re-selected inliers, at most this many
   shared_rounds: 5
-  # cameras: shared: refine the principal point too in the joint refinement (many views determine it; kept from the input when its std exceeds 2 px, it leaves the image or it moves by less than 3 stds)
+  # cameras: shared: refine the principal point too in the joint refinement (many views determine it; each joint round keeps a move only if its Wald statistic exceeds 2 ln N, and the input's is kept if the refined one leaves the image)
   refine_principal_point: false
   # delete the input's points with fewer than 2 observations from the output (they are used as matches either way; kept unchanged, with a warning, when false)
   drop_short_tracks: false

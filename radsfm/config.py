@@ -307,8 +307,8 @@ class LocalizeConfig(EngineOptions):
     refine_principal_point: bool = _opt(
         False,
         "cameras: shared: refine the principal point too in the joint refinement (many views "
-        "determine it; kept from the input when its std exceeds 2 px, it leaves the image or it "
-        "moves by less than 3 stds)",
+        "determine it; each joint round keeps a move only if its Wald statistic exceeds 2 ln N, "
+        "and the input's is kept if the refined one leaves the image)",
     )
     drop_short_tracks: bool = _opt(
         False,

@@ -21,8 +21,15 @@ from radsfm.config import LocalizeConfig
 from radsfm.geometry import rotation_angle_deg, rotation_from_vector
 from radsfm.io.colmap import Model
 from radsfm.localize import localize
-from radsfm.localize.joint_refinement import View, refine_shared
-from radsfm.localize.shared import ImageInput, RadialEstimate, localize_shared, model_distance_px
+from radsfm.localize.joint_refinement import View, projection_std_px, refine_shared
+from radsfm.localize.shared import (
+    ImageInput,
+    RadialEstimate,
+    localize_shared,
+    model_distance_px,
+)
+from radsfm.localize.shared_fit import fit_shared, relocalize_fixed
+from radsfm.synthetic import SyntheticOptions, make_synthetic_model
 
 
 @pytest.fixture(scope="module")
@@ -267,3 +274,103 @@ def test_principal_point_is_refined_only_where_the_data_determine_its_move(offse
         assert np.linalg.norm(pp - np.asarray(truth.params[1:3])) < 1.0
     free = refine_shared(start, views, loss_scale=4.0)
     assert free.principal_point == "fixed"
+
+
+def test_an_image_the_start_camera_cannot_pose_gets_a_second_chance(radial_scene):
+    """Images 3 and 8 have wrong own estimates (f 40% off) and the start camera handed to the
+    joint fit is 15% off in f, so P3P with it finds too few inliers for them (fewer than
+    min_inliers = 600 of their ~2,300 matches; a chessboard image at a fisheye's border, 48
+    corners, met this with the default 12). The joint rounds
+    on the other ten images recover the camera; with it both images are posed and join one
+    more joint round (before, an image never posed in the first pass stayed out)."""
+    rec, truth, truth_R = radial_scene
+    cfg = LocalizeConfig(seed=0, plots=False, distortion="D(2,0)", cameras="per-image")
+    res = localize(Model.from_reconstruction(rec), cfg)
+    cfg = LocalizeConfig(seed=0, plots=False, distortion="D(2,0)", min_inliers=600)
+    usable, estimates = [], {}
+    for iid, r in sorted(res.images.items()):
+        runs = copy.deepcopy(r.runs)
+        if iid in (3, 8):
+            runs["D20"]["f"] *= 1.4
+        usable.append(ImageInput(iid, r.points2D, r.points3D, runs, r.record, r.seed))
+        run = runs["D20"]
+        estimates[iid] = RadialEstimate(float(run["f"]), tuple(run["mu"]), tuple(run["lambda"]))
+    bad = copy.copy(truth)
+    p = np.asarray(truth.params, dtype=np.float64).copy()
+    p[0] *= 1.15
+    bad.params = p
+    for i in (3, 8):  # the premise: the start camera cannot pose them
+        first = relocalize_fixed(bad, usable[i - 1].x, usable[i - 1].X, cfg, usable[i - 1].seed)
+        assert first is None or first[2].sum() < cfg.min_inliers
+    rho = np.linspace(0.0, 0.5 * np.hypot(truth.width, truth.height), 50)
+    est0 = estimates[1]
+    distances = {i: model_distance_px(est0, e, "D20", rho) for i, e in estimates.items()}
+    fit = fit_shared(bad, usable, "D20", distances, cfg, False)
+    assert fit is not None
+    assert sorted(fit.poses) == list(range(1, 13))
+    assert fit.how[3] == fit.how[8] == "re-localised with the shared intrinsics"
+    assert fit.rounds[-1]["images_added"] == 2 and fit.rounds[-1]["images"] == 12
+    assert abs(_focal(fit.camera) / _focal(truth) - 1) < 1e-3
+    for i in (3, 8):
+        assert rotation_angle_deg(fit.poses[i][0], truth_R[i]) < 0.05
+
+
+def test_a_principal_point_moved_in_the_first_round_is_kept_when_later_rounds_confirm_it():
+    """The input's principal point is 15 px off the truth. The first joint round moves it
+    (a Wald statistic far above 2 ln N); later rounds move it within the noise and keep it.
+    The written camera must have the moved point (a final check that asked for the std of a
+    point the last round did not refine reset it to the input's)."""
+    syn = make_synthetic_model(
+        SyntheticOptions(
+            num_images=12,
+            num_points=300,
+            camera_model="RADIAL",
+            noise_px=1.0,
+            outlier_ratio=0.02,
+            seed=3,
+        )  # fmt: skip
+    )
+    rec, truth = syn.reconstruction, syn.true_cameras[1]
+    cam = rec.cameras[1]
+    p = np.asarray(cam.params, dtype=np.float64).copy()
+    p[1:3] += [15.0, -9.0]
+    cam.params = p
+    cfg = LocalizeConfig(seed=0, plots=False, refine_principal_point=True)
+    res = localize(Model.from_reconstruction(rec), cfg)
+    out = res.reconstruction.cameras[1]
+    pp_true = np.array([truth.principal_point_x, truth.principal_point_y])
+    pp = np.array([out.principal_point_x, out.principal_point_y])
+    assert np.linalg.norm(pp - pp_true) < 1.5, (pp, pp_true)
+    (srec,) = res.stats["shared_cameras"]
+    rounds = [r["principal_point"] for r in srec["rounds"]]
+    assert rounds[0].startswith("refined") and rounds[-1].startswith("kept"), rounds
+    assert "principal_point" not in srec["start"]  # not reset to the input's
+
+
+def test_projection_std_matches_the_grid_scatter_over_noise_draws():
+    """projection_std_px (the std of a fixed ray's projection from the intrinsics' covariance)
+    against the RMS, over 30 noisy draws, of the refined camera's projection of the same rays
+    minus the truth's."""
+    rng = np.random.default_rng(5)
+    truth = pycolmap.Camera.create_from_model_name(1, "OPENCV_FISHEYE", 500.0, 1000, 800)
+    truth.params = [500.0, 502.0, 500.0, 400.0, 0.05, -0.01, 0.002, 0.0]
+    geo = []
+    for _ in range(5):
+        R = rotation_from_vector(rng.normal(scale=0.3, size=3))
+        t = rng.normal(scale=0.3, size=3)
+        Xc = np.column_stack([rng.uniform(-0.8, 0.8, (120, 2)), np.ones(120)]) * rng.uniform(
+            2, 8, (120, 1)
+        )
+        geo.append((R, t, (Xc - t) @ R, np.asarray(truth.img_from_cam(Xc))))
+    rays = np.column_stack([rng.uniform(-0.6, 0.6, (300, 2)), np.ones(300)])
+    px_true = np.asarray(truth.img_from_cam(rays))
+    dev, stds = [], []
+    for _ in range(30):
+        vs = [View(R, t, x + rng.normal(scale=0.5, size=x.shape), X) for R, t, X, x in geo]
+        ref = refine_shared(truth, vs, loss_scale=50.0)
+        d = np.asarray(ref.camera.img_from_cam(rays)) - px_true
+        dev.append(np.sum(d * d, axis=1))
+        stds.append(projection_std_px(ref)["median"])
+    spread = float(np.median(np.sqrt(np.mean(dev, axis=0))))
+    reported = float(np.median(stds))
+    assert 0.6 < reported / spread < 1.6, (reported, spread)

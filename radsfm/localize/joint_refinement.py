@@ -69,6 +69,7 @@ class SharedRefinement:
     residuals: list[np.ndarray] = field(default_factory=list)  # per view, px (final)
     # "fixed" (not asked), "refined", or why a refined one was put back (see refine_shared)
     principal_point: str = "fixed"
+    param_cov: np.ndarray | None = None  # their covariance (poses marginalised), px-scaled
 
 
 def refined_param_indices(camera: pycolmap.Camera, principal_point: bool = False) -> list[int]:
@@ -244,6 +245,7 @@ def refine_shared(
         sigma_px=sigma,
         residuals=res,
         principal_point=pp_note,
+        param_cov=cov,
     )
 
 
@@ -288,6 +290,46 @@ def _normal_equations(cam, params, free, Rs, ts, views, res, c2):
             V += B.T @ (B * ww[:, None])
             gp -= B.T @ (ww * rr.ravel())
     return U, Wb, g, V, gp
+
+
+PROJECTION_STD_POINTS = 2000  # inlier pixels (evenly subsampled) the projection std is taken over
+
+
+def projection_std_px(ref: SharedRefinement) -> dict[str, float] | None:
+    """How well the data determine the camera where they see it: at each inlier pixel p (ray
+    u = cam_from_img(p) of the refined camera), the standard deviation of the projection of
+    that fixed ray, sqrt(trace(J C J^T)), J = d pixel / d intrinsics (2 x k) and C the
+    intrinsics' covariance with the poses marginalised. It is the expected dense-grid error of
+    the camera against the truth, if the model is right: a model whose parameters trade against
+    each other (the principal point against tangential terms, a rational model's numerator
+    against its denominator) shows it here even when every parameter's std looks small.
+    Median / p90 / max over the inliers; None without a covariance."""
+    C = ref.param_cov
+    if C is None or not len(ref.param_indices) or not np.all(np.isfinite(C)):
+        return None
+    pts = [
+        v.x[np.all(np.isfinite(r), axis=1) & (np.linalg.norm(r, axis=1) < 3.0 * ref.sigma_px)]
+        for v, r in zip(ref.views, ref.residuals, strict=False)
+    ]
+    xy = np.vstack(pts) if pts else np.zeros((0, 2))
+    if not len(xy):
+        return None
+    xy = xy[np.linspace(0, len(xy) - 1, min(len(xy), PROJECTION_STD_POINTS)).astype(int)]
+    cam = ref.camera
+    uv = np.asarray(cam.cam_from_img(np.ascontiguousarray(xy, dtype=np.float64)), dtype=np.float64)
+    uv = uv[np.all(np.isfinite(uv), axis=1)]
+    if not len(uv):
+        return None
+    params = np.asarray(cam.params, dtype=np.float64)
+    _, Jp, _ = _core.camera_params_jacobian(*_camera_args(cam, params), np.ascontiguousarray(uv))
+    J = np.asarray(Jp)[:, :, ref.param_indices]  # (n, 2, k)
+    var = np.einsum("nik,kl,nil->n", J, C, J)
+    std = np.sqrt(np.maximum(var, 0.0))
+    return {
+        "median": float(np.median(std)),
+        "p90": float(np.quantile(std, 0.9)),
+        "max": float(np.max(std)),
+    }
 
 
 def summary(ref: SharedRefinement) -> dict[str, Any]:

@@ -20,13 +20,12 @@ Paper 001 localises each image on its own; a COLMAP model mostly shares a camera
    until the inlier sets are stable (at most ``shared_rounds``); the covariance of the intrinsics
    (poses marginalised) is reported as their uncertainty.
 
-Long module: one algorithm (vote, medoid, per-model joint fits and their comparison, the records
-of the camera and its images) whose steps share the same per-image inputs.
+Steps 3-4 for one start camera are ``shared_fit.fit_shared``; this module votes, finds the
+medoid, compares the per-model joint fits and writes the records of the camera and its images.
 """
 
 from __future__ import annotations
 
-import copy
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -43,15 +42,22 @@ from radsfm.localize.camera_fit import (
     camera_for,
     written_camera_model,
 )
-from radsfm.localize.joint_refinement import View, refine_shared, refined_param_indices, summary
+from radsfm.localize.joint_refinement import (
+    projection_std_px,
+    refined_param_indices,
+    summary,
+)
+from radsfm.localize.shared_fit import (
+    SharedFit,
+    fit_shared,
+    principal_point_inside,
+    reprojection_errors,
+)
 from radsfm.rational import MIN_SIGMA_PX, RAYLEIGH_MEDIAN, model_codes, paper_name, parse_distortion
 from radsfm.report.stats import error_stats
 
 MEDOID_CANDIDATES = 30  # images tried as the consensus start (most inliers first)
 MEDOID_COMPARE = 100  # images each candidate is compared with
-RELOCALIZED = "re-localised with the shared intrinsics"
-PP_MAX_STD_PX = 2.0  # a refined principal point less certain than this is not used
-PP_SIGNIFICANCE = 3.0  # ... nor one that moved less than this many of its stds
 FIT_RAYS = 2000  # inlier rays (evenly subsampled) that bound the refit's ray grid
 MEDOID_RADII = 200  # quantiles of the inliers' pixel radii the estimates are compared on
 
@@ -78,11 +84,6 @@ class SharedResult:
     errors: dict[int, np.ndarray] = field(default_factory=dict)  # per image, all matches (px)
     how: dict[int, str] = field(default_factory=dict)  # "own estimate" / "re-localised"
     record: dict[str, Any] = field(default_factory=dict)
-
-
-def _errors(camera: pycolmap.Camera, R, t, x, X) -> np.ndarray:
-    e = np.linalg.norm(colmap_project(camera, X @ np.asarray(R).T + t) - x, axis=1)
-    return np.where(np.isfinite(e), e, np.inf)
 
 
 def vote_model(images: list[ImageInput], codes: list[str], max_error: float) -> str | None:
@@ -146,138 +147,7 @@ def medoid(
     return best
 
 
-def relocalize_fixed(
-    camera: pycolmap.Camera, x: np.ndarray, X: np.ndarray, cfg: LocalizeConfig, seed: int
-) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
-    """Pose of an image with the intrinsics known: COLMAP's P3P LO-RANSAC + pose refinement
-    (pycolmap). (R, t, inlier mask) or None."""
-    est = pycolmap.AbsolutePoseEstimationOptions()
-    est.estimate_focal_length = False
-    est.ransac.max_error = float(cfg.max_error)
-    est.ransac.min_num_trials = int(cfg.min_iterations)
-    est.ransac.max_num_trials = int(cfg.max_iterations)
-    est.ransac.confidence = float(cfg.confidence)
-    est.ransac.random_seed = int(seed)
-    est.ransac.num_threads = 1
-    ref = pycolmap.AbsolutePoseRefinementOptions()
-    ref.refine_focal_length = False
-    ref.refine_extra_params = False
-    cam = copy.copy(camera)
-    try:
-        r = pycolmap.estimate_and_refine_absolute_pose(
-            np.ascontiguousarray(x, dtype=np.float64),
-            np.ascontiguousarray(X, dtype=np.float64),
-            cam,
-            est,
-            ref,
-        )
-    except (RuntimeError, ValueError):
-        return None
-    if r is None:
-        return None
-    pose = r["cam_from_world"]
-    return (
-        np.asarray(pose.rotation.matrix(), dtype=np.float64),
-        np.asarray(pose.translation, dtype=np.float64),
-        np.asarray(r["inlier_mask"], dtype=bool).reshape(-1),
-    )
-
-
-@dataclass
-class _Fit:
-    """The joint fit of one COLMAP model for the shared camera."""
-
-    camera: pycolmap.Camera
-    poses: dict[int, tuple[np.ndarray, np.ndarray]]
-    inliers: dict[int, np.ndarray]
-    how: dict[int, str]
-    rounds: list[dict[str, Any]]
-    ref: Any
-    start: dict[str, Any] = field(default_factory=dict)
-
-
-def _fit_shared(
-    camera, usable, est0, estimates, code, rho, cfg: LocalizeConfig, principal_point: bool
-) -> _Fit | None:
-    """Steps 3-4 of the module docstring for one start camera (``principal_point``: refined
-    too)."""
-    poses: dict[int, tuple[np.ndarray, np.ndarray]] = {}
-    inliers: dict[int, np.ndarray] = {}
-    how: dict[int, str] = {}
-    by_id = {im.image_id: im for im in usable}
-    for im in usable:
-        i = im.image_id
-        d = model_distance_px(est0, estimates[i], code, rho) if i in estimates else math.inf
-        if d <= cfg.max_error:
-            r = im.runs[code]
-            poses[i] = (
-                np.asarray(r["R"], dtype=np.float64).reshape(3, 3),
-                np.asarray(r["t"], dtype=np.float64).reshape(3),
-            )
-            inliers[i] = np.asarray(r["inliers"], dtype=bool).reshape(-1)
-            how[i] = "own estimate"
-        else:
-            fixed = relocalize_fixed(camera, im.x, im.X, cfg, im.seed)
-            if fixed is not None and fixed[2].sum() >= cfg.min_inliers:
-                poses[i], inliers[i] = (fixed[0], fixed[1]), fixed[2]
-                how[i] = RELOCALIZED
-    if not poses:
-        return None
-    rounds: list[dict[str, Any]] = []
-    ref = None
-    for _ in range(int(cfg.shared_rounds)):
-        ids = sorted(poses)
-        views = [
-            View(poses[i][0], poses[i][1], by_id[i].x[inliers[i]], by_id[i].X[inliers[i]])
-            for i in ids
-        ]
-        ref = refine_shared(
-            camera,
-            views,
-            loss_scale=0.5 * float(cfg.max_error),
-            refine_principal_point=principal_point,
-        )
-        camera = ref.camera
-        changed = 0
-        for i, v in zip(ids, ref.views, strict=True):
-            poses[i] = (v.R, v.t)
-            new = _errors(camera, v.R, v.t, by_id[i].x, by_id[i].X) < cfg.max_error
-            changed += int(np.sum(new != inliers[i]))
-            inliers[i] = new
-        rounds.append({**summary(ref), "images": len(ids), "inliers_changed": changed})
-        if changed == 0:
-            break
-    # an image left with too few inliers under the shared camera gets one more chance
-    for i in sorted(poses):
-        if inliers[i].sum() >= cfg.min_inliers:
-            continue
-        fixed = relocalize_fixed(camera, by_id[i].x, by_id[i].X, cfg, by_id[i].seed)
-        if fixed is not None and fixed[2].sum() >= cfg.min_inliers:
-            poses[i], inliers[i] = (fixed[0], fixed[1]), fixed[2]
-            how[i] = RELOCALIZED
-        else:
-            del poses[i], inliers[i]
-            how.pop(i, None)
-    if not poses:
-        return None
-    return _Fit(camera, poses, inliers, how, rounds, ref)
-
-
-def _principal_point_ok(fit: _Fit, pp_in: np.ndarray) -> bool:
-    """The refined principal point is determined (std <= PP_MAX_STD_PX), inside the image, and
-    moved significantly (by more than PP_SIGNIFICANCE of its stds along an axis): a shift within
-    the noise only adds that noise to every pixel of the camera, so the input's is kept."""
-    cam = fit.camera
-    std = summary(fit.ref)["params"]
-    s = [std[n]["std"] for n in ("cx", "cy") if n in std]
-    inside = 0 <= cam.principal_point_x <= cam.width and 0 <= cam.principal_point_y <= cam.height
-    if not (len(s) == 2 and max(s) <= PP_MAX_STD_PX and inside):
-        return False
-    shift = np.abs(np.array([cam.principal_point_x, cam.principal_point_y]) - pp_in)
-    return bool(np.max(shift / np.maximum(s, 1e-12)) > PP_SIGNIFICANCE)
-
-
-def _model_scores(fits: dict[str, _Fit], usable, cfg: LocalizeConfig) -> dict[str, float]:
+def _model_scores(fits: dict[str, SharedFit], usable, cfg: LocalizeConfig) -> dict[str, float]:
     """The auto score of each joint fit: sum over every match of every image of min(e^2, T^2) /
     sigma^2 (an image a fit could not pose counts all its matches at T) + auto_penalty * (refined
     intrinsics) * ln(matches), sigma from the best fit's median inlier error."""
@@ -285,7 +155,7 @@ def _model_scores(fits: dict[str, _Fit], usable, cfg: LocalizeConfig) -> dict[st
     errs: dict[str, np.ndarray] = {}
     for m, fit in fits.items():
         per_image = [
-            _errors(fit.camera, *fit.poses[im.image_id], im.x, im.X)
+            reprojection_errors(fit.camera, *fit.poses[im.image_id], im.x, im.X)
             if im.image_id in fit.poses
             else np.full(len(im.x), np.inf)
             for im in usable
@@ -363,7 +233,10 @@ def localize_shared(
     else:
         targets = REFIT_TARGETS
     by_id = {im.image_id: im for im in usable}
-    fits: dict[str, _Fit] = {}
+    distances = {
+        i: model_distance_px(est0, e, code, rho) for i, e in estimates.items()
+    }  # each image's own estimate against the start's (step 3)
+    fits: dict[str, SharedFit] = {}
     for target in targets:
         try:
             camera, fit = camera_for(
@@ -374,18 +247,17 @@ def localize_shared(
             rec[f"conversion_{target}"] = f"failed ({type(e).__name__}: {e})"
             continue
         camera.camera_id = int(camera_in.camera_id)
-        one = _fit_shared(
-            camera, usable, est0, estimates, code, rho, cfg, cfg.refine_principal_point
-        )
-        if one is not None and cfg.refine_principal_point and not _principal_point_ok(one, pp):
-            fixed_pp = _fit_shared(camera, usable, est0, estimates, code, rho, cfg, False)
+        one = fit_shared(camera, usable, code, distances, cfg, cfg.refine_principal_point)
+        pp_note = None
+        if one is not None and cfg.refine_principal_point and not principal_point_inside(one):
+            fixed_pp = fit_shared(camera, usable, code, distances, cfg, False)
             if fixed_pp is not None:
-                fixed_pp.start["principal_point"] = (
-                    "kept: not determined, or not moved significantly, by the images"
-                )
+                pp_note = "the input's: the refined one left the image"
                 one = fixed_pp
         if one is not None:
             one.start = {"params": [float(v) for v in camera.params], **fit}
+            if pp_note:
+                one.start["principal_point"] = pp_note
             fits[target] = one
     if not fits:
         rec["reason"] = "no image could be posed with the consensus camera"
@@ -393,6 +265,9 @@ def localize_shared(
     if len(fits) > 1:
         scores = _model_scores(fits, usable, cfg)
         rec["camera_model_scores"] = scores
+        rec["camera_model_projection_std_px"] = {
+            m: projection_std_px(f.ref) if f.ref is not None else None for m, f in fits.items()
+        }
         best = min(fits, key=lambda m: scores[m])
     else:
         best = next(iter(fits))
@@ -406,7 +281,9 @@ def localize_shared(
     for i in sorted(poses):
         out.poses[i] = poses[i]
         out.inliers[i] = inliers[i]
-        out.errors[i] = _errors(camera, poses[i][0], poses[i][1], by_id[i].x, by_id[i].X)
+        out.errors[i] = reprojection_errors(
+            camera, poses[i][0], poses[i][1], by_id[i].x, by_id[i].X
+        )
     fi = list(camera.focal_length_idxs())
     f = float(np.mean([camera.params[j] for j in fi]))
     std = summary(ref)["params"]
@@ -422,6 +299,7 @@ def localize_shared(
             "images_relocalized": sum(1 for h in out.how.values() if h != "own estimate"),
             "rounds": rounds,
             "uncertainty": std,
+            "projection_std_px": projection_std_px(ref) if ref is not None else None,
         }
     )
     return out
