@@ -64,6 +64,9 @@ def test_refine_with_exact_points_localises_first_and_keeps_points_when_asked():
     res = refine(Model.from_reconstruction(scene.reconstruction), cfg)
     assert res.stats["selection"]["probe"]["points_trusted"]
     assert res.stats["steps"][0]["step"] == "localize"
+    # how well localize's joint fit determines the camera (given the points), per camera
+    std = res.stats["steps"][0]["projection_std_px"]["1"]
+    assert 0 < std["median"] <= std["p90"] <= std["max"] < 1.0
     assert "retriangulate" not in [s["step"] for s in res.stats["steps"]]
     out = res.reconstruction
     for pid, p in out.points3D.items():

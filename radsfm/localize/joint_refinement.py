@@ -303,6 +303,8 @@ def projection_std_px(ref: SharedRefinement) -> dict[str, float] | None:
     the camera against the truth, if the model is right: a model whose parameters trade against
     each other (the principal point against tangential terms, a rational model's numerator
     against its denominator) shows it here even when every parameter's std looks small.
+    Conditional on the 3D points (held exact in this fit: their errors are not in C) and
+    taken where the inliers are (outside their coverage a camera is extrapolated).
     Median / p90 / max over the inliers; None without a covariance."""
     C = ref.param_cov
     if C is None or not len(ref.param_indices) or not np.all(np.isfinite(C)):

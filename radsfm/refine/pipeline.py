@@ -146,6 +146,16 @@ def _subsample(rec: pycolmap.Reconstruction, n: int) -> pycolmap.Reconstruction:
     return sub
 
 
+def _projection_std(loc_stats: dict[str, Any]) -> dict[str, Any]:
+    """Per output camera id, how well localize's joint fit determines it (the std of a fixed
+    ray's projection, ``joint_refinement.projection_std_px``: the expected dense-grid error)."""
+    return {
+        str(c["camera_id_out"]): c.get("projection_std_px")
+        for c in loc_stats.get("shared_cameras", [])
+        if "camera_id_out" in c
+    }
+
+
 def _ba_principal_point(rc) -> bool:
     """The adjustments refine the principal point on a calibration target (``fix_points``: known
     3D points determine it) when localize refines it (``refine_principal_point``). On SfM data
@@ -347,7 +357,11 @@ def refine(
         if res.stats["images_localized"] > 0:
             rec = res.reconstruction
             voted.update(res.stats["distortion_chosen"])
-            consider(0, "localize", rec, {"images_localized": res.stats["images_localized"]})
+            extra0 = {
+                "images_localized": res.stats["images_localized"],
+                "projection_std_px": _projection_std(res.stats),
+            }
+            consider(0, "localize", rec, extra0)
     t = time.perf_counter()
     if trusted:
         selection: dict[str, Any] = {"chosen": "by localize (the input's points were trusted)"}
@@ -415,6 +429,7 @@ def refine(
                     extra = {
                         "images_localized": res.stats["images_localized"],
                         "distortion_chosen": res.stats["distortion_chosen"],
+                        "projection_std_px": _projection_std(res.stats),
                     }
             elif step == "retriangulate":
                 tri = retriangulate(Model.from_reconstruction(rec), tri_cfg, executor=executor)
