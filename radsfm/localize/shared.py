@@ -44,16 +44,16 @@ from radsfm.localize.camera_fit import (
 )
 from radsfm.localize.joint_refinement import (
     projection_std_px,
-    refined_param_indices,
     summary,
 )
+from radsfm.localize.model_choice import auto_scores, held_out_scores
 from radsfm.localize.shared_fit import (
     SharedFit,
     fit_shared,
     principal_point_inside,
     reprojection_errors,
 )
-from radsfm.rational import MIN_SIGMA_PX, RAYLEIGH_MEDIAN, model_codes, paper_name, parse_distortion
+from radsfm.rational import model_codes, paper_name, parse_distortion
 from radsfm.report.stats import error_stats
 
 MEDOID_CANDIDATES = 30  # images tried as the consensus start (most inliers first)
@@ -145,30 +145,6 @@ def medoid(
         if score < best_score:
             best, best_score = a, score
     return best
-
-
-def _model_scores(fits: dict[str, SharedFit], usable, cfg: LocalizeConfig) -> dict[str, float]:
-    """The auto score of each joint fit: sum over every match of every image of min(e^2, T^2) /
-    sigma^2 (an image a fit could not pose counts all its matches at T) + auto_penalty * (refined
-    intrinsics) * ln(matches), sigma from the best fit's median inlier error."""
-    T = float(cfg.max_error)
-    errs: dict[str, np.ndarray] = {}
-    for m, fit in fits.items():
-        per_image = [
-            reprojection_errors(fit.camera, *fit.poses[im.image_id], im.x, im.X)
-            if im.image_id in fit.poses
-            else np.full(len(im.x), np.inf)
-            for im in usable
-        ]
-        errs[m] = np.concatenate(per_image)
-    medians = [float(np.median(e[e <= T])) for e in errs.values() if np.any(e <= T)]
-    sigma = max(min(medians) / RAYLEIGH_MEDIAN, MIN_SIGMA_PX) if medians else 1.0
-    scores: dict[str, float] = {}
-    for m, e in errs.items():
-        k = len(refined_param_indices(fits[m].camera, cfg.refine_principal_point))
-        data = float(np.sum(np.minimum(e**2, T * T))) / sigma**2
-        scores[m] = data + float(cfg.auto_penalty) * k * math.log(max(len(e), 2))
-    return scores
 
 
 def localize_shared(
@@ -263,12 +239,20 @@ def localize_shared(
         rec["reason"] = "no image could be posed with the consensus camera"
         return out
     if len(fits) > 1:
-        scores = _model_scores(fits, usable, cfg)
+        # model_choice's docstring: the held-out error over images decides where there are
+        # enough images; the in-sample auto score is reported beside it
+        scores = auto_scores(fits, usable, cfg)
+        held = held_out_scores(fits, usable, cfg)
         rec["camera_model_scores"] = scores
+        rec["camera_model_held_out_px2"] = held
+        rec["camera_model_choice"] = (
+            "held-out error (cross-validation over images)" if held else "auto score"
+        )
         rec["camera_model_projection_std_px"] = {
             m: projection_std_px(f.ref) if f.ref is not None else None for m, f in fits.items()
         }
-        best = min(fits, key=lambda m: scores[m])
+        decide = held if held else scores
+        best = min(fits, key=lambda m: decide[m])
     else:
         best = next(iter(fits))
     chosen = fits[best]

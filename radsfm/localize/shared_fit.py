@@ -75,6 +75,7 @@ class SharedFit:
     rounds: list[dict[str, Any]]
     ref: Any
     start: dict[str, Any] = field(default_factory=dict)
+    principal_point: bool = False  # whether the joint rounds could refine it
 
 
 def fit_shared(
@@ -144,7 +145,7 @@ def fit_shared(
             how.pop(i, None)
         if not poses:
             return None
-    return SharedFit(camera, poses, inliers, how, rounds, ref)
+    return SharedFit(camera, poses, inliers, how, rounds, ref, principal_point=principal_point)
 
 
 def _refine_round(camera, poses, inliers, by_id, cfg, principal_point: bool, rounds: list):

@@ -1,0 +1,124 @@
+"""Which COLMAP model represents a shared camera, when several were fitted (``localize.shared``).
+
+Without an exact conversion of the voted rational model (and no ``camera_model`` given), each
+refit target (OPENCV_FISHEYE, FULL_OPENCV, ...) is fitted jointly over the camera's images
+(``shared_fit.fit_shared``) and one is written. Two criteria:
+
+* ``auto_scores``, in-sample: sum over every match of every image of min(e^2, T^2) / sigma^2
+  (an image a fit could not pose counts all its matches at T) + auto_penalty * (refined
+  intrinsics) * ln(matches), a BIC-like score;
+* ``held_out_scores``, out-of-sample, used when the fits share at least ``CV_MIN_IMAGES`` posed
+  images: K-fold cross-validation over images. For each fold the camera is refitted on the
+  other images (their poses and inliers from the full fit, ``refine_shared``), each held-out
+  image is posed with that camera fixed (from its full-fit pose), and all its matches are scored
+  by min(e^2, T^2) (the principal point stays at the full fit's). Folds interleave the image
+  ids (``ids[k::K]``), so every fold spans the sequence and nothing is random.
+
+Why the held-out error decides: a richer model can fit the images it was fitted on better while
+imaging the rest of the field worse. Measured on a real fisheye chessboard (24 views,
+``ros-fisheye-chessboard``): FULL_OPENCV won the in-sample score by 3 units (4,516 against
+OPENCV_FISHEYE's 4,519); left out, the one view at the field's border was predicted at 14.9 px^2
+against 2.2 (summed over the views, 311.5 against 301.1 px^2, leave-one-out). OpenCV's own
+fisheye calibration of those corners agrees with the OPENCV_FISHEYE fit to 0.15 px over the
+coverage, and with FULL_OPENCV's to 1.7 px. A calibration is for imaging rays the fit did not
+see, which is what the held-out error measures; the in-sample score only counts parameters.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from radsfm.config import LocalizeConfig
+from radsfm.localize.joint_refinement import View, refine_shared, refined_param_indices
+from radsfm.localize.shared_fit import SharedFit, reprojection_errors
+from radsfm.rational import MIN_SIGMA_PX, RAYLEIGH_MEDIAN
+
+CV_FOLDS = 5  # folds over images (fewer images: one image per fold)
+CV_MIN_IMAGES = 4  # fewer common posed images than this: the in-sample score decides
+CV_ITERATIONS = 10  # LM iterations of a fold's refit and of a held-out pose (both start close)
+
+
+def _fit_errors(fit: SharedFit, im: Any) -> np.ndarray:
+    """All matches of image ``im`` under the full fit (inf: the fit did not pose it)."""
+    if im.image_id not in fit.poses:
+        return np.full(len(im.x), np.inf)
+    return reprojection_errors(fit.camera, *fit.poses[im.image_id], im.x, im.X)
+
+
+def auto_scores(fits: dict[str, SharedFit], usable, cfg: LocalizeConfig) -> dict[str, float]:
+    """The in-sample score of each joint fit (module docstring), sigma from the best fit's median
+    inlier error."""
+    T = float(cfg.max_error)
+    errs = {m: np.concatenate([_fit_errors(fit, im) for im in usable]) for m, fit in fits.items()}
+    medians = [float(np.median(e[e <= T])) for e in errs.values() if np.any(e <= T)]
+    sigma = max(min(medians) / RAYLEIGH_MEDIAN, MIN_SIGMA_PX) if medians else 1.0
+    scores: dict[str, float] = {}
+    for m, e in errs.items():
+        k = len(refined_param_indices(fits[m].camera, cfg.refine_principal_point))
+        data = float(np.sum(np.minimum(e**2, T * T))) / sigma**2
+        scores[m] = data + float(cfg.auto_penalty) * k * math.log(max(len(e), 2))
+    return scores
+
+
+def _view(fit: SharedFit, im: Any) -> View:
+    R, t = fit.poses[im.image_id]
+    inl = fit.inliers[im.image_id]
+    return View(R, t, im.x[inl], im.X[inl])
+
+
+def held_out_error(fit: SharedFit, usable, held: list[int], cfg: LocalizeConfig) -> float:
+    """Sum of min(e^2, T^2) over every match of the ``held`` images, each posed with the camera
+    refitted without them (module docstring); px^2."""
+    T2 = float(cfg.max_error) ** 2
+    loss = 0.5 * float(cfg.max_error)
+    held_set = set(held)
+    train = [
+        _view(fit, im) for im in usable if im.image_id in fit.poses and im.image_id not in held_set
+    ]
+    if not train:
+        return math.inf
+    # the principal point stays at the full fit's: the folds compare the models' distortion
+    # and focal length, and a refitted point would cost each fold its Wald test and redo
+    ref = refine_shared(fit.camera, train, loss_scale=loss, max_iterations=CV_ITERATIONS)
+    total = 0.0
+    for im in usable:
+        if im.image_id not in held_set:
+            continue
+        if im.image_id not in fit.poses:
+            total += T2 * len(im.x)
+            continue
+        one = refine_shared(
+            ref.camera, [_view(fit, im)], loss_scale=loss, refine_intrinsics=False,
+            max_iterations=CV_ITERATIONS,
+        )  # fmt: skip
+        v = one.views[0]
+        e = reprojection_errors(ref.camera, v.R, v.t, im.x, im.X)
+        total += float(np.sum(np.minimum(e * e, T2)))
+    return total
+
+
+def held_out_scores(
+    fits: dict[str, SharedFit], usable, cfg: LocalizeConfig
+) -> dict[str, float] | None:
+    """Each fit's cross-validated error (module docstring), px^2: the held-out error over the
+    images every fit posed, plus each fit's own in-sample truncated errors on the others (an
+    image it did not pose counts all its matches at T). None below ``CV_MIN_IMAGES``."""
+    common = sorted(set.intersection(*(set(f.poses) for f in fits.values())))
+    if len(common) < CV_MIN_IMAGES:
+        return None
+    k = min(CV_FOLDS, len(common))
+    folds = [common[j::k] for j in range(k)]
+    T2 = float(cfg.max_error) ** 2
+    common_set = set(common)
+    scores: dict[str, float] = {}
+    for m, fit in fits.items():
+        rest = sum(
+            float(np.sum(np.minimum(_fit_errors(fit, im) ** 2, T2)))
+            for im in usable
+            if im.image_id not in common_set
+        )
+        scores[m] = rest + sum(held_out_error(fit, usable, f, cfg) for f in folds)
+    return scores
