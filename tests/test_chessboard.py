@@ -415,3 +415,43 @@ def test_localize_fisheye_shared_camera_matches_the_joint_calibration(fisheye_mo
         for im in per_image.reconstruction.images.values()
     )
     assert worst > grid_error_px(cam, truth, grid)
+
+
+def test_refine_recovers_the_opencv_calibration_from_a_guessed_pinhole(fisheye_model):
+    """Issue 15's chessboard target. From the corners with ONE SIMPLE_PINHOLE camera at a guessed
+    focal length (``calibration="none"``) and nothing chosen by the user (``camera_model:
+    auto``), ``radsfm refine`` with the board's points fixed must recover OpenCV's fisheye
+    calibration of the same corners: every view on the one camera, f within 1%, dense grid over
+    the corners' coverage <= 1 px, median rotation within 0.3 deg. The model is chosen by the
+    held-out error over views (``localize.model_choice``): in-sample, FULL_OPENCV won by a hair
+    and imaged the border view worse."""
+    from radsfm.bench.localize_shared import grid_error_px
+    from radsfm.config import Config, RefineConfig
+    from radsfm.io.colmap import Model
+    from radsfm.refine import refine
+
+    model, _ = fisheye_model
+    ref = model.reconstruction
+    truth = ref.cameras[1]
+    guess, _ = chessboard_model(_data(FISHEYE) / "mono", (8, 6), calibration="none")
+    assert guess.cameras[1].model_name == "SIMPLE_PINHOLE"
+    cfg = Config(refine=RefineConfig(plots=False, fix_points=True, seed=0))
+    res = refine(Model.from_reconstruction(guess), cfg)
+    out = res.reconstruction
+    assert {int(im.camera_id) for im in out.images.values() if im.has_pose} == {1}
+    assert out.num_reg_images() == 24
+    cam = out.cameras[1]
+    f = float(np.mean([cam.params[i] for i in cam.focal_length_idxs()]))
+    f_ref = float(np.mean(truth.params[:2]))
+    assert abs(f / f_ref - 1) <= 0.01, (f, f_ref)
+    corners = np.vstack([np.array([p.xy for p in im.points2D]) for im in ref.images.values()])
+    lo, hi = corners.min(axis=0), corners.max(axis=0)
+    gx, gy = np.meshgrid(np.linspace(lo[0], hi[0], 40), np.linspace(lo[1], hi[1], 30))
+    grid = np.column_stack([gx.ravel(), gy.ravel()])
+    assert grid_error_px(cam, truth, grid) <= 1.0, cam
+    rot = [
+        rotation_error_deg(im.cam_from_world().rotation.matrix(),
+                           ref.images[i].cam_from_world().rotation.matrix())
+        for i, im in out.images.items()
+    ]  # fmt: skip
+    assert np.median(rot) <= 0.3, rot
