@@ -10,7 +10,7 @@ import pycolmap
 import pytest
 from click.testing import CliRunner
 
-from radsfm.bench.refine import evaluate
+from radsfm.bench.refine import evaluate, noise_floor
 from radsfm.cli import cli
 from radsfm.config import Config, RefineConfig
 from radsfm.io.colmap import Model
@@ -38,6 +38,12 @@ def test_refine_auto_repairs_what_colmaps_way_cannot(broken_room):
     assert ours["median_center_error_m"] < 0.01 and ours["median_point_error_m"] < 0.02
     assert ours["median_grid_error_px"] < 0.5
     assert ours["observations_kept"] >= 0.99 * ours["observations_truth"]
+    # the noise floor: the same adjustment from the truth, converged (the ML estimate's errors);
+    # the repaired model must be there (measured: within 0.3% on each figure)
+    floor = noise_floor(scene, 0)
+    assert floor["observations_kept"] == floor["observations_truth"]
+    for k in ("rotation_error_deg", "center_error_m", "point_error_m", "grid_error_px"):
+        assert ours[f"median_{k}"] <= 1.2 * floor[f"median_{k}"], (k, ours, floor)
     # COLMAP's way on the same input, with the camera model as handed out
     colmap = pycolmap.Reconstruction(scene.reconstruction)
     bundle_adjust(colmap, 4.0, 1.5, 100)

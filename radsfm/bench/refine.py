@@ -11,6 +11,9 @@ off (Gaussian). Same input, same run:
   which is exactly that), once with the handed-out SIMPLE_RADIAL and once switched by hand to
   OPENCV_FISHEYE at the handed-out focal length.
 
+The noise floor row: the same adjustment started from the truth and run to convergence (the
+maximum-likelihood estimate's errors; what the observations allow).
+
 Errors after a similarity alignment of the camera centres to the truth (Umeyama): median
 rotation (deg), centre (m) and point (m) errors, dense-grid error of the camera (px, 40 x 40
 pixels over the image through the true camera's rays), observations kept of the truth's.
@@ -86,6 +89,27 @@ def colmap_way(scene: RoomScene, model_name: str | None, threads: int) -> dict[s
     return evaluate(rec, scene, time.perf_counter() - t0)
 
 
+NOISE_FLOOR_TOLERANCE = 1e-10  # converged: the noise floor is the optimum, not where Ceres stops
+
+
+def noise_floor(scene: RoomScene, threads: int) -> dict[str, Any]:
+    """What the observations allow: the same bundle adjustment started from the TRUE camera,
+    poses and points (every true observation) and run to convergence. Its errors are those of
+    the maximum-likelihood estimate (for Gaussian noise), which no method can beat except by
+    chance; a method below it on one figure is lucky there, not better."""
+    rec = pycolmap.Reconstruction(scene.reconstruction)
+    rec.cameras[1] = scene.true_camera
+    for i, P in scene.true_poses.items():  # the room's images are alone in trivial frames
+        pose = pycolmap.Rigid3d(pycolmap.Rotation3d(P[:, :3]), P[:, 3])
+        rec.frames[rec.images[int(i)].frame_id].rig_from_world = pose
+    for pid, X in scene.true_points.items():
+        if pid in rec.points3D:
+            rec.points3D[pid].xyz = X
+    t0 = time.perf_counter()
+    bundle_adjust(rec, MAX_ERROR_PX, MIN_TRI_ANGLE, 300, threads, tolerance=NOISE_FLOOR_TOLERANCE)
+    return evaluate(rec, scene, time.perf_counter() - t0)
+
+
 def room(num_images: int, seed: int, threads: int) -> dict[str, Any]:
     scene = make_room_scene(RoomOptions(num_images=num_images, num_points=60 * num_images,
                                         seed=seed))  # fmt: skip
@@ -105,6 +129,7 @@ def room(num_images: int, seed: int, threads: int) -> dict[str, Any]:
     }
     out["colmap BA, SIMPLE_RADIAL as handed out"] = colmap_way(scene, None, threads)
     out["colmap BA, OPENCV_FISHEYE by hand"] = colmap_way(scene, "OPENCV_FISHEYE", threads)
+    out["noise floor: BA from the truth, converged"] = noise_floor(scene, threads)
     return out
 
 

@@ -30,6 +30,7 @@ def _options(
     threads: int,
     fix_points: bool = False,
     principal_point: bool = False,
+    tolerance: float | None = None,
 ) -> pycolmap.BundleAdjustmentOptions:
     o = pycolmap.BundleAdjustmentOptions()
     o.print_summary = False
@@ -41,6 +42,10 @@ def _options(
     o.ceres.loss_function_scale = float(max_error)
     o.ceres.solver_options.max_num_iterations = int(iterations)
     o.ceres.solver_options.num_threads = int(threads) if threads > 0 else -1
+    if tolerance is not None:  # Ceres' relative cost, gradient and step tolerances
+        o.ceres.solver_options.function_tolerance = float(tolerance)
+        o.ceres.solver_options.gradient_tolerance = 1e-4 * float(tolerance)
+        o.ceres.solver_options.parameter_tolerance = 1e-2 * float(tolerance)
     return o
 
 
@@ -72,11 +77,14 @@ def bundle_adjust(
     threads: int = 0,
     fix_points: bool = False,
     principal_point: bool = False,
+    tolerance: float | None = None,
 ) -> dict[str, Any]:
     """Adjust, filter, adjust (module docstring), in place; a JSON-able summary. ``fix_points``:
     the points stay (known 3D points, e.g. a calibration target); ``principal_point``: it is
-    refined too (what a calibration target determines; SfM data rarely do, so COLMAP keeps it)."""
-    opts = _options(max_error, iterations, threads, fix_points, principal_point)
+    refined too (what a calibration target determines; SfM data rarely do, so COLMAP keeps it);
+    ``tolerance``: Ceres' relative function tolerance (its default, 1e-6, if None; the gradient
+    and parameter tolerances follow at 1e-4 and 1e-2 of it), e.g. to converge fully."""
+    opts = _options(max_error, iterations, threads, fix_points, principal_point, tolerance)
     first = _adjust_once(rec, opts)
     filtered = int(pycolmap.ObservationManager(rec).filter_all_points3D(max_error, min_tri_angle))
     second = _adjust_once(rec, opts)
