@@ -170,3 +170,29 @@ def cam_from_img_jacobian(camera, pixels):
 def params_jacobian(camera, uv):
     """uv (N,2) -> (pixels (N,2), d pixel / d params (N,2,P), valid (N,))."""
     return _core.camera_params_jacobian(*_args(camera), _points(uv, 2))
+
+
+FOLD_AZIMUTHS = 8  # radial lines the fold check follows
+FOLD_SAMPLES = 256  # incidence angles per line
+FOLD_MAX_ANGLE = np.radians(89.5)  # in front of the camera (COLMAP projects z > 0 only)
+
+
+def fold_angle(camera, max_angle: float) -> float | None:
+    """The smallest incidence angle (rad from the optical axis) in (0, max_angle] at which the
+    camera's image radius stops growing along one of FOLD_AZIMUTHS radial lines, or its
+    projection becomes invalid; None where it grows throughout. A real lens images a wider ray
+    farther out: a radius that shrinks or jumps (a zero of a rational model's denominator,
+    1 + k4 r^2 + k5 r^4 + k6 r^6 for FULL_OPENCV; a polynomial's fold-over) means two rays meet
+    at one pixel, where every point the camera observes beyond it is imaged wrongly."""
+    theta = np.linspace(0.0, min(float(max_angle), FOLD_MAX_ANGLE), FOLD_SAMPLES)[1:]
+    pp = np.array([camera.principal_point_x, camera.principal_point_y])
+    first: float | None = None
+    for phi in np.linspace(0.0, 2.0 * np.pi, FOLD_AZIMUTHS, endpoint=False):
+        s = np.sin(theta)
+        X = np.column_stack([s * np.cos(phi), s * np.sin(phi), np.cos(theta)])
+        r = np.linalg.norm(colmap_project(camera, X) - pp, axis=1)
+        grows = np.isfinite(r) & (np.diff(np.concatenate([[0.0], r])) > 0)
+        if not np.all(grows):
+            a = float(theta[int(np.argmin(grows))])
+            first = a if first is None else min(first, a)
+    return first

@@ -452,3 +452,36 @@ def test_check_camera():
     cam.params = [0.0, 800, 600, 0.0]
     with pytest.raises(rc.InvalidCameraError, match="focal length"):
         rc.check_camera(cam)
+
+
+def test_fold_angle_against_closed_forms():
+    """SIMPLE_RADIAL r_d = r (1 + k r^2) with k < 0 stops growing at r = 1 / sqrt(3 |k|), i.e. at
+    atan of that from the axis; FULL_OPENCV with a negative k4 has a pole where its denominator
+    1 + k4 r^2 vanishes (the radius jumps to minus infinity); a typical fisheye lens and a
+    positive k grow throughout."""
+    import pycolmap
+
+    from radsfm.cameras import FOLD_SAMPLES, fold_angle
+
+    step = np.radians(80.0) / (FOLD_SAMPLES - 1)
+    cam = pycolmap.Camera.create_from_model_name(1, "SIMPLE_RADIAL", 300.0, 1000, 800)
+    for k in (-0.2, -0.05):
+        cam.params = [300.0, 500.0, 400.0, k]
+        expected = np.arctan(1.0 / np.sqrt(3.0 * abs(k)))
+        if expected < np.radians(80.0):
+            got = fold_angle(cam, np.radians(80.0))  # the first sample past the peak
+            assert got is not None and expected <= got <= expected + 2 * step
+            assert fold_angle(cam, expected - 2 * step) is None  # only the observed field counts
+        else:
+            assert fold_angle(cam, np.radians(80.0)) is None
+    cam.params = [300.0, 500.0, 400.0, 0.1]
+    assert fold_angle(cam, np.radians(80.0)) is None
+    full = pycolmap.Camera.create_from_model_name(1, "FULL_OPENCV", 300.0, 1000, 800)
+    p = np.asarray(full.params, dtype=np.float64).copy()
+    p[9] = -0.5  # k4: pole at r = sqrt(2), 54.7 deg
+    full.params = p
+    got = fold_angle(full, np.radians(80.0))
+    assert got is not None and got <= np.arctan(np.sqrt(2.0)) + step
+    fish = pycolmap.Camera.create_from_model_name(1, "OPENCV_FISHEYE", 300.0, 1000, 800)
+    fish.params = [300.0, 300.0, 500.0, 400.0, -0.03, -0.02, 0.004, 0.0004]
+    assert fold_angle(fish, np.radians(89.0)) is None

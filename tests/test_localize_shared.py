@@ -374,3 +374,32 @@ def test_projection_std_matches_the_grid_scatter_over_noise_draws():
     spread = float(np.median(np.sqrt(np.mean(dev, axis=0))))
     reported = float(np.median(stds))
     assert 0.6 < reported / spread < 1.6, (reported, spread)
+
+
+def test_a_refit_that_folds_inside_its_inliers_field_is_recognised():
+    """folds_in_field: points up to ~60 deg from the axis; a FULL_OPENCV camera whose radius
+    turns back at ~39 deg (numerator k3 < 0) folds inside that field, the same camera seen
+    only within 30 deg does not, nor does a regular fisheye camera."""
+    from radsfm.localize.model_choice import folds_in_field
+    from radsfm.localize.shared_fit import SharedFit
+
+    rng = np.random.default_rng(2)
+    theta = rng.uniform(0.0, np.radians(60.0), 400)
+    phi = rng.uniform(0.0, 2 * np.pi, 400)
+    X = np.column_stack([np.sin(theta) * np.cos(phi), np.sin(theta) * np.sin(phi), np.cos(theta)])
+    X *= rng.uniform(2.0, 6.0, (400, 1))
+    folded = pycolmap.Camera.create_from_model_name(1, "FULL_OPENCV", 300.0, 1000, 800)
+    p = np.asarray(folded.params, dtype=np.float64).copy()
+    p[8] = -0.5
+    folded.params = p
+    fish = pycolmap.Camera.create_from_model_name(1, "OPENCV_FISHEYE", 300.0, 1000, 800)
+
+    def fit(cam, X_):
+        im = ImageInput(1, np.zeros((len(X_), 2)), X_, {}, {}, 0)
+        poses = {1: (np.eye(3), np.zeros(3))}
+        return SharedFit(cam, poses, {1: np.ones(len(X_), bool)}, {}, [], None), [im]
+
+    why = folds_in_field(*fit(folded, X))
+    assert why is not None and "stops growing at 39" in why
+    assert folds_in_field(*fit(folded, X[theta < np.radians(30.0)])) is None
+    assert folds_in_field(*fit(fish, X)) is None

@@ -163,6 +163,42 @@ def test_refine_never_writes_a_model_worse_than_its_input(monkeypatch):
     np.testing.assert_array_equal(res.errors_after, res.errors_before)
 
 
+def test_an_adjustment_that_folds_the_camera_inside_its_field_is_undone(monkeypatch):
+    """The adjustment is made to return a camera whose radius turns back at ~39 deg (k3 of
+    FULL_OPENCV's numerator negative), inside the ~70 deg the room's observations reach. Its
+    projections there are wrong although every parameter is finite: the step must be undone
+    with the reason recorded, and the written camera must not fold."""
+    import radsfm.refine.pipeline as rp
+    from radsfm.cameras import fold_angle
+
+    scene = make_room_scene(RoomOptions(num_images=6, num_points=300, rotation_noise_deg=0.0,
+                                        center_noise=0.0, point_noise=0.0, focal_factor=1.0,
+                                        handed_model="OPENCV_FISHEYE", seed=2))  # fmt: skip
+    rec_in = scene.reconstruction
+    rec_in.cameras[1] = scene.true_camera
+
+    def fold(rec, *a, **k):
+        f = float(rec.cameras[1].focal_length_x)
+        cam = pycolmap.Camera.create_from_model_name(1, "FULL_OPENCV", f, rec.cameras[1].width,
+                                                     rec.cameras[1].height)  # fmt: skip
+        p = np.asarray(cam.params, dtype=np.float64).copy()
+        p[8] = -0.5  # k3: r (1 - 0.5 r^6) peaks at r = 0.81 (39 deg)
+        cam.params = p
+        rec.cameras[1] = cam
+        return {"folded": True}
+
+    monkeypatch.setattr(rp, "bundle_adjust", fold)
+    cfg = Config(refine=RefineConfig(plots=False, rounds=1, steps=["ba"]))
+    res = refine(Model.from_reconstruction(rec_in), cfg)
+    ba = [s for s in res.stats["steps"] if s["step"] == "ba"]
+    # the first adjustment is put back at once (ba.undone), a round's is undone by its cost
+    assert "stops growing" in ba[0]["ba"]["undone"]
+    assert all("stops growing" in s["invalid_camera"] and s["undone"] for s in ba[1:])
+    assert len(ba) == 2
+    cam = res.reconstruction.cameras[1]
+    assert cam.model_name == "OPENCV_FISHEYE" and fold_angle(cam, np.radians(85.0)) is None
+
+
 def test_a_lower_cost_is_not_enough_to_replace_the_input():
     """Found on opensfm-berlin: the localize step's model had a lower robust cost than the input
     (15765 vs 15773) but a higher median error (0.831 vs 0.796 px), and was written. A model

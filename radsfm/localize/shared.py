@@ -46,7 +46,7 @@ from radsfm.localize.joint_refinement import (
     projection_std_px,
     summary,
 )
-from radsfm.localize.model_choice import auto_scores, held_out_scores
+from radsfm.localize.model_choice import auto_scores, folds_in_field, held_out_scores
 from radsfm.localize.shared_fit import (
     SharedFit,
     fit_shared,
@@ -238,6 +238,11 @@ def localize_shared(
     if not fits:
         rec["reason"] = "no image could be posed with the consensus camera"
         return out
+    if len(fits) > 1:  # a refit that folds inside its field is refused while another remains
+        folded = {m: why for m in fits if (why := folds_in_field(fits[m], usable)) is not None}
+        for m in folded if len(folded) < len(fits) else ():
+            rec[f"conversion_{m}"] = f"refused: {folded[m]}"
+            del fits[m]
     if len(fits) > 1:
         # model_choice's docstring: the held-out error over images decides where there are
         # enough images; the in-sample auto score is reported beside it

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 import pycolmap
 
-from radsfm.cameras import check_camera
+from radsfm.cameras import check_camera, fold_angle
 from radsfm.errors import InvalidCameraError, UnsupportedCameraModelError
 from radsfm.io.colmap import Model, extract_arrays
 from radsfm.rational import MIN_SIGMA_PX, RAYLEIGH_MEDIAN
@@ -105,11 +105,13 @@ def convert_camera(camera: pycolmap.Camera, model_name: str) -> pycolmap.Camera:
     return new
 
 
-def _observations(rec: pycolmap.Reconstruction, threads: int = 0) -> tuple[np.ndarray, np.ndarray]:
+def _observations(
+    rec: pycolmap.Reconstruction, threads: int = 0, arrays=None
+) -> tuple[np.ndarray, np.ndarray]:
     """(keys, errors) of every observation of ``rec``: key = image id << 32 | point2D index,
     error the distorted reprojection error (px, inf behind the camera) from the core
     (``extract_arrays`` + ``ViewSet.reprojection_errors``: no per-observation Python)."""
-    views, tracks = extract_arrays(Model.from_reconstruction(rec))
+    views, tracks = arrays if arrays is not None else extract_arrays(Model.from_reconstruction(rec))
     errors = views.core().reprojection_errors(
         tracks.offsets,
         tracks.obs_image_index,
@@ -126,24 +128,72 @@ def observation_keys(rec: pycolmap.Reconstruction) -> np.ndarray:
     return np.sort(_observations(rec)[0])
 
 
-def invalid_camera(rec: pycolmap.Reconstruction) -> str | None:
-    """Why a camera of ``rec`` is unusable (e.g. a focal length an adjustment drove negative),
-    or None when every camera is valid."""
+FOLD_QUANTILE = 0.999  # of a camera's observed incidence angles: the field it must image
+
+
+def _observed_incidence(views, tracks) -> dict[int, float]:
+    """Per camera id, the FOLD_QUANTILE quantile of the incidence angles (rad from the optical
+    axis) of the points its images observe (a few wrong matches do not widen the field)."""
+    if not len(tracks.obs_image_index):
+        return {}
+    v = tracks.obs_image_index
+    pt = np.repeat(np.arange(tracks.num_tracks), tracks.track_lengths)
+    Xc = np.einsum("nij,nj->ni", views.R[v], tracks.xyz[pt]) + views.t[v]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        angle = np.arccos(np.clip(Xc[:, 2] / np.linalg.norm(Xc, axis=1), -1.0, 1.0))
+    cam = views.image_camera[v]
+    out: dict[int, float] = {}
+    for k, cid in enumerate(views.camera_ids):
+        a = angle[(cam == k) & np.isfinite(angle)]
+        if len(a):
+            out[int(cid)] = float(np.quantile(a, FOLD_QUANTILE))
+    return out
+
+
+def invalid_camera(rec: pycolmap.Reconstruction, arrays=None, fold: bool = True) -> str | None:
+    """Why a camera of ``rec`` is unusable, or None when every camera is valid: a parameter an
+    adjustment drove out of range (e.g. a negative focal length), or a projection that folds
+    inside the field its observations reach (``cameras.fold_angle``: a pole of a rational model,
+    a polynomial turning back; an adjustment can put one just beyond the points it fits, with
+    the rays between imaged twice; not checked with ``fold=False``). ``arrays``:
+    ``extract_arrays`` of ``rec`` if at hand."""
     for cam in rec.cameras.values():
         try:
             check_camera(cam)
         except (InvalidCameraError, UnsupportedCameraModelError) as e:
             return str(e)
+    if not fold:
+        return None
+    views, tracks = arrays if arrays is not None else extract_arrays(Model.from_reconstruction(rec))
+    for cid, field in _observed_incidence(views, tracks).items():
+        cam = rec.cameras[cid]
+        a = fold_angle(cam, field)
+        if a is not None:
+            return (
+                f"camera {cid} ({cam.model_name}): its image radius stops growing at "
+                f"{math.degrees(a):.1f} deg from the axis, inside the {math.degrees(field):.1f} "
+                "deg its observations reach (a pole or fold of the distortion)"
+            )
     return None
 
 
-def observation_errors(rec: pycolmap.Reconstruction, keys: np.ndarray) -> np.ndarray:
+def observation_errors(
+    rec: pycolmap.Reconstruction,
+    keys: np.ndarray,
+    fold: bool = True,
+    why: list[str] | None = None,
+) -> np.ndarray:
     """Reprojection error (px) in ``rec`` of the observations ``keys`` (``observation_keys`` of
     another model, e.g. the input); inf where ``rec`` no longer has the observation, and
-    everywhere when a camera of ``rec`` is unusable."""
-    if invalid_camera(rec) is not None:
+    everywhere when a camera of ``rec`` is unusable (``invalid_camera``; ``fold``: a camera
+    that folds inside its field counts as unusable; the reason is appended to ``why``)."""
+    arrays = extract_arrays(Model.from_reconstruction(rec))
+    bad = invalid_camera(rec, arrays, fold)
+    if bad is not None:
+        if why is not None:
+            why.append(bad)
         return np.full(len(keys), np.inf)
-    have, e = _observations(rec)
+    have, e = _observations(rec, arrays=arrays)
     order = np.argsort(have, kind="stable")
     have, e = have[order], e[order]
     pos = np.minimum(np.searchsorted(have, keys), max(len(have) - 1, 0))

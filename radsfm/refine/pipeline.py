@@ -116,8 +116,10 @@ def worse_than_input(
     while inliers are dropped, which a user comparing models would call worse."""
     why = []
     a, b = state["reprojection_error_px"], state_in["reprojection_error_px"]
+    if a["count"] == 0:  # e.g. an unusable camera: every error is inf
+        why.append("no observation of the input is imaged by the model")
     for key in ("median", "mean"):
-        if a["count"] == 0 or not a[key] <= b[key]:
+        if a["count"] and not a[key] <= b[key]:
             why.append(f"{key} error {a[key]:.4g} px > input's {b[key]:.4g} px")
     inl = e_in <= max_error
     kept = int(np.sum(np.isfinite(e) & inl))
@@ -295,7 +297,11 @@ def refine(
     warnings = check_model(src)
     timings: dict[str, float] = {}
     obs = observation_keys(src)
-    e_in = observation_errors(src, obs)
+    # the input as it is: a camera of it that folds inside its field is reported, not refused
+    e_in = observation_errors(src, obs, fold=False)
+    fold_in = invalid_camera(src)
+    if fold_in is not None:
+        warnings.append(f"the input's {fold_in}")
     sigma_in = noise_sigma(e_in, rc.max_error)
     state_in = model_state(src, e_in, rc.max_error, sigma_in)
     steps: list[dict[str, Any]] = []
@@ -333,7 +339,10 @@ def refine(
 
     def consider(rnd: int, step: str, rec_: pycolmap.Reconstruction, extra: dict) -> float:
         nonlocal sigma
-        e = observation_errors(rec_, obs)
+        bad: list[str] = []
+        e = observation_errors(rec_, obs, why=bad)
+        if bad:  # every error is inf: the step is undone, and the record says why
+            extra = {**extra, "invalid_camera": bad[0]}
         if sigma is None:
             sigma = noise_sigma(e, rc.max_error)
         state = model_state(rec_, e, rc.max_error, sigma)
