@@ -211,6 +211,8 @@ refine:
   known_rotation: false
   # a round must lower the cost (median error) by this fraction to continue
   min_improvement: 0.01
+  # a bundle adjustment is kept, and preferred for the output, unless it raises the cost by more than this fraction: it minimises a Cauchy loss over its own observations, the cost is truncated squared errors over the input's, and within this the two rank the same states differently (the adjustment is the joint estimate of everything)
+  ba_cost_tolerance: 0.0001
   # a model is written only if it keeps this fraction of the input's observations within max_error (and its mean and median errors and images registered are no worse)
   min_kept_inliers: 0.99
   # seed of every random choice (localize's and retriangulate's too)

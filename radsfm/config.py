@@ -617,6 +617,13 @@ class RefineConfig:
     min_improvement: float = _opt(
         0.01, "a round must lower the cost (median error) by this fraction to continue"
     )
+    ba_cost_tolerance: float = _opt(
+        1e-4,
+        "a bundle adjustment is kept, and preferred for the output, unless it raises the cost "
+        "by more than this fraction: it minimises a Cauchy loss over its own observations, the "
+        "cost is truncated squared errors over the input's, and within this the two rank the "
+        "same states differently (the adjustment is the joint estimate of everything)",
+    )
     min_kept_inliers: float = _opt(
         0.99,
         "a model is written only if it keeps this fraction of the input's observations within "
@@ -651,6 +658,8 @@ class RefineConfig:
             )
         if not 0 <= self.min_improvement < 1:
             raise ConfigError("refine.min_improvement must be in [0, 1)")
+        if not 0 <= self.ba_cost_tolerance < 1:
+            raise ConfigError("refine.ba_cost_tolerance must be in [0, 1)")
         if not 0 <= self.min_kept_inliers <= 1:
             raise ConfigError("refine.min_kept_inliers must be in [0, 1]")
         if self.threads < 0 or self.seed < 0:

@@ -199,6 +199,41 @@ def test_an_adjustment_that_folds_the_camera_inside_its_field_is_undone(monkeypa
     assert cam.model_name == "OPENCV_FISHEYE" and fold_angle(cam, np.radians(85.0)) is None
 
 
+@pytest.mark.parametrize(("jitter_m", "tolerance", "kept"),
+                         [(1e-7, 1e-4, True), (1e-7, 0.0, False), (0.05, 1e-4, False)])  # fmt: skip
+def test_an_adjustment_within_the_cost_tolerance_is_kept_and_preferred(
+    monkeypatch, jitter_m, tolerance, kept
+):
+    """Round 1's adjustment is replaced by a jitter of the points: 1e-7 m raises the cost by a
+    hair above the converged first adjustment, 5 cm by far more. Within ba_cost_tolerance the
+    adjustment is kept and written (it stands for the joint estimate, whose Cauchy objective and
+    the selection's truncated cost rank such states differently); beyond it, or with the
+    tolerance 0, it is undone and round 0's adjustment is written."""
+    import radsfm.refine.pipeline as rp
+
+    scene = make_room_scene(RoomOptions(num_images=6, num_points=300, seed=4))
+    real = rp.bundle_adjust
+    calls: list[int] = []
+
+    def ba(rec, *a, **k):
+        calls.append(1)
+        if len(calls) == 1:
+            return real(rec, *a, **k)
+        rng = np.random.default_rng(0)
+        for p in rec.points3D.values():
+            p.xyz = p.xyz + rng.normal(scale=jitter_m, size=3)
+        return {"jittered_m": jitter_m}
+
+    monkeypatch.setattr(rp, "bundle_adjust", ba)
+    cfg = Config(refine=RefineConfig(plots=False, rounds=1, steps=["ba"], camera_model=
+                                     "OPENCV_FISHEYE", ba_cost_tolerance=tolerance))  # fmt: skip
+    res = refine(Model.from_reconstruction(scene.reconstruction), cfg)
+    first, second = [s for s in res.stats["steps"] if s["step"] == "ba"]
+    assert second["cost"] > first["cost"]  # the premise: the jitter raised the cost
+    assert second.get("undone", False) is not kept
+    assert res.stats["best_round"] == ("1: ba" if kept else "0: ba")
+
+
 def test_a_lower_cost_is_not_enough_to_replace_the_input():
     """Found on opensfm-berlin: the localize step's model had a lower robust cost than the input
     (15765 vs 15773) but a higher median error (0.831 vs 0.796 px), and was written. A model

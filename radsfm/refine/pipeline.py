@@ -18,8 +18,9 @@ points and intrinsics only as a start):
    rational model voted by its images; exact or refitted COLMAP camera), ``retriangulate`` (ITD
    over every track with the new cameras), ``ba``; the rounds keep each camera's COLMAP model
    (localize's ``camera_model: input``); a step that raises the cost (the auto score of the
-   input's observations) is undone; a round that does not lower it by ``min_improvement`` ends
-   the run, and the best model so far is kept;
+   input's observations) is undone (an adjustment: by more than ``ba_cost_tolerance``); a
+   round that does not lower it by ``min_improvement`` ends the run, and the best model so far
+   is kept (an adjustment within ``ba_cost_tolerance`` of the best is preferred);
 4. never worse than the input: a step's model is a candidate for the output only if it is no
    worse than the input in what a user of COLMAP compares (``worse_than_input``: mean and median
    reprojection error of the model's observations, the input's observations within
@@ -350,7 +351,9 @@ def refine(
         steps.append({"round": rnd, "step": step, **extra, **state, "worse_than_input": why})
         if not best_any or state["cost"] < best_any["cost"]:
             best_any.update(cost=state["cost"], round=rnd, step=step, why=why)
-        if not why and (not best or state["cost"] < best["cost"]):
+        # an adjustment within ba_cost_tolerance of the best is preferred (config's reason)
+        tol = rc.ba_cost_tolerance if step == "ba" else 0.0
+        if not why and (not best or state["cost"] < best["cost"] * (1 + tol)):
             best.update(rec=pycolmap.Reconstruction(rec_), cost=state["cost"], round=rnd,
                         step=step, errors=e, state=state)  # fmt: skip
         return float(state["cost"])
@@ -458,7 +461,8 @@ def refine(
                 }
             timings[f"{step}_{r}_s"] = time.perf_counter() - t
             cost = consider(r, step, rec, extra)
-            if cost > cost_before:  # a step that made the model worse is undone
+            tol = rc.ba_cost_tolerance if step == "ba" else 0.0
+            if cost > cost_before * (1 + tol):  # a step that made the model worse is undone
                 steps[-1]["undone"] = True
                 rec, cost = before, cost_before
         if not cost < cost_prev * (1 - rc.min_improvement):
