@@ -403,3 +403,39 @@ def test_a_refit_that_folds_inside_its_inliers_field_is_recognised():
     assert why is not None and "stops growing at 39" in why
     assert folds_in_field(*fit(folded, X[theta < np.radians(30.0)])) is None
     assert folds_in_field(*fit(fish, X)) is None
+
+
+def test_the_one_standard_error_rule_prefers_the_simpler_model_within_the_noise():
+    """choose_by_held_out on given held-out errors of 40 images: FULL_OPENCV (10 refined
+    parameters) lower in total by less than the standard error of the paired differences ->
+    OPENCV_FISHEYE (6); lower by a consistent margin on every image -> FULL_OPENCV; the lowest
+    is always reported."""
+    from radsfm.localize.model_choice import HeldOut, choose_by_held_out
+    from radsfm.localize.shared_fit import SharedFit
+
+    def fit(model):
+        cam = pycolmap.Camera.create_from_model_name(1, model, 300.0, 1000, 800)
+        return SharedFit(cam, {}, {}, {}, [], None)
+
+    fits = {"FULL_OPENCV": fit("FULL_OPENCV"), "OPENCV_FISHEYE": fit("OPENCV_FISHEYE")}
+    rng = np.random.default_rng(0)
+    base = rng.uniform(5.0, 30.0, 40)
+    ids = list(range(1, 41))
+
+    def held(delta):
+        rich = dict(zip(ids, base - delta, strict=True))
+        simple = dict(zip(ids, base, strict=True))
+        return HeldOut(
+            {"FULL_OPENCV": sum(rich.values()), "OPENCV_FISHEYE": sum(simple.values())},
+            {"FULL_OPENCV": rich, "OPENCV_FISHEYE": simple},
+        )
+
+    z = rng.normal(0.0, 2.0, 40)
+    noisy = z - z.mean() + 0.05  # a total gain of 2 px^2 buried in per-image noise of 2 px^2
+    m, rec = choose_by_held_out(fits, held(noisy))
+    assert rec["lowest"] == "FULL_OPENCV" and m == "OPENCV_FISHEYE"
+    se = rec["standard_errors_px2"]["OPENCV_FISHEYE"]
+    assert se == pytest.approx(np.sqrt(40) * np.std(noisy, ddof=1)) and noisy.sum() < se
+    consistent = 0.5 + rng.normal(0.0, 0.05, 40)  # every image better by ~0.5 px^2
+    m, rec = choose_by_held_out(fits, held(consistent))
+    assert m == rec["lowest"] == "FULL_OPENCV"

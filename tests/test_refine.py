@@ -239,7 +239,7 @@ def test_a_lower_cost_is_not_enough_to_replace_the_input():
     (15765 vs 15773) but a higher median error (0.831 vs 0.796 px), and was written. A model
     replaces the input only if its mean and median errors, inliers kept and images registered
     are no worse."""
-    from radsfm.refine.pipeline import worse_than_input
+    from radsfm.refine.model_state import worse_than_input
 
     def state(errors, images=3):
         e = np.asarray(errors, float)

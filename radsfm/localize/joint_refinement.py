@@ -116,6 +116,8 @@ def refine_shared(
     refine_intrinsics: bool = True,
     max_iterations: int = MAX_ITERATIONS,
     refine_principal_point: bool = False,
+    tolerance: float = 1e-10,
+    covariance: bool = True,
 ) -> SharedRefinement:
     """Joint LM (module docstring) from ``camera`` and the views' poses; nothing is modified in
     place. ``loss_scale`` is the Cauchy scale in px. ``refine_intrinsics=False`` refines the poses
@@ -126,7 +128,11 @@ def refine_shared(
     poses marginalised; for a quadratic cost, the chi^2 its two parameters gain) must exceed
     2 ln N, N the residuals, the parameter penalty of the auto score (BIC). Otherwise the fit is
     redone with it fixed. SfM data rarely determine it (so COLMAP keeps it); a calibration
-    target, or a camera with a principal point off the image centre and many views, does."""
+    target, or a camera with a principal point off the image centre and many views, does.
+
+    ``tolerance``: the LM stops when a step lowers the cost by less than this fraction;
+    ``covariance=False`` skips the uncertainty (std inf, no covariance) where only the fit is
+    wanted (model_choice's folds)."""
     cam = copy.copy(camera)
     params = np.asarray(cam.params, dtype=np.float64).copy()
     free = refined_param_indices(cam, refine_principal_point) if refine_intrinsics else []
@@ -180,7 +186,7 @@ def refine_shared(
                 params, Rs, ts, res, cost = p_new, R_new, t_new, res_new, cost_new
                 lam = max(lam / 10.0, 1e-12)
                 improved = True
-                if rel < 1e-10 or step_small:
+                if rel < tolerance or step_small:
                     converged = True
                 break
             lam *= 10.0
@@ -198,7 +204,9 @@ def refine_shared(
         np.concatenate([r[np.all(np.isfinite(r), axis=1)].ravel() for r in res]) if res else []
     )
     sigma = float(np.sqrt(np.sum(np.square(all_r)) / dof)) if dof > 0 else math.inf
-    if k:
+    if k and not covariance:
+        std = np.full(k, np.inf)
+    elif k:
         U, Wb, _, V, _ = _normal_equations(cam, params, free, Rs, ts, views, res, c2)
         S = V - sum(
             wi.T @ np.linalg.solve(u + 1e-12 * np.eye(6), wi) for u, wi in zip(U, Wb, strict=True)

@@ -46,7 +46,12 @@ from radsfm.localize.joint_refinement import (
     projection_std_px,
     summary,
 )
-from radsfm.localize.model_choice import auto_scores, folds_in_field, held_out_scores
+from radsfm.localize.model_choice import (
+    auto_scores,
+    choose_by_held_out,
+    folds_in_field,
+    held_out_scores,
+)
 from radsfm.localize.shared_fit import (
     SharedFit,
     fit_shared,
@@ -249,15 +254,19 @@ def localize_shared(
         scores = auto_scores(fits, usable, cfg)
         held = held_out_scores(fits, usable, cfg)
         rec["camera_model_scores"] = scores
-        rec["camera_model_held_out_px2"] = held
-        rec["camera_model_choice"] = (
-            "held-out error (cross-validation over images)" if held else "auto score"
-        )
         rec["camera_model_projection_std_px"] = {
             m: projection_std_px(f.ref) if f.ref is not None else None for m, f in fits.items()
         }
-        decide = held if held else scores
-        best = min(fits, key=lambda m: decide[m])
+        if held is not None:
+            best, rule = choose_by_held_out(fits, held)
+            rec["camera_model_held_out_px2"] = held.totals
+            rec["camera_model_choice"] = {
+                "by": "held-out error (cross-validation over images), one-standard-error rule",
+                **rule,
+            }
+        else:
+            best = min(fits, key=lambda m: scores[m])
+            rec["camera_model_choice"] = {"by": "auto score (too few images to hold out)"}
     else:
         best = next(iter(fits))
     chosen = fits[best]
