@@ -46,30 +46,64 @@ def _order_statistics(x: np.ndarray, qs: tuple[float, ...]) -> list[float]:
     return out
 
 
+def median(x: np.ndarray) -> float:
+    """np.median of a non-empty array without NaNs, the same float: the middle element, or the
+    mean of the two middle ones as (a + b) / 2. (np.median also checks for NaN through numpy.ma,
+    whose import alone costs a command tens of milliseconds.)"""
+    n = x.size
+    k = n // 2
+    if n % 2:
+        return float(np.partition(x, k)[k])
+    part = np.partition(x, [k - 1, k])
+    return float((part[k - 1] + part[k]) / 2.0)
+
+
 def error_vs_radius(
     radius: np.ndarray, before: np.ndarray, after: np.ndarray, keep: np.ndarray, bins: int = 10
 ) -> list[dict[str, Any]]:
     """Median/mean error before and after per bin of distance from the principal point.
 
-    ``radius`` is normalised by the half image diagonal (0 = principal point, 1 = corner).
+    ``radius`` is normalised by the half image diagonal (0 = principal point, 1 = corner). Bins
+    are half-open [lo, hi) except the last, [lo, hi]; a non-finite radius is in no bin. One pass
+    over the observations: each gets its bin index, counts and sums come from ``np.bincount``,
+    and the medians from one stable sort of the (small integer) bin indices, which splits the
+    errors into per-bin runs (no mask over all observations per bin).
     """
-    edges = np.linspace(0.0, max(1.0, float(np.nanmax(radius)) if radius.size else 1.0), bins + 1)
-    rows = []
-    for lo, hi in zip(edges[:-1], edges[1:], strict=True):
-        m = (radius >= lo) & (radius < hi) if hi < edges[-1] else (radius >= lo) & (radius <= hi)
-        b = before[m & keep]
-        a = after[m & keep]
-        b, a = b[np.isfinite(b)], a[np.isfinite(a)]
-        rows.append(
-            {
-                "radius_from": float(lo),
-                "radius_to": float(hi),
-                "observations": int(m.sum()),
-                "kept": int((m & keep).sum()),
-                "median_before_px": float(np.median(b)) if b.size else None,
-                "median_after_px": float(np.median(a)) if a.size else None,
-                "mean_before_px": float(np.mean(b)) if b.size else None,
-                "mean_after_px": float(np.mean(a)) if a.size else None,
-            }
-        )
-    return rows
+    radius = np.asarray(radius, dtype=float)
+    finite_r = np.isfinite(radius)
+    top = max(1.0, float(np.max(radius[finite_r])) if finite_r.any() else 1.0)
+    edges = np.linspace(0.0, top, bins + 1)
+    # bin k holds edges[k] <= r < edges[k + 1]; r == edges[-1] joins the last bin; "bins" is
+    # the index of the observations outside every bin (non-finite radius, or below 0)
+    idx = np.searchsorted(edges, radius, side="right") - 1
+    idx = np.where(finite_r & (radius >= 0), np.minimum(idx, bins - 1), bins)
+    small = idx.astype(np.int16)
+    observations = np.bincount(small, minlength=bins + 1)
+    kept = np.bincount(small[keep], minlength=bins + 1)
+    per_bin = {}
+    for name, e in (("before", before), ("after", after)):
+        sel = keep & np.isfinite(e)
+        b_idx, vals = small[sel], np.asarray(e, dtype=float)[sel]
+        counts = np.bincount(b_idx, minlength=bins + 1)
+        sums = np.bincount(b_idx, weights=vals, minlength=bins + 1)
+        runs = vals[np.argsort(b_idx, kind="stable")]  # radix sort: bin by bin, in order
+        starts = np.concatenate([[0], np.cumsum(counts)])
+        per_bin[name] = [
+            (median(runs[starts[k] : starts[k + 1]]), float(sums[k] / counts[k]))
+            if counts[k]
+            else (None, None)
+            for k in range(bins)
+        ]
+    return [
+        {
+            "radius_from": float(edges[k]),
+            "radius_to": float(edges[k + 1]),
+            "observations": int(observations[k]),
+            "kept": int(kept[k]),
+            "median_before_px": per_bin["before"][k][0],
+            "median_after_px": per_bin["after"][k][0],
+            "mean_before_px": per_bin["before"][k][1],
+            "mean_after_px": per_bin["after"][k][1],
+        }
+        for k in range(bins)
+    ]
