@@ -13,14 +13,13 @@ shared validation helpers.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import re
 import sys
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
-
-import yaml
 
 from radsfm import _core
 from radsfm.cameras import SUPPORTED_MODELS, check_camera_model
@@ -756,25 +755,31 @@ def to_dict(obj: Any) -> dict[str, Any]:
     return dataclasses.asdict(obj)
 
 
-class _UniqueKeyLoader(yaml.SafeLoader):
-    """yaml.safe_load that refuses a key given twice in one mapping (YAML keeps the last one
-    silently, which hides a typo'd override)."""
+@functools.cache
+def _unique_key_loader() -> type:
+    """yaml.safe_load's loader, refusing a key given twice in one mapping (YAML keeps the last
+    one silently, which hides a typo'd override). Built on first use: PyYAML's import is a
+    noticeable part of a command's start-up and most runs read no YAML."""
+    import yaml
 
+    def construct_mapping(loader: yaml.SafeLoader, node: yaml.MappingNode, deep: bool = False):
+        seen: dict[Any, int] = {}
+        for key_node, _ in node.value:
+            key = loader.construct_object(key_node, deep=deep)
+            if key in seen:
+                raise ConfigError(
+                    f"the key {key!r} is given twice (lines {seen[key] + 1} and "
+                    f"{key_node.start_mark.line + 1})"
+                )
+            seen[key] = key_node.start_mark.line
+        return loader.construct_mapping(node, deep=deep)
 
-def _construct_mapping(loader: yaml.SafeLoader, node: yaml.MappingNode, deep: bool = False):
-    seen: dict[Any, int] = {}
-    for key_node, _ in node.value:
-        key = loader.construct_object(key_node, deep=deep)
-        if key in seen:
-            raise ConfigError(
-                f"the key {key!r} is given twice (lines {seen[key] + 1} and "
-                f"{key_node.start_mark.line + 1})"
-            )
-        seen[key] = key_node.start_mark.line
-    return loader.construct_mapping(node, deep=deep)
+    class UniqueKeyLoader(yaml.SafeLoader):
+        pass
 
-
-_UniqueKeyLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping)
+    mapping_tag = yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG
+    UniqueKeyLoader.add_constructor(mapping_tag, construct_mapping)
+    return UniqueKeyLoader
 
 
 def _split_list(raw: str) -> list[str] | None:
@@ -849,10 +854,12 @@ def load_config(
 ) -> Config:
     """Defaults < YAML file < ``key=value`` overrides; ``section`` resolves bare keys."""
     cfg = Config()
+    if config_file is not None or overrides:
+        import yaml  # only when there is YAML to read (see _unique_key_loader)
     if config_file is not None:
         path = Path(config_file)
         try:
-            data = yaml.load(path.read_text(), Loader=_UniqueKeyLoader)  # noqa: S506 (safe)
+            data = yaml.load(path.read_text(), Loader=_unique_key_loader())  # noqa: S506 (safe)
         except OSError as e:
             raise ConfigError(f"cannot read config file {path}: {e.strerror}") from None
         except UnicodeDecodeError:
@@ -896,6 +903,8 @@ def load_config(
 
 def default_yaml() -> str:
     """configs/default.yaml: every option with its default and a comment."""
+    import yaml
+
     lines = [
         "# radsfm: every option of every command with its default.",
         "# Override with --config FILE (same layout, only what you change) and",

@@ -97,7 +97,6 @@ def command(
     distorted reprojection error, Levenberg-Marquardt refinement of the inliers; outlier
     observations are detached and failed tracks deleted (both counted in the report).
     """
-    from radsfm.cli.render import console, progress_bar, retriangulation_table
     from radsfm.config import load_config, to_dict
     from radsfm.retriangulate import main
 
@@ -118,6 +117,8 @@ def command(
             input_path, output_path, cfg.retriangulate, overwrite, full_config=to_dict(cfg)
         )
     else:
+        from radsfm.cli.render import console, progress_bar, retriangulation_table  # rich
+
         with progress_bar("re-triangulating tracks") as progress:
             result, report = main(
                 input_path,
