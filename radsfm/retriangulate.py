@@ -107,14 +107,17 @@ def observation_radius(
     views: ViewArrays, tracks: TrackArrays, rec: pycolmap.Reconstruction
 ) -> np.ndarray:
     """Distance of each observation from its camera's principal point, over the half diagonal."""
-    pp = np.zeros((len(views.camera_ids), 2))
-    half_diag = np.zeros(len(views.camera_ids))
+    # per image (a handful), then one gather per observation: (x - cx, y - cy) / half diagonal
+    n = len(views.image_camera)
+    cx, cy, inv_half_diag = np.zeros(n), np.zeros(n), np.zeros(n)
     for k, c in enumerate(views.camera_ids):
         cam = rec.cameras[int(c)]
-        pp[k] = [cam.principal_point_x, cam.principal_point_y]
-        half_diag[k] = 0.5 * np.hypot(cam.width, cam.height)
-    cam_of_obs = views.image_camera[tracks.obs_image_index]
-    return np.linalg.norm(tracks.obs_xy - pp[cam_of_obs], axis=1) / half_diag[cam_of_obs]
+        on = views.image_camera == k
+        cx[on], cy[on] = cam.principal_point_x, cam.principal_point_y
+        inv_half_diag[on] = 1.0 / (0.5 * np.hypot(cam.width, cam.height))
+    img = tracks.obs_image_index
+    xy = tracks.obs_xy
+    return np.hypot(xy[:, 0] - cx[img], xy[:, 1] - cy[img]) * inv_half_diag[img]
 
 
 def triangulate_chunk(
@@ -347,11 +350,20 @@ def write_outputs(
 
         t = time.perf_counter()
         (out_dir / "plots").mkdir(exist_ok=True)
-        draw(
-            plots.plot_error_histograms,
+        st = result.stats
+        draw(  # the histograms' counts from here: kilobytes to the plot process, not the errors
+            plots.plot_error_histogram_summaries,
             out_dir / "plots" / "error_histogram.png",
-            result.errors_before,
-            result.errors_after[result.keep_obs],
+            plots.histogram_summary(
+                result.errors_before,
+                config.max_error,
+                st["reprojection_error_before_px"]["median"],
+            ),
+            plots.histogram_summary(
+                result.errors_after[result.keep_obs],
+                config.max_error,
+                st["reprojection_error_after_px"]["median"],
+            ),
             config.max_error,
         )
         draw(
@@ -369,6 +381,7 @@ def write_outputs(
         result.timings["plots_s"] = time.perf_counter() - t
     t = time.perf_counter()
     src = result.source
+    mean_err = result.point_errors()  # the points' errors, for points3D.bin and the PLY
     if (
         model_format == "bin"
         and result._reconstruction is None
@@ -381,7 +394,7 @@ def write_outputs(
         images, points = src.binary_arrays
         write_retriangulated_binary(
             Path(src.path), out_dir, images, points, result.status == 0, result.keep_obs,
-            result.xyz, result.point_errors(),
+            result.xyz, mean_err,
         )  # fmt: skip
     else:
         write_model(result.reconstruction, out_dir, model_format)
@@ -389,7 +402,6 @@ def write_outputs(
     if config.ply:
         t = time.perf_counter()
         keep = result.status == 0
-        mean_err = result.point_errors()
         write_ply(
             out_dir / "points.ply", result.xyz[keep], error_colors(mean_err[keep], config.max_error)
         )

@@ -65,25 +65,46 @@ def _save_per_image(fig, path: Path) -> None:
     _savefig(fig, path)
 
 
+def histogram_summary(
+    values: np.ndarray, max_error: float, median: float | None = None
+) -> dict[str, Any]:
+    """What ``plot_error_histograms`` draws of one set of errors: the counts of its 60 bins over
+    [0, 3 max_error] (errors above counted in the last bin), how many are above, the median and
+    the count. Small and picklable: a command computes it where the errors are (``median``: one
+    it already has) and sends the plot process kilobytes instead of the errors themselves."""
+    v = np.asarray(values, dtype=float)
+    v = v[np.isfinite(v)]
+    hi = 3.0 * max_error
+    counts, _ = np.histogram(np.clip(v, 0, hi), bins=np.linspace(0.0, hi, 61))
+    if median is None and v.size:
+        median = float(np.median(v))
+    return {"counts": counts, "over": int(np.sum(v > hi)), "median": median, "size": int(v.size)}
+
+
 def plot_error_histograms(
     path: Path, before: np.ndarray, after: np.ndarray, max_error: float
 ) -> None:
+    plot_error_histogram_summaries(
+        path, histogram_summary(before, max_error), histogram_summary(after, max_error), max_error
+    )
+
+
+def plot_error_histogram_summaries(
+    path: Path, before: dict[str, Any], after: dict[str, Any], max_error: float
+) -> None:
+    """The error histograms before / after from their ``histogram_summary``."""
     plt = _plt()
-    b = before[np.isfinite(before)]
-    a = after[np.isfinite(after)]
     hi = 3.0 * max_error  # errors above are counted in the last bin (labelled as overflow)
     bins = np.linspace(0.0, hi, 61)
     fig, ax = plt.subplots(figsize=(7, 4), dpi=100)
     # Histograms counted with numpy and drawn as steps (fast for millions of observations).
-    for vals, name in ((b, "before"), (a, "after")):
-        counts, _ = np.histogram(np.clip(vals, 0, hi), bins=bins)
-        over = int(np.sum(vals > hi))
+    for h, name in ((before, "before"), (after, "after")):
         label = (
-            f"{name}: median {np.median(vals):.3g} px, {over} above {hi:g} px (last bin)"
-            if vals.size
+            f"{name}: median {h['median']:.3g} px, {h['over']} above {hi:g} px (last bin)"
+            if h["size"]
             else name
         )
-        ax.stairs(counts, bins, fill=True, alpha=0.5, label=label)
+        ax.stairs(h["counts"], bins, fill=True, alpha=0.5, label=label)
     _log_y(ax)
     ax.axvline(max_error, color="k", ls="--", lw=1, label=f"max_error {max_error:g} px")
     ax.set_xlabel("reprojection error in the distorted image (px)")
