@@ -121,7 +121,7 @@ def test_a_job_the_child_cannot_draw_is_drawn_by_the_parent(tmp_path, monkeypatc
 
 
 @in_fresh_process
-def test_parent_and_child_share_many_jobs_each_drawn_once(tmp_path):
+def test_parent_child_and_helper_share_many_jobs_each_drawn_once(tmp_path):
     n = 16
     with plot_process.plots_off_critical_path(True) as proc:
         for k in range(n):
@@ -129,11 +129,15 @@ def test_parent_and_child_share_many_jobs_each_drawn_once(tmp_path):
         timings = proc.finish()
     owners = [(tmp_path / f"{k}.txt").read_text().split() for k in range(n)]
     assert all(len(o) == 1 for o in owners)  # every job drawn exactly once
-    by_parent = [int(o[0]) == PARENT for o in owners]
-    assert any(by_parent) and not all(by_parent)  # both drew
-    first = by_parent.index(True)
-    assert all(by_parent[first:])  # the child from the start, the parent from the end
-    assert timings["plots_s"] >= n * 0.15  # the drawing time of both processes
+    pids = [int(o[0]) for o in owners]
+    by_child = [p == proc.pid for p in pids]
+    assert by_child[0] and not all(by_child)
+    assert by_child == sorted(by_child, reverse=True)  # the child from the start, others the end
+    assert PARENT in pids
+    # the child's helper, forked when jobs were waiting, drew some of the rest
+    helpers = set(pids) - {PARENT, proc.pid}
+    assert len(helpers) == (1 if (os.cpu_count() or 1) > 1 else 0)
+    assert timings["plots_s"] >= n * 0.15  # the drawing time of all the processes
 
 
 @in_fresh_process
@@ -144,6 +148,31 @@ def test_an_error_abandons_the_child(tmp_path):
     with pytest.raises(ChildProcessError):
         os.waitpid(proc.pid, 0)
     assert plot_process._active is None
+
+
+def slow_writer(path: Path) -> None:
+    time.sleep(1.0)
+    path.write_text(str(os.getpid()))
+
+
+@in_fresh_process
+def test_an_error_ends_the_helper_too(tmp_path):
+    """An error while the child and its helper draw: both are signalled, nothing more is
+    written (the output folder is being removed)."""
+    with pytest.raises(KeyError):
+        with plot_process.plots_off_critical_path(True) as proc:
+            for k in range(4):
+                plot_process.draw(slow_writer, tmp_path / f"{k}.txt")
+            deadline = time.monotonic() + 30
+            while not proc._helper_pid.value and time.monotonic() < deadline:
+                time.sleep(0.01)
+            helper = proc._helper_pid.value
+            assert helper and helper != proc.pid
+            raise KeyError("write failed")
+    time.sleep(1.5)  # longer than a job: a surviving drawer would have written by now
+    assert not list(tmp_path.glob("*.txt"))
+    state = Path(f"/proc/{helper}/stat")
+    assert not state.exists() or state.read_text().split()[2] in ("Z", "X")
 
 
 def test_without_fork_plots_are_drawn_in_process(tmp_path, monkeypatch):
