@@ -184,14 +184,23 @@ E2E_SCENES = (
     ("short tracks", 8, 125000, 12500),
     ("long tracks", 20, 60000, 6000),
 )
+# The scenes above have 2% outlier observations; these rows repeat one without any (scene name
+# from E2E_SCENES, distortion error): what the outliers cost the per-track RANSAC.
+E2E_OUTLIER_RATIO = 0.02
+E2E_OUTLIER_FREE = (("short tracks", 0.0), ("short tracks", 0.05))
 
 
 def end_to_end(
-    seed: int, num_images: int, num_points: int, distortion_error: float = 0.05
+    seed: int,
+    num_images: int,
+    num_points: int,
+    distortion_error: float = 0.05,
+    outlier_ratio: float = E2E_OUTLIER_RATIO,
 ) -> dict[str, Any]:
     """radsfm's CLI (a subprocess: start-up, read, solve, write, report, plots, PLY) against
     COLMAP's way in this process (read, estimate_triangulation per track + point BA, write) on
-    one synthetic binary model; 3D errors against the truth on the points both keep."""
+    one synthetic binary model (``outlier_ratio``: the fraction of observations replaced by
+    outliers); 3D errors against the truth on the points both keep."""
     import json
 
     import pycolmap
@@ -203,13 +212,14 @@ def end_to_end(
             noise_px=1.0,
             distortion_error=distortion_error,
             point_init_noise=0.05,
-            outlier_ratio=0.02,
+            outlier_ratio=outlier_ratio,
             seed=seed,
         )
     )
     gt = synth.points3D_true
     out: dict[str, Any] = {
         "distortion_error": distortion_error,
+        "outlier_ratio": outlier_ratio,
         "observations": synth.reconstruction.compute_num_observations(),
         "points": synth.reconstruction.num_points3D(),
     }
@@ -346,6 +356,14 @@ def run(quick: bool = False, seed: int = 0, console=None) -> dict[str, Any]:
             e["scene"] = name
             figures["end_to_end"].append(e)
             show(_e2e_table(e, name, derr))
+    sizes = {
+        name: (n_img, n_quick if quick else n_pts) for name, n_img, n_pts, n_quick in E2E_SCENES
+    }
+    for name, derr in E2E_OUTLIER_FREE:
+        e = end_to_end(seed, *sizes[name], derr, outlier_ratio=0.0)
+        e["scene"] = name
+        figures["end_to_end"].append(e)
+        show(_e2e_table(e, name, derr))
     return figures
 
 
@@ -354,7 +372,8 @@ def _e2e_table(e: dict[str, Any], name: str, derr: float):
 
     t = Table(
         title=f"end to end, {name}: {e['observations']:,} observations / {e['points']:,} "
-        f"points, {100 * derr:g}% error on the distortion, 2% outliers"
+        f"points, {100 * derr:g}% error on the distortion, "
+        f"{100 * e.get('outlier_ratio', E2E_OUTLIER_RATIO):g}% outliers"
     )
     for c in ("", "radsfm CLI", "COLMAP's way"):
         t.add_column(c, justify="right")
