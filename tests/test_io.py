@@ -426,3 +426,19 @@ def test_retriangulate_reads_no_points_with_pycolmap(small_model_dir, tmp_path, 
     assert len(read) == 1 and read[0] != inp  # the skeleton's temporary folder only
     back = pycolmap.Reconstruction(str(tmp_path / "out"))
     assert back.num_points3D() > 0 and back.num_reg_images() == 5
+
+
+@pytest.mark.parametrize("big", [False, True])
+def test_image_rows_matches_a_dict_lookup(big):
+    """io.validate.image_rows (an id table, or a binary search for large ids) against a dict."""
+    from radsfm.io.validate import MAX_ID_TABLE, image_rows
+
+    rng = np.random.default_rng(int(big))
+    ids = rng.choice(np.arange(1, 500), 40, replace=False) + (MAX_ID_TABLE if big else 0)
+    obs = np.concatenate([rng.choice(ids, 1000), [ids.max() + 1, 0]])  # two unknown ids
+    rng.shuffle(obs)
+    row, known = image_rows(ids, obs)
+    where = {int(i): k for k, i in enumerate(ids)}
+    assert known.tolist() == [int(o) in where for o in obs]
+    assert all(row[k] == where[int(o)] for k, o in enumerate(obs) if known[k])
+    assert image_rows(ids, obs[:0])[0].size == 0

@@ -20,6 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
+from radsfm.io.validate import image_rows
+
 _POINT_HEADER = np.dtype(
     [("id", "<u8"), ("xyz", "<f8", 3), ("rgb", "u1", 3), ("error", "<f8"), ("length", "<u8")]
 )  # 51 bytes, packed
@@ -131,9 +133,7 @@ def write_retriangulated_binary(
     )
     points_bytes.tofile(out_dir / "points3D.bin")
     # images: every observation not kept loses its point3D link
-    image_ids = np.asarray(images["image_ids"], np.int64)
-    order = np.argsort(image_ids)
-    row = order[np.searchsorted(image_ids[order], points["track_image_ids"].astype(np.int64))]
+    row, _ = image_rows(images["image_ids"], points["track_image_ids"])  # all known (validated)
     at = np.asarray(images["points2D_offsets"], np.int64)[row] + points["track_point2D_idxs"]
     links = np.asarray(images["point3D_ids"], np.int64).copy()
     links[at[~kept]] = -1

@@ -72,6 +72,31 @@ def validate_images(rec: pycolmap.Reconstruction, path=None) -> None:
             raise ModelError(f"{where}image {image_id} ({im.name}) has a non-finite pose")
 
 
+MAX_ID_TABLE = 1 << 24  # image ids up to this are looked up in a table (4 bytes an id)
+
+
+def image_rows(image_ids: np.ndarray, obs_image_ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """For each observation's image id, the row of that id in ``image_ids`` and whether it is
+    there at all (the row is then meaningless). Ids are small in practice: a table from id to
+    row makes this one gather per observation (a binary search per observation, the general
+    way, taken for large or negative ids, costs ~10x more on a million observations)."""
+    ids = np.asarray(image_ids, dtype=np.int64)
+    obs = np.asarray(obs_image_ids, dtype=np.int64)
+    if obs.size == 0 or ids.size == 0:
+        return np.zeros(obs.size, np.int64), np.zeros(obs.size, bool)
+    lo, hi = int(min(ids.min(), obs.min())), int(max(ids.max(), obs.max()))
+    if lo >= 0 and hi < MAX_ID_TABLE:
+        table = np.full(hi + 1, -1, np.int32)
+        table[ids] = np.arange(len(ids), dtype=np.int32)
+        row = table[obs].astype(np.int64)
+        known = row >= 0
+        return np.maximum(row, 0), known
+    sort = np.argsort(ids)
+    pos = np.minimum(np.searchsorted(ids[sort], obs), len(ids) - 1)
+    known = ids[sort][pos] == obs
+    return sort[pos], known
+
+
 def validate_tracks(images: dict, points: dict, path=None, rec=None) -> None:
     """The track checks of the module docstring on the core's bulk arrays."""
     where = _file(path, "points3D")
@@ -93,10 +118,7 @@ def validate_tracks(images: dict, points: dict, path=None, rec=None) -> None:
     image_ids = np.asarray(images["image_ids"], dtype=np.int64)
     p2d_offsets = np.asarray(images["points2D_offsets"], dtype=np.int64)
     links = np.asarray(images["point3D_ids"], dtype=np.int64)
-    sort = np.argsort(image_ids)
-    row = np.searchsorted(image_ids[sort], obs_img)
-    known = row < len(image_ids)
-    known[known] = image_ids[sort][row[known]] == obs_img[known]
+    row, known = image_rows(image_ids, obs_img)
     if not known.all():
         k = int(np.flatnonzero(~known)[0])
         iid = int(obs_img[k])
@@ -109,7 +131,6 @@ def validate_tracks(images: dict, points: dict, path=None, rec=None) -> None:
             f"{where}point3D {int(pids[owner[k]])} is observed in image {int(obs_img[k])}, "
             "which is not in the model"
         )
-    row = sort[row]
     count = p2d_offsets[row + 1] - p2d_offsets[row]
     inside = (obs_p2d >= 0) & (obs_p2d < count)
     if not inside.all():
