@@ -158,19 +158,25 @@ def test_joint_lm_reaches_the_exact_optimum_on_noise_free_data():
     assert list(ref.camera.params[2:4]) == [600.0, 500.0]
 
 
+def _view_geometry(truth, rng, n_views: int, n_points: int, half_width: float):
+    """Noise-free views of ``truth``: (R, t, X, x) with points at depth 2-8 whose normalised
+    coordinates are uniform in [-half_width, half_width]^2."""
+    geo = []
+    for _ in range(n_views):
+        R = rotation_from_vector(rng.normal(scale=0.3, size=3))
+        t = rng.normal(scale=0.3, size=3)
+        uv = rng.uniform(-half_width, half_width, (n_points, 2))
+        Xc = np.column_stack([uv, np.ones(n_points)]) * rng.uniform(2, 8, (n_points, 1))
+        geo.append((R, t, (Xc - t) @ R, np.asarray(truth.img_from_cam(Xc))))
+    return geo
+
+
 def test_joint_lm_uncertainty_matches_the_scatter_over_noise_draws():
     """The reported std of f (poses marginalised) against the spread of f over 30 noisy draws."""
     rng = np.random.default_rng(7)
     truth = pycolmap.Camera.create_from_model_name(1, "SIMPLE_RADIAL", 800.0, 1000, 1000)
     truth.params = [800.0, 500.0, 500.0, -0.05]
-    geo = []
-    for _ in range(4):
-        R = rotation_from_vector(rng.normal(scale=0.3, size=3))
-        t = rng.normal(scale=0.3, size=3)
-        Xc = np.column_stack([rng.uniform(-0.5, 0.5, (80, 2)), np.ones(80)]) * rng.uniform(
-            2, 8, (80, 1)
-        )
-        geo.append((R, t, (Xc - t) @ R, np.asarray(truth.img_from_cam(Xc))))
+    geo = _view_geometry(truth, rng, 4, 80, 0.5)
     fs, stds = [], []
     for _ in range(30):
         vs = [View(R, t, x + rng.normal(scale=0.5, size=x.shape), X) for R, t, X, x in geo]
@@ -354,14 +360,7 @@ def test_projection_std_matches_the_grid_scatter_over_noise_draws():
     rng = np.random.default_rng(5)
     truth = pycolmap.Camera.create_from_model_name(1, "OPENCV_FISHEYE", 500.0, 1000, 800)
     truth.params = [500.0, 502.0, 500.0, 400.0, 0.05, -0.01, 0.002, 0.0]
-    geo = []
-    for _ in range(5):
-        R = rotation_from_vector(rng.normal(scale=0.3, size=3))
-        t = rng.normal(scale=0.3, size=3)
-        Xc = np.column_stack([rng.uniform(-0.8, 0.8, (120, 2)), np.ones(120)]) * rng.uniform(
-            2, 8, (120, 1)
-        )
-        geo.append((R, t, (Xc - t) @ R, np.asarray(truth.img_from_cam(Xc))))
+    geo = _view_geometry(truth, rng, 5, 120, 0.8)
     rays = np.column_stack([rng.uniform(-0.6, 0.6, (300, 2)), np.ones(300)])
     px_true = np.asarray(truth.img_from_cam(rays))
     dev, stds = [], []
