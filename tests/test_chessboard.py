@@ -380,6 +380,15 @@ def test_localize_stereo_13_of_13(stereo_model, cfg):
     assert not bad, _fmt(table, bad)
 
 
+def _coverage_grid(rec) -> np.ndarray:
+    """40 x 30 pixels over the bounding box of every detected corner (the calibration's
+    coverage: the dense-grid error is taken there)."""
+    corners = np.vstack([np.array([p.xy for p in im.points2D]) for im in rec.images.values()])
+    lo, hi = corners.min(axis=0), corners.max(axis=0)
+    gx, gy = np.meshgrid(np.linspace(lo[0], hi[0], 40), np.linspace(lo[1], hi[1], 30))
+    return np.column_stack([gx.ravel(), gy.ravel()])
+
+
 def test_localize_fisheye_shared_camera_matches_the_joint_calibration(fisheye_model):
     """Issue 13's target: the 24 views together determine what face-on views alone cannot. With
     the default ``cameras: shared`` the one camera written must agree with the joint OpenCV
@@ -391,10 +400,7 @@ def test_localize_fisheye_shared_camera_matches_the_joint_calibration(fisheye_mo
     rec = model.reconstruction
     truth = rec.cameras[1]
     f_ref = float(np.mean(truth.params[:2]))
-    corners = np.vstack([np.array([p.xy for p in im.points2D]) for im in rec.images.values()])
-    lo, hi = corners.min(axis=0), corners.max(axis=0)
-    gx, gy = np.meshgrid(np.linspace(lo[0], hi[0], 40), np.linspace(lo[1], hi[1], 30))
-    grid = np.column_stack([gx.ravel(), gy.ravel()])
+    grid = _coverage_grid(rec)
     res = localize(model, LocalizeConfig(plots=False))
     out = res.reconstruction
     assert res.stats["images_localized"] == 24
@@ -444,10 +450,7 @@ def test_refine_recovers_the_opencv_calibration_from_a_guessed_pinhole(fisheye_m
     f = float(np.mean([cam.params[i] for i in cam.focal_length_idxs()]))
     f_ref = float(np.mean(truth.params[:2]))
     assert abs(f / f_ref - 1) <= 0.01, (f, f_ref)
-    corners = np.vstack([np.array([p.xy for p in im.points2D]) for im in ref.images.values()])
-    lo, hi = corners.min(axis=0), corners.max(axis=0)
-    gx, gy = np.meshgrid(np.linspace(lo[0], hi[0], 40), np.linspace(lo[1], hi[1], 30))
-    grid = np.column_stack([gx.ravel(), gy.ravel()])
+    grid = _coverage_grid(ref)
     assert grid_error_px(cam, truth, grid) <= 1.0, cam
     rot = [
         rotation_error_deg(im.cam_from_world().rotation.matrix(),
