@@ -103,7 +103,7 @@ def _bisect(
     best_not_central = False
     while len(steps) < options.max_lps:
         gap = eps_u - eps_l
-        if gap <= tol:
+        if gap <= tol * (1 + 1e-9):  # eps_u - tol as eps_l below: rounding
             break
         if options.scheme == "dinkelbach" and last_gain > 0.25 * gap:
             eps = max(eps_u - tol / 2, 0.5 * (eps_l + eps_u))
@@ -120,7 +120,13 @@ def _bisect(
             and eps_l > 0.0
             and gap < HYBRID_GAP * eps_u
         )
-        t, X, s, status, dt = lp.solve(eps, warm_simplex=warm)
+        # Undecided at eps (|s*| within the solver's accuracy: eps is next to eps*), the solver
+        # tries a lower level. Half a tolerance lower once the bracket is within 2 tolerances
+        # made a Zeno sequence (measured: 190 LPs on a 16k-observation scene, each infeasible
+        # answer moving eps_l half-way to eps_u - tol, never reaching it); eps_u - tol closes
+        # the bracket when infeasible, and is above eps_l (gap > tol).
+        retry = eps - tol / 2 if gap > 2 * tol else eps_u - tol
+        t, X, s, status, dt = lp.solve(eps, warm_simplex=warm, retry_eps=retry)
         eps = getattr(lp, "last_eps", eps)  # the level actually decided (see solve)
         if t is None and np.isnan(s):
             # undecided at the solver's accuracy: stop with the bracket so far (reported as

@@ -329,7 +329,13 @@ class _KnownRotationLP:
         row_upper = np.concatenate([np.where(void_row, INF, 0.0), np.full(m, INF)])
         return values, row_upper
 
-    def solve(self, eps: float, warm_simplex: bool = False, need_duals: bool = False):
+    def solve(
+        self,
+        eps: float,
+        warm_simplex: bool = False,
+        need_duals: bool = False,
+        retry_eps: float | None = None,
+    ):
         """Returns (t (ni, d), X (nj, 3), slack, status string, LP seconds).
 
         ``warm_simplex``: the primal slack LP by dual simplex started from the basis of the
@@ -338,7 +344,10 @@ class _KnownRotationLP:
         optimum: measured on hloc-sacre-coeur 0.06-0.1 s per LP against 1.1-1.4 s for the
         interior point method (the first, cold, solve ~2 s). Its vertex solutions have max
         residual ~eps (no tightening of the upper bound), so the bisection uses it only once the
-        bracket is narrow (``HYBRID_GAP``)."""
+        bracket is narrow (``HYBRID_GAP``).
+
+        ``retry_eps``: the lower level tried when the structured solver leaves eps undecided
+        (default eps - tolerance / 2; the bisection passes the level that closes its bracket)."""
         self.last_eps = eps
         self.last_not_central = False
         if warm_simplex:
@@ -351,6 +360,8 @@ class _KnownRotationLP:
                 # easier to decide (infeasible by a wider margin, or feasible: then eps* is
                 # lower still); the caller reads the level actually solved from last_eps.
                 lower = eps - 0.5 * self.options.tolerance
+                if retry_eps is not None and 0.0 < retry_eps < eps:
+                    lower = retry_eps
                 spent = self._structured_dt
                 if lower > 0:
                     out = self._solve_structured(lower, need_duals)
