@@ -13,8 +13,9 @@ tracks as ground truth). Scaling: wall and LP time of the radial solve against t
 observations. Outliers: BAL Ladybug's geometry with the same injection, then 2% of the
 observations moved to uniform random pixels; the whole command (LP with outlier removal by
 duality or by the witness rule, upgrade, bundle adjustment) against the truth: recall of the
-moved observations that are outliers of the true geometry (removed as outliers; and removed or
-dropped with an under-determined point), good observations removed, L-infinity, points within
+moved observations that are outliers of the true geometry (absent from the output model; removed
+by the LP's outlier rounds; removed or dropped with an under-determined point), good
+observations removed by the outlier rounds, L-infinity, points within
 the registration threshold, focal errors of the upgrade, final reprojection error, observations
 kept. Library code: returns figures; ``print_figures`` renders them.
 """
@@ -284,6 +285,13 @@ def evaluate_outliers(model, truth, method: str, seed: int, max_error: float = 4
     pruned = prune_views(np.arange(len(keys)), problem.obs_cam, problem.obs_point, cfg.min_views)
     in_lp[pruned] = True
     lost = removed | res.lp.dropped_obs
+    # Found: absent from the output model. An outlier the LP never saw (its point has too few
+    # views) or dropped with its point counts only if no later stage (triangulation with the
+    # full cameras, readmission within max_error) attached it again.
+    out_rec = res.reconstruction
+    attached_keys = {(int(el.image_id), int(el.point2D_idx))
+                     for p in out_rec.points3D.values() for el in p.track.elements}  # fmt: skip
+    attached = np.array([k in attached_keys for k in keys], bool)
     solved = np.flatnonzero(res.lp.point_solved)
     X_true = np.array([truth["X"][int(tracks.point3D_ids[k])] for k in solved]).reshape(-1, 3)
     reg = similarity_registration(res.lp.X[solved], X_true, seed=seed)
@@ -323,7 +331,9 @@ def evaluate_outliers(model, truth, method: str, seed: int, max_error: float = 4
         "lp_s": float(st["lp"]["lp_time"]),
         "lps": int(st["lp"]["num_lps"]),
         "outlier_lps": int(st["lp"]["outlier_lps"]),
-        "recall": float(removed[is_bad].mean()) if is_bad.any() else float("nan"),
+        "recall": float((~attached[is_bad]).mean()) if is_bad.any() else float("nan"),
+        "recall_lp": float(removed[is_bad].mean()) if is_bad.any() else float("nan"),
+        "outliers_attached": int((attached & is_bad).sum()),
         "recall_removed_or_dropped": float(lost[is_bad].mean()) if is_bad.any() else float("nan"),
         "outliers_in_lp": int((is_bad & in_lp).sum()),
         "recall_in_lp": float(removed[is_bad & in_lp].mean()) if (is_bad & in_lp).any() else 1.0,
@@ -439,7 +449,8 @@ OUTLIER_COLUMNS = (
     (
         ("method", "method", "{}"), ("wall s", "wall_s", "{:.1f}"), ("LP s", "lp_s", "{:.1f}"),
         ("LPs", "lps", "{}"), ("outlier LPs", "outlier_lps", "{}"),
-        ("recall", "recall", "{:.3f}"), ("recall in LP", "recall_in_lp", "{:.3f}"),
+        ("recall", "recall", "{:.3f}"), ("recall LP", "recall_lp", "{:.3f}"),
+        ("recall in LP", "recall_in_lp", "{:.3f}"),
         ("good removed", "good_removed", "{}"), ("good %", "good_removed_pct", "{:.2f}"),
         ("L-inf px", "linf_px", "{:.3g}"), ("pts reg %", "points_registered_pct", "{:.1f}"),
         ("determined %", "points_determined_pct", "{:.1f}"),

@@ -7,6 +7,8 @@ cameras, globally optimal in L-infinity (paper 002), then full cameras.
 * ``radial_ba``: the L2 radial bundle adjustment of the LP solution;
 * ``upgrade``: radial cameras -> full cameras (paper 001's solvers with R, t1, t2 known);
 * ``bundle_adjust``: the final Ceres bundle adjustment with the rotations held;
+* ``resect``: images the upgrade left out, resected on the adjusted points;
+* ``finish``: the filter and readmission of observations after the last adjustment;
 * ``pipeline``: ``known_rotation_sfm(model, config)``, the library entry point;
 * ``outputs``: folder in, folder out (``main``).
 """

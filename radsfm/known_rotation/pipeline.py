@@ -68,8 +68,10 @@ from radsfm.known_rotation.degeneracy import (
     axis_spread_deg,
     determined_points,
 )
+from radsfm.known_rotation.finish import filter_and_readmit, written_points
 from radsfm.known_rotation.problem import problem_from_model
 from radsfm.known_rotation.radial_ba import adjust_lp_solution
+from radsfm.known_rotation.resect import resect_images
 from radsfm.known_rotation.summary import bisection_stats
 from radsfm.known_rotation.summary import per_image as outliers_per_image
 from radsfm.known_rotation.upgrade import resolve_pinhole, upgrade_cameras
@@ -77,6 +79,7 @@ from radsfm.known_rotation.writing import (
     behind_cameras,
     complete_model,
     observation_errors,
+    point_xyz,
     set_poses,
     triangulate_with_cameras,
     unregister,
@@ -412,6 +415,17 @@ def _known_rotation_sfm(
             rec = guard_bundle_adjustment(
                 rec, before_ba, ba_images, cam_records, config, stats["ba"], warnings
             )
+            # Images still unregistered: resected on the adjusted points (``resect``).
+            todo = [int(i) for i in views.image_ids if int(i) not in ba_images]
+            resected = resect_images(rec, rec_in, views.image_ids, tracks.point3D_ids, problem,
+                                     todo, cam_records, config) if todo else []  # fmt: skip
+            ba_images += resected
+            stats["resected_after_ba"] = resected
+            if resected:
+                warnings.append(
+                    f"{len(resected)} camera(s) left out above were resected on the adjusted "
+                    "points and registered (cameras[].resected_on_adjusted_points)"
+                )
             # Points still missing (no two good rays before the adjustment, or not within
             # max_error of the upgraded cameras) triangulated with the adjusted cameras, then one
             # more adjustment (guarded as the first).
@@ -439,48 +453,23 @@ def _known_rotation_sfm(
                     cam = rec.images[c["image_id"]].camera
                     c["camera_params_after_ba"] = [float(v) for v in cam.params]
                     c["f_after_ba"] = float(cam.mean_focal_length())
-        Xa = np.zeros_like(X)
-        ids = tracks.point3D_ids
-        for k in np.flatnonzero(keep_point):
-            Xa[k] = rec.points3D[int(ids[k])].xyz
-        out.errors_after_ba = observation_errors(
-            rec, views.image_ids, obs_cam, problem.obs_point, xy, Xa, keep_obs_up
-        )
         if config.ba and ba_images:
-            # As COLMAP's mapper after each bundle adjustment: detach the observations whose
-            # reprojection error exceeds max_error (points left with < 2 are deleted).
-            big = keep_obs_up & ~(out.errors_after_ba <= config.max_error)
-            stats["observations_filtered_after_ba"] = int(big.sum())
-            if big.sum() > 0.5 * max(int(keep_obs_up.sum()), 1):
-                warnings.append(
-                    f"the bundle adjustment left {int(big.sum())} of {int(keep_obs_up.sum())} "
-                    f"observations above {config.max_error:g} px (detached): the distortion "
-                    "model cannot fit these cameras; "
-                    + (
-                        "try another --camera-model or a richer --distortion"
-                        if config.distortion == "auto" or config.camera_model
-                        else "try --distortion auto or another model"
-                    )
-                )
-            if big.any():
-                keep_point = detach_observations(rec, tracks, keep_point, keep_obs, big)
-                keep_obs &= ~big & keep_point[problem.obs_point]
-                keep_obs_up &= keep_obs
-                out.errors_after_ba[~keep_obs_up] = np.nan
+            keep_point, keep_obs, keep_obs_up, out.errors_after_ba = filter_and_readmit(
+                rec, tracks, views.image_ids, problem, keep_point, keep_obs, keep_obs_up, config,
+                stats, warnings,
+            )  # fmt: skip
+        else:
+            Xa = np.nan_to_num(point_xyz(rec, tracks.point3D_ids)[0])
+            out.errors_after_ba = observation_errors(
+                rec, views.image_ids, obs_cam, problem.obs_point, xy, Xa, keep_obs_up
+            )
         stats["reprojection_error_after_ba_px"] = error_stats(out.errors_after_ba[keep_obs_up])
     # Points for the PLY, coloured by mean reprojection error (radial residual with no_upgrade).
-    ids_w = np.array(sorted(rec.points3D.keys()), dtype=np.int64)
-    out.point_xyz = np.array([rec.points3D[int(p)].xyz for p in ids_w]).reshape(-1, 3)
     per_obs = out.errors_after_ba if out.errors_after_ba is not None else lp.residuals
-    owner = problem.obs_point
-    fin = np.isfinite(per_obs) & keep_obs
-    s = np.bincount(owner[fin], per_obs[fin], minlength=problem.num_points)
-    n = np.bincount(owner[fin], minlength=problem.num_points)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        mean = s / n
-    index = {int(p): k for k, p in enumerate(tracks.point3D_ids)}
-    out.point_errors = np.array([mean[index[int(p)]] for p in ids_w])
-    stats["points_written"] = int(rec.num_points3D())  # after the post-BA filter
+    out.point_xyz, out.point_errors = written_points(rec, tracks, problem.obs_point, per_obs,
+                                                     keep_obs)  # fmt: skip
+    stats["points_written"] = int(rec.num_points3D())  # after the post-BA filter and readmission
+    stats["upgraded_cameras"] = int(sum(bool(c["upgraded"]) for c in cam_records))
     stats["observations_written"] = int(sum(p.track.length() for p in rec.points3D.values()))
     per_image = stats["outliers_removed_per_image"]
     for c in cam_records:

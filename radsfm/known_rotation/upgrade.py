@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -24,20 +25,32 @@ from radsfm.rational import auto_scores, model_codes, paper_name, parse_distorti
 from radsfm.report.stats import error_stats
 
 
+@dataclass(frozen=True)
+class CameraObservations:
+    """One camera's observations for its upgrade: pixels, their points, the radial pose (input
+    rotation R, t1, t2), the principal point and the normalisation scale of the solvers."""
+
+    xy: np.ndarray  # (n, 2) pixels
+    X: np.ndarray  # (n, 3) points
+    R: np.ndarray  # (3, 3)
+    t12: np.ndarray  # (2,)
+    pp: np.ndarray  # (2,)
+    scale: float  # half the image diagonal (px)
+
+    def subset(self, m: np.ndarray) -> CameraObservations:
+        return CameraObservations(self.xy[m], self.X[m], self.R, self.t12, self.pp, self.scale)
+
+
 def upgrade_camera(
     code_req: str,
-    xy: np.ndarray,
-    X: np.ndarray,
-    R: np.ndarray,
-    t12: np.ndarray,
-    pp: np.ndarray,
-    scale: float,
+    obs: CameraObservations,
     candidates: list[str] | tuple[str, ...],
     max_error: float,
     auto_penalty: float,
 ) -> tuple[dict[str, Any] | None, dict[str, Any]]:
     """Best upgrade of one camera (``code_req`` or, for 'auto', the ``candidates`` compared by
     ``rational.auto_scores``); returns (solution or None, info)."""
+    xy, X, R, t12, pp, scale = obs.xy, obs.X, obs.R, obs.t12, obs.pp, obs.scale
     codes = model_codes(code_req, candidates, "known_rotation.candidates")
     xn = np.ascontiguousarray((xy - pp) / scale)
     Xc = np.ascontiguousarray(X, dtype=np.float64)
@@ -88,15 +101,7 @@ def upgrade_camera(
 
 
 def refit_on_inliers(
-    sol: dict[str, Any],
-    code_req: str,
-    xy: np.ndarray,
-    X: np.ndarray,
-    R: np.ndarray,
-    t12: np.ndarray,
-    pp: np.ndarray,
-    scale: float,
-    config: KnownRotationConfig,
+    sol: dict[str, Any], code_req: str, obs: CameraObservations, config: KnownRotationConfig
 ) -> dict[str, Any]:
     """One re-solve of an upgrade on the observations it fits within max(max_error, 3 x its
     median pixel error): an observation on its radial line can still be far off along it (the
@@ -110,12 +115,13 @@ def refit_on_inliers(
     inl = e <= max(config.max_error, 3.0 * float(np.median(e[fin])))
     if inl.all() or inl.sum() < config.min_observations:
         return sol
-    new, _ = upgrade_camera(code_req, xy[inl], X[inl], R, t12, pp, scale, config.candidates,
-                            config.max_error, config.auto_penalty)  # fmt: skip
+    new, _ = upgrade_camera(code_req, obs.subset(inl), config.candidates, config.max_error,
+                            config.auto_penalty)  # fmt: skip
     if new is None:
         return sol
-    uv, valid = project(X, R, new["t"], new["f"], new["mu"], new["lambda"], new["code"], pp)
-    e2 = np.where(valid, np.linalg.norm(np.nan_to_num(uv) - xy, axis=1), np.inf)
+    uv, valid = project(obs.X, obs.R, new["t"], new["f"], new["mu"], new["lambda"], new["code"],
+                        obs.pp)  # fmt: skip
+    e2 = np.where(valid, np.linalg.norm(np.nan_to_num(uv) - obs.xy, axis=1), np.inf)
     if not np.sqrt(np.mean(e2[inl] ** 2)) < np.sqrt(np.mean(e[inl] ** 2)):
         return sol
     return {**new, "errors": e2, "refit": True}
@@ -254,6 +260,86 @@ def resolve_pinhole(rec: pycolmap.Reconstruction, image_id: int) -> bool:
     return True
 
 
+def upgrade_one(
+    code_req: str,
+    obs: CameraObservations,
+    width: int,
+    height: int,
+    f_input: float,
+    config: KnownRotationConfig,
+    rec_i: dict[str, Any],
+) -> dict[str, Any] | None:
+    """The upgrade of one camera on its observations: paper 001's solvers (``upgrade_camera``),
+    one re-solve on its inliers, then the checks (focal length within ``focal_range`` x the
+    diagonal, determined by the data: ``focal_rel_std``) with the pinhole fallbacks. Returns the
+    solution or None (``rec_i["reason"]`` says why); ``rec_i`` gets the report entries."""
+    sol, info = upgrade_camera(code_req, obs, config.candidates, config.max_error,
+                               config.auto_penalty)  # fmt: skip
+    rec_i.update(info)
+    if sol is not None:
+        sol = refit_on_inliers(sol, code_req, obs, config)
+        rec_i["refit_on_inliers"] = bool(sol.get("refit"))
+    diag = math.hypot(width, height)
+    lo, hi = config.focal_range
+    if sol is not None and not lo * diag <= sol["f"] <= hi * diag:
+        rec_i["implausible_focal_px"] = sol["f"]
+        sol = None  # the data do not determine a usable camera: try the pinhole fallback
+    if sol is not None:
+        rel = focal_rel_std(sol, obs.xy, obs.X, obs.R, obs.pp)
+        rec_i["focal_rel_std"] = rel
+        if not rel <= config.max_focal_rel_std:
+            rec_i["undetermined_focal_px"] = sol["f"]
+            sol = None  # f not determined by the data (e.g. against t3): pinhole fallback
+    if sol is None:
+        sol = pinhole_upgrade(obs.xy, obs.X, obs.R, obs.t12, obs.pp, f_input,
+                              config.max_focal_rel_std)  # fmt: skip
+        if sol is not None and not lo * diag <= sol["f"] <= hi * diag:
+            rec_i["implausible_focal_px"] = sol["f"]
+            sol = None
+        rec_i["fallback"] = sol["fallback"] if sol is not None else None
+    if sol is None:
+        rec_i["reason"] = (
+            f"upgrade_ill_posed (focal length {rec_i['implausible_focal_px']:.4g} px outside "
+            f"focal_range [{lo:g}, {hi:g}] x the image diagonal)"
+            if "implausible_focal_px" in rec_i
+            else "upgrade_ill_posed (no valid solution)"
+        )
+    return sol
+
+
+def colmap_camera(
+    sol: dict[str, Any],
+    Xc: np.ndarray,
+    errors: np.ndarray,
+    pp: np.ndarray,
+    width: int,
+    height: int,
+    target: str,
+    config: KnownRotationConfig,
+    rec_i: dict[str, Any],
+) -> pycolmap.Camera | None:
+    """The COLMAP camera of an upgrade (``camera_for``; ``Xc``: its points in camera
+    coordinates, ``errors`` their pixel errors), the record marked upgraded; None (with the
+    reason) if the conversion fails."""
+    try:
+        cam, fit = camera_for(sol["code"], sol["f"], sol["mu"], sol["lambda"], pp, width, height,
+                              Xc, target, config.fit_grid)  # fmt: skip
+    except (RuntimeError, ValueError, np.linalg.LinAlgError) as e:
+        rec_i["reason"] = f"camera_conversion_failed ({type(e).__name__}: {e})"
+        return None
+    rec_i.update(
+        upgraded=True,
+        distortion=paper_name(sol["code"]),
+        f=sol["f"],
+        mu=sol["mu"],
+        **{"lambda": sol["lambda"]},
+        t3=float(sol["t"][2]),
+        upgrade_error_px=error_stats(errors),
+        **fit,
+    )
+    return cam
+
+
 def upgrade_cameras(
     rec_in: pycolmap.Reconstruction,
     image_ids: np.ndarray,
@@ -316,39 +402,10 @@ def upgrade_cameras(
             rec_i["reason"] = f"too_few_observations ({int(m.sum())} < {config.min_observations})"
             continue
         Xi = X[problem.obs_point[m]]
-        sol, info = upgrade_camera(
-            code_req, xy[m], Xi, R, t12, pp, scale,
-            config.candidates, config.max_error, config.auto_penalty,
-        )  # fmt: skip
-        rec_i.update(info)
-        if sol is not None:
-            sol = refit_on_inliers(sol, code_req, xy[m], Xi, R, t12, pp, scale, config)
-            rec_i["refit_on_inliers"] = bool(sol.get("refit"))
-        diag = math.hypot(width, height)
-        lo, hi = config.focal_range
-        if sol is not None and not lo * diag <= sol["f"] <= hi * diag:
-            rec_i["implausible_focal_px"] = sol["f"]
-            sol = None  # the data do not determine a usable camera: try the pinhole fallback
-        if sol is not None:
-            rel = focal_rel_std(sol, xy[m], Xi, R, pp)
-            rec_i["focal_rel_std"] = rel
-            if not rel <= config.max_focal_rel_std:
-                rec_i["undetermined_focal_px"] = sol["f"]
-                sol = None  # f not determined by the data (e.g. against t3): pinhole fallback
+        obs = CameraObservations(xy[m], Xi, R, t12, pp, scale)
+        sol = upgrade_one(code_req, obs, width, height, float(cam_in.mean_focal_length()),
+                          config, rec_i)  # fmt: skip
         if sol is None:
-            sol = pinhole_upgrade(xy[m], Xi, R, t12, pp, float(cam_in.mean_focal_length()),
-                                  config.max_focal_rel_std)  # fmt: skip
-            if sol is not None and not lo * diag <= sol["f"] <= hi * diag:
-                rec_i["implausible_focal_px"] = sol["f"]
-                sol = None
-            rec_i["fallback"] = sol["fallback"] if sol is not None else None
-        if sol is None:
-            rec_i["reason"] = (
-                f"upgrade_ill_posed (focal length {rec_i['implausible_focal_px']:.4g} px outside "
-                f"focal_range [{lo:g}, {hi:g}] x the image diagonal)"
-                if "implausible_focal_px" in rec_i
-                else "upgrade_ill_posed (no valid solution)"
-            )
             continue
         Xc = Xi @ R.T + sol["t"]
         # A radial camera does not see depth: a few LP points may come out behind the upgraded
@@ -364,22 +421,10 @@ def upgrade_cameras(
         if bad.any():
             use[np.flatnonzero(m)[bad]] = False
             rec_i["observations_detached_upgrade"] = int(bad.sum())
-        try:
-            cam, fit = camera_for(sol["code"], sol["f"], sol["mu"], sol["lambda"], pp, width,
-                                  height, Xc[~bad], target, config.fit_grid)  # fmt: skip
-        except (RuntimeError, ValueError, np.linalg.LinAlgError) as e:
-            rec_i["reason"] = f"camera_conversion_failed ({type(e).__name__}: {e})"
+        cam = colmap_camera(sol, Xc[~bad], sol["errors"][~bad], pp, width, height, target,
+                            config, rec_i)  # fmt: skip
+        if cam is None:
             continue
-        rec_i.update(
-            upgraded=True,
-            distortion=paper_name(sol["code"]),
-            f=sol["f"],
-            mu=sol["mu"],
-            **{"lambda": sol["lambda"]},
-            t3=float(sol["t"][2]),
-            upgrade_error_px=error_stats(sol["errors"][~bad]),
-            **fit,
-        )
         pose = pycolmap.Rigid3d(rot_in, sol["t"])
         poses[iid] = pose
         new_cams[iid] = (cam, pose)
