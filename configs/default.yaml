@@ -136,7 +136,7 @@ known_rotation:
   duality_rounds: 5
   # outliers: duality: a slack counts as positive above this x the median |v| (scale)
   duality_tol: 0.001
-  # outliers: duality: observations removed by a round that the final max_error-feasible solution fits within max_error are put back
+  # outliers: duality: observations removed by a round that the first max_error-feasible solution fits within max_error are put back (points left with no LP observation triangulated against its cameras), then those the optimum fits (bisection resumed)
   readmit: true
   # bisection or dinkelbach (upper bound updates)
   scheme: bisection

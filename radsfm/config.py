@@ -447,8 +447,9 @@ class KnownRotationConfig:
     )
     readmit: bool = _opt(
         True,
-        "outliers: duality: observations removed by a round that the final max_error-feasible "
-        "solution fits within max_error are put back",
+        "outliers: duality: observations removed by a round that the first max_error-feasible "
+        "solution fits within max_error are put back (points left with no LP observation "
+        "triangulated against its cameras), then those the optimum fits (bisection resumed)",
     )
     scheme: str = _opt("bisection", "bisection or dinkelbach (upper bound updates)")
     box: float = _opt(1e3, "LP box |t|, |X| <= box (the cheirality bound sets the scale >= 1)")

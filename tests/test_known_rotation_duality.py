@@ -277,3 +277,71 @@ def test_focal_rel_std_flags_undetermined_focal():
         xy = uv + rng.normal(size=uv.shape) * 0.5
         rel = focal_rel_std(sol, xy, X, R, pp)
         assert (rel < 0.01) if expect_small else (rel > 0.1), rel
+
+
+def test_readmitted_observations_fit_and_the_optimum_holds_for_the_final_set():
+    """Readmission after the duality rounds (at the first feasible solution, points left with
+    no LP observation triangulated against its cameras, then at the optimum with the bisection
+    resumed): every readmitted observation is fitted within max_error by the final solution,
+    and the bracket of the final L-infinity is that of the final set (independent LPs)."""
+    problem, truth = make_scene(10, 120, seed=2, outlier_frac=0.04)
+    r = radial_residuals(truth["R"], truth["t"][:, :2], truth["X"], problem.obs_cam,
+                         problem.obs_point, problem.centred())  # fmt: skip
+    bad = truth["outlier"] & ~(r <= 4.0)
+    cfg = KnownRotationConfig(max_error=4.0, tolerance=1e-2)
+    res = solve_known_rotation(problem, cfg)
+    back = res.readmitted
+    assert len(back) > 0
+    assert np.all(res.obs_used[back]) and not np.isin(back, res.outliers).any()
+    assert np.all(res.residuals[back] <= 4.0 + 1e-6)
+    assert sum(r.get("readmitted", 0) for r in res.outlier_rounds) == len(back)
+    # A readmitted observation is not an injected outlier of the truth (within max_error of
+    # the final solution, far from its true line: none here).
+    assert not bad[back].any()
+    # The final eps bracket holds for the final set: feasible at eps, infeasible at its lower
+    # bound (an independent row-by-row LP).
+    from .test_known_rotation import independent_feasible
+
+    used = np.flatnonzero(res.obs_used)
+    comp = res.components[0]
+    assert len(res.components) == 1 and comp.eps - comp.eps_lower <= cfg.tolerance + 1e-9
+    assert independent_feasible(problem, comp.eps * (1 + 1e-6), used)
+    assert not independent_feasible(problem, comp.eps_lower * (1 - 1e-6), used)
+
+
+def test_dropped_points_are_triangulated_against_fixed_cameras():
+    """``outliers.triangulate_dropped`` with the true cameras: points from their radial views,
+    a gross outlier among a point's views left out (unless the point can move to fit it within
+    max_error), every returned observation fitted within max_error by the returned point."""
+    from radsfm.known_rotation.outliers import triangulate_dropped
+    from radsfm.known_rotation.problem import KnownRotationProblem
+
+    problem, truth = make_scene(12, 60, seed=4, noise=0.0)
+    xy = problem.obs_xy.copy()
+    views = np.bincount(problem.obs_point, minlength=problem.num_points)
+    order = np.argsort(problem.obs_point, kind="stable")
+    first = np.searchsorted(problem.obs_point[order], np.arange(problem.num_points))
+    # One gross outlier on every other point with >= 5 views: its first observation moved.
+    hit = np.flatnonzero(views >= 5)[::2]
+    moved = order[first[hit]]
+    xy[moved] += 200.0
+    p2 = KnownRotationProblem(problem.R, problem.principal_point, problem.obs_cam,
+                              problem.obs_point, xy, problem.num_points)  # fmt: skip
+    cand = np.arange(problem.num_observations)
+    t12 = truth["t"][:, :2]
+    back, X = triangulate_dropped(p2, 4.0, 3, cand, np.arange(problem.num_cameras), t12)
+    got = np.array(sorted(X))
+    assert np.all(views[got] >= 3) and len(got) >= 0.8 * np.sum(views >= 3)
+    # Points without an outlier: their true positions (no noise), every view returned.
+    clean = got[~np.isin(got, hit)]
+    assert len(clean) > 0
+    assert np.allclose(np.array([X[j] for j in clean]), truth["X"][clean], atol=1e-6)
+    assert np.isin(cand[np.isin(problem.obs_point, clean)], back).all()
+    # Most outliers left out; what is returned is fitted within max_error by its point.
+    assert np.isin(moved, back).mean() < 0.2
+    Xa = np.zeros((problem.num_points, 3))
+    Xa[got] = np.array([X[j] for j in got])
+    r = radial_residuals(problem.R, t12, Xa, p2.obs_cam[back], p2.obs_point[back],
+                         p2.centred()[back])  # fmt: skip
+    assert np.all(r <= 4.0) and np.all(np.isin(p2.obs_point[back], got))
+    assert np.all(np.bincount(p2.obs_point[back], minlength=problem.num_points)[got] >= 3)

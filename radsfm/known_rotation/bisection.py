@@ -12,6 +12,7 @@ The rules and what each guarantees: ``known_rotation.outliers``.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass, field
 
@@ -26,7 +27,7 @@ from radsfm.known_rotation.lp import (
     LPStep,
     _KnownRotationLP,
 )
-from radsfm.known_rotation.outliers import positive_slacks, readmit_fitted
+from radsfm.known_rotation.outliers import positive_slacks, readmit_removed
 from radsfm.known_rotation.problem import (
     KnownRotationProblem,
     graph_components,
@@ -55,6 +56,7 @@ def _bisect(
     eps_upper: float,
     init: tuple[np.ndarray, np.ndarray] | None,
     steps: list[LPStep] | None = None,
+    eps_lower: float = 0.0,
 ) -> _Bisection:
     """Algorithm 1 with the upper bound tightened to each solution's max residual.
 
@@ -66,7 +68,7 @@ def _bisect(
     """
     tol = options.tolerance
     steps = [] if steps is None else steps
-    eps_l = 0.0
+    eps_l = eps_lower  # a known lower bound (infeasible level), or none
     eps_u = eps_upper
     best_t: np.ndarray | None = None
     best_X: np.ndarray | None = None
@@ -313,18 +315,10 @@ def solve_known_rotation(
             num_lps += 1
             lp_time += sol.lp_time
             bad_local, scale = positive_slacks(lp, sol, options.duality_tol)
-            round_log.append(
-                {
-                    "method": "duality",
-                    "round": rounds,
-                    "observations": int(len(obs)),
-                    "l1_objective": sol.objective,
-                    "scale": scale,
-                    "removed": int(len(bad_local)),
-                    "lp_time_s": sol.lp_time,
-                    "status": sol.status,
-                }
-            )
+            round_log.append({"method": "duality", "round": rounds, "observations": int(len(obs)),
+                              "l1_objective": sol.objective, "scale": scale,
+                              "removed": int(len(bad_local)), "lp_time_s": sol.lp_time,
+                              "status": sol.status})  # fmt: skip
             if len(bad_local):
                 bad = obs[bad_local]
                 outliers.append(bad)
@@ -346,18 +340,14 @@ def solve_known_rotation(
             # No slack: the LP at max_error is feasible and the L1 solution (a central point
             # of the feasible set) is the bisection's first upper bound.
             if options.readmit and removed_l1.any():
-                back = readmit_fitted(
-                    problem, model, options.max_error, removed_l1, ucam, upt, sol.t, sol.X
+                flags = (removed_l1, readmitted, dropped_obs)
+                obs2, upt, X2, n_back, n_tri = readmit_removed(
+                    problem, model, options, flags, obs, ucam, upt, sol.t, sol.X, triangulate=True
                 )
-                if len(back):
-                    removed_l1[back] = False
-                    readmitted[back] = True
-                    dropped_obs[back] = False
-                    # Their cameras and points are in the component: the local indices, and
-                    # so sol.t and sol.X, are unchanged.
-                    obs = np.union1d(obs, back)
+                if n_back:
+                    obs, sol = obs2, dataclasses.replace(sol, X=X2)
                     lp = _component_lp(problem, options, model, obs, x_all)
-                    round_log[-1]["readmitted"] = int(len(back))
+                    round_log[-1].update(readmitted=n_back, readmitted_triangulated=n_tri)
             rmax = float(np.max(lp.residuals(sol.t, sol.X)))
             steps.append(
                 LPStep(
@@ -408,16 +398,9 @@ def solve_known_rotation(
                         )
                 bad = obs[bad_local]
                 outliers.append(bad)
-                round_log.append(
-                    {
-                        "method": "witness",
-                        "round": rounds,
-                        "observations": int(len(obs)),
-                        "removed": int(len(bad)),
-                        "lp_time_s": dt,
-                        "status": status,
-                    }
-                )
+                round_log.append({"method": "witness", "round": rounds,
+                                  "observations": int(len(obs)), "removed": int(len(bad)),
+                                  "lp_time_s": dt, "status": status})  # fmt: skip
                 rest = prune_views(np.setdiff1d(obs, bad), cam, pt, options.min_views)
                 dropped_obs[np.setdiff1d(obs, np.concatenate([rest, bad]))] = True
                 full_t = np.full((problem.num_cameras, d), np.nan)
@@ -428,6 +411,21 @@ def solve_known_rotation(
                     work.append((comp, rounds + 1, (full_t, full_X)))
                 continue
         b = _bisect(lp, options, eps_u, init)
+        if options.readmit and removed_l1.any():
+            # The optimum fits tighter than the first feasible solution: the removed
+            # observations it fits within max_error are put back and the bisection resumed from
+            # it (its lower bound holds for the larger set: the optimum can only grow).
+            flags = (removed_l1, readmitted, dropped_obs)
+            obs, _, _, n_back, _ = readmit_removed(
+                problem, model, options, flags, obs, ucam, upt, b.t, b.X, triangulate=False
+            )
+            if n_back:
+                lp = _component_lp(problem, options, model, obs, x_all)
+                round_log.append({"method": "readmit at the optimum", "readmitted": n_back})
+                first = b.steps
+                b = _bisect(lp, options, float(np.max(lp.residuals(b.t, b.X))), (b.t, b.X),
+                            eps_lower=b.eps_lower)  # fmt: skip
+                b.steps = first + b.steps
         num_lps += len(b.steps)
         lp_time += sum(st.lp_time for st in b.steps)
         t_out[ucam], X_out[upt] = b.t, b.X
