@@ -57,6 +57,7 @@ def _bisect(
     init: tuple[np.ndarray, np.ndarray] | None,
     steps: list[LPStep] | None = None,
     eps_lower: float = 0.0,
+    probe: float | None = None,
 ) -> _Bisection:
     """Algorithm 1 with the upper bound tightened to each solution's max residual.
 
@@ -107,7 +108,9 @@ def _bisect(
         gap = eps_u - eps_l
         if gap <= tol * (1 + 1e-9):  # eps_u - tol as eps_l below: rounding
             break
-        if options.scheme == "dinkelbach" and last_gain > 0.25 * gap:
+        if probe is not None and eps_l < probe < eps_u:
+            eps, probe = probe, None  # the caller's first level
+        elif options.scheme == "dinkelbach" and last_gain > 0.25 * gap:
             eps = max(eps_u - tol / 2, 0.5 * (eps_l + eps_u))
         elif eps_l <= 0.0:
             eps = eps_u / 4  # no lower bound yet: descend fast (eps* is usually ~1 px)
@@ -414,7 +417,8 @@ def solve_known_rotation(
         if options.readmit and removed_l1.any():
             # The optimum fits tighter than the first feasible solution: the removed
             # observations it fits within max_error are put back and the bisection resumed from
-            # it (its lower bound holds for the larger set: the optimum can only grow).
+            # it (its lower bound holds for the larger set: the optimum can only grow), first at
+            # lower bound + tolerance (the readmitted rarely raise the optimum: then one LP).
             flags = (removed_l1, readmitted, dropped_obs)
             obs, _, _, n_back, _ = readmit_removed(
                 problem, model, options, flags, obs, ucam, upt, b.t, b.X, triangulate=False
@@ -422,9 +426,9 @@ def solve_known_rotation(
             if n_back:
                 lp = _component_lp(problem, options, model, obs, x_all)
                 round_log.append({"method": "readmit at the optimum", "readmitted": n_back})
-                first = b.steps
+                first, lo = b.steps, b.eps_lower
                 b = _bisect(lp, options, float(np.max(lp.residuals(b.t, b.X))), (b.t, b.X),
-                            eps_lower=b.eps_lower)  # fmt: skip
+                            eps_lower=lo, probe=lo + options.tolerance)  # fmt: skip
                 b.steps = first + b.steps
         num_lps += len(b.steps)
         lp_time += sum(st.lp_time for st in b.steps)
