@@ -126,7 +126,10 @@ def resect_images(
         R = problem.R[k]
         radial = radial_translation(R, X, xy - pp, config.max_error, seed=int(config.seed))
         if radial is None or radial[1].sum() < config.min_observations:
-            rec_i["resection"] = "no radial pose on the adjusted points"
+            fit = 0 if radial is None else int(radial[1].sum())
+            rec_i["resection"] = (
+                f"no radial pose on the adjusted points ({fit} of {int(m.sum())} within max_error)"
+            )
             continue
         t12, inl = radial
         cam_in = rec_in.images[iid].camera
