@@ -12,6 +12,7 @@ The rules and what each guarantees: ``known_rotation.outliers``.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass, field
 
@@ -26,7 +27,7 @@ from radsfm.known_rotation.lp import (
     LPStep,
     _KnownRotationLP,
 )
-from radsfm.known_rotation.outliers import positive_slacks, readmit_fitted
+from radsfm.known_rotation.outliers import positive_slacks, readmit_removed
 from radsfm.known_rotation.problem import (
     KnownRotationProblem,
     graph_components,
@@ -55,6 +56,8 @@ def _bisect(
     eps_upper: float,
     init: tuple[np.ndarray, np.ndarray] | None,
     steps: list[LPStep] | None = None,
+    eps_lower: float = 0.0,
+    probe: float | None = None,
 ) -> _Bisection:
     """Algorithm 1 with the upper bound tightened to each solution's max residual.
 
@@ -66,7 +69,7 @@ def _bisect(
     """
     tol = options.tolerance
     steps = [] if steps is None else steps
-    eps_l = 0.0
+    eps_l = eps_lower  # a known lower bound (infeasible level), or none
     eps_u = eps_upper
     best_t: np.ndarray | None = None
     best_X: np.ndarray | None = None
@@ -103,9 +106,11 @@ def _bisect(
     best_not_central = False
     while len(steps) < options.max_lps:
         gap = eps_u - eps_l
-        if gap <= tol:
+        if gap <= tol * (1 + 1e-9):  # eps_u - tol as eps_l below: rounding
             break
-        if options.scheme == "dinkelbach" and last_gain > 0.25 * gap:
+        if probe is not None and eps_l < probe < eps_u:
+            eps, probe = probe, None  # the caller's first level
+        elif options.scheme == "dinkelbach" and last_gain > 0.25 * gap:
             eps = max(eps_u - tol / 2, 0.5 * (eps_l + eps_u))
         elif eps_l <= 0.0:
             eps = eps_u / 4  # no lower bound yet: descend fast (eps* is usually ~1 px)
@@ -120,7 +125,13 @@ def _bisect(
             and eps_l > 0.0
             and gap < HYBRID_GAP * eps_u
         )
-        t, X, s, status, dt = lp.solve(eps, warm_simplex=warm)
+        # Undecided at eps (|s*| within the solver's accuracy: eps is next to eps*), the solver
+        # tries a lower level. Half a tolerance lower once the bracket is within 2 tolerances
+        # made a Zeno sequence (measured: 190 LPs on a 16k-observation scene, each infeasible
+        # answer moving eps_l half-way to eps_u - tol, never reaching it); eps_u - tol closes
+        # the bracket when infeasible, and is above eps_l (gap > tol).
+        retry = eps - tol / 2 if gap > 2 * tol else eps_u - tol
+        t, X, s, status, dt = lp.solve(eps, warm_simplex=warm, retry_eps=retry)
         eps = getattr(lp, "last_eps", eps)  # the level actually decided (see solve)
         if t is None and np.isnan(s):
             # undecided at the solver's accuracy: stop with the bracket so far (reported as
@@ -307,18 +318,10 @@ def solve_known_rotation(
             num_lps += 1
             lp_time += sol.lp_time
             bad_local, scale = positive_slacks(lp, sol, options.duality_tol)
-            round_log.append(
-                {
-                    "method": "duality",
-                    "round": rounds,
-                    "observations": int(len(obs)),
-                    "l1_objective": sol.objective,
-                    "scale": scale,
-                    "removed": int(len(bad_local)),
-                    "lp_time_s": sol.lp_time,
-                    "status": sol.status,
-                }
-            )
+            round_log.append({"method": "duality", "round": rounds, "observations": int(len(obs)),
+                              "l1_objective": sol.objective, "scale": scale,
+                              "removed": int(len(bad_local)), "lp_time_s": sol.lp_time,
+                              "status": sol.status})  # fmt: skip
             if len(bad_local):
                 bad = obs[bad_local]
                 outliers.append(bad)
@@ -340,18 +343,14 @@ def solve_known_rotation(
             # No slack: the LP at max_error is feasible and the L1 solution (a central point
             # of the feasible set) is the bisection's first upper bound.
             if options.readmit and removed_l1.any():
-                back = readmit_fitted(
-                    problem, model, options.max_error, removed_l1, ucam, upt, sol.t, sol.X
+                flags = (removed_l1, readmitted, dropped_obs)
+                obs2, upt, X2, n_back, n_tri = readmit_removed(
+                    problem, model, options, flags, obs, ucam, upt, sol.t, sol.X, triangulate=True
                 )
-                if len(back):
-                    removed_l1[back] = False
-                    readmitted[back] = True
-                    dropped_obs[back] = False
-                    # Their cameras and points are in the component: the local indices, and
-                    # so sol.t and sol.X, are unchanged.
-                    obs = np.union1d(obs, back)
+                if n_back:
+                    obs, sol = obs2, dataclasses.replace(sol, X=X2)
                     lp = _component_lp(problem, options, model, obs, x_all)
-                    round_log[-1]["readmitted"] = int(len(back))
+                    round_log[-1].update(readmitted=n_back, readmitted_triangulated=n_tri)
             rmax = float(np.max(lp.residuals(sol.t, sol.X)))
             steps.append(
                 LPStep(
@@ -402,16 +401,9 @@ def solve_known_rotation(
                         )
                 bad = obs[bad_local]
                 outliers.append(bad)
-                round_log.append(
-                    {
-                        "method": "witness",
-                        "round": rounds,
-                        "observations": int(len(obs)),
-                        "removed": int(len(bad)),
-                        "lp_time_s": dt,
-                        "status": status,
-                    }
-                )
+                round_log.append({"method": "witness", "round": rounds,
+                                  "observations": int(len(obs)), "removed": int(len(bad)),
+                                  "lp_time_s": dt, "status": status})  # fmt: skip
                 rest = prune_views(np.setdiff1d(obs, bad), cam, pt, options.min_views)
                 dropped_obs[np.setdiff1d(obs, np.concatenate([rest, bad]))] = True
                 full_t = np.full((problem.num_cameras, d), np.nan)
@@ -422,6 +414,22 @@ def solve_known_rotation(
                     work.append((comp, rounds + 1, (full_t, full_X)))
                 continue
         b = _bisect(lp, options, eps_u, init)
+        if options.readmit and removed_l1.any():
+            # The optimum fits tighter than the first feasible solution: the removed
+            # observations it fits within max_error are put back and the bisection resumed from
+            # it (its lower bound holds for the larger set: the optimum can only grow), first at
+            # lower bound + tolerance (the readmitted rarely raise the optimum: then one LP).
+            flags = (removed_l1, readmitted, dropped_obs)
+            obs, _, _, n_back, _ = readmit_removed(
+                problem, model, options, flags, obs, ucam, upt, b.t, b.X, triangulate=False
+            )
+            if n_back:
+                lp = _component_lp(problem, options, model, obs, x_all)
+                round_log.append({"method": "readmit at the optimum", "readmitted": n_back})
+                first, lo = b.steps, b.eps_lower
+                b = _bisect(lp, options, float(np.max(lp.residuals(b.t, b.X))), (b.t, b.X),
+                            eps_lower=lo, probe=lo + options.tolerance)  # fmt: skip
+                b.steps = first + b.steps
         num_lps += len(b.steps)
         lp_time += sum(st.lp_time for st in b.steps)
         t_out[ucam], X_out[upt] = b.t, b.X
