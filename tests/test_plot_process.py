@@ -121,7 +121,7 @@ def test_a_job_the_child_cannot_draw_is_drawn_by_the_parent(tmp_path, monkeypatc
 
 
 @in_fresh_process
-def test_parent_child_and_helper_share_many_jobs_each_drawn_once(tmp_path):
+def test_parent_and_child_share_many_jobs_each_drawn_once(tmp_path):
     n = 16
     with plot_process.plots_off_critical_path(True) as proc:
         for k in range(n):
@@ -129,34 +129,11 @@ def test_parent_child_and_helper_share_many_jobs_each_drawn_once(tmp_path):
         timings = proc.finish()
     owners = [(tmp_path / f"{k}.txt").read_text().split() for k in range(n)]
     assert all(len(o) == 1 for o in owners)  # every job drawn exactly once
-    pids = [int(o[0]) for o in owners]
-    by_child = [p == proc.pid for p in pids]
-    assert by_child[0] and not all(by_child)
-    assert by_child == sorted(by_child, reverse=True)  # the child from the start, others the end
-    assert PARENT in pids
-    assert len(set(pids) - {PARENT, proc.pid}) <= 1  # and at most one helper of the child
-    assert timings["plots_s"] >= n * 0.15  # the drawing time of all the processes
-
-
-@in_fresh_process
-def test_the_childs_helper_draws_waiting_jobs_from_the_end(tmp_path, monkeypatch):
-    """Jobs waiting when the child starts drawing: its helper takes them from the end, the child
-    from the start, each once (the parent not sharing here)."""
-    monkeypatch.setattr(plot_process.PlotProcess, "_share", lambda self: [])
-    n = 8
-    with plot_process.plots_off_critical_path(True) as proc:
-        for k in range(n):
-            plot_process.draw(slow_job, tmp_path / f"{k}.txt")
-        proc.finish()
-    owners = [(tmp_path / f"{k}.txt").read_text().split() for k in range(n)]
-    assert all(len(o) == 1 for o in owners)
-    pids = [int(o[0]) for o in owners]
-    assert PARENT not in pids and pids[0] == proc.pid
-    helper = pids[-1]
-    assert helper != proc.pid
-    assert set(pids) == {proc.pid, helper}
-    k = pids.index(helper)
-    assert all(p == helper for p in pids[k:])  # the child's prefix, the helper's suffix
+    by_parent = [int(o[0]) == PARENT for o in owners]
+    assert any(by_parent) and not all(by_parent)  # both drew
+    first = by_parent.index(True)
+    assert all(by_parent[first:])  # the child from the start, the parent from the end
+    assert timings["plots_s"] >= n * 0.15  # the drawing time of both processes
 
 
 @in_fresh_process
@@ -167,39 +144,6 @@ def test_an_error_abandons_the_child(tmp_path):
     with pytest.raises(ChildProcessError):
         os.waitpid(proc.pid, 0)
     assert plot_process._active is None
-
-
-def slow_writer(path: Path) -> None:
-    time.sleep(3.0)
-    path.write_text(str(os.getpid()))
-
-
-@in_fresh_process
-def test_an_error_ends_the_helper_too(tmp_path):
-    """An error while the child and its helper draw: both are signalled, nothing more is
-    written (the output folder is being removed)."""
-    with pytest.raises(KeyError):
-        with plot_process.plots_off_critical_path(True) as proc:
-            for k in range(4):
-                plot_process.draw(slow_writer, tmp_path / f"{k}.txt")
-            deadline = time.monotonic() + 30
-            while not proc._helper_pid.value and time.monotonic() < deadline:
-                time.sleep(0.01)
-            helper = proc._helper_pid.value
-            assert helper and helper != proc.pid
-            raise KeyError("write failed")
-
-    def running() -> bool:
-        try:
-            return Path(f"/proc/{helper}/stat").read_text().split()[2] not in ("Z", "X")
-        except OSError:  # gone
-            return False
-
-    deadline = time.monotonic() + 10
-    while running():
-        assert time.monotonic() < deadline, "the helper is still running"
-        time.sleep(0.01)
-    assert not list(tmp_path.glob("*.txt"))  # ended within a job's 3 s: nothing written
 
 
 def test_without_fork_plots_are_drawn_in_process(tmp_path, monkeypatch):

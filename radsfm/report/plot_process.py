@@ -16,23 +16,16 @@ released in the child: e.g. inside a dask worker), or ``RADSFM_PLOT_PROCESS=0``.
 could not draw (it raised, or the child died) is drawn again here, so its exception surfaces as it
 would have without the child.
 
-Sharing: each job has a slot in a small shared-memory array (pending / taken by the child / by
-the parent / by the child's helper), claimed under a lock shared across the forks. The child draws
-in order. When it takes a job with others already waiting behind it, it forks a helper
-(``_fork_helper``: matplotlib is loaded by then, so the fork costs milliseconds) that draws the
-waiting jobs from the end: the few plots a command sends together (``radsfm retriangulate``'s
-three) are drawn on two cores while the parent writes the model, instead of one after another
-after it. Once the parent has written everything else (``finish``), it too claims pending jobs
-from the end, when enough are left to repay its own matplotlib import (``SHARE_MIN_PENDING``):
-many per-image plots (``radsfm localize``) are then drawn by all three. (The helper is forked
-while the child's reader thread waits in ``os.read``; it uses nothing that thread touches.)
+Sharing: each job has a slot in a small shared-memory array (pending / taken by the child / taken
+by the parent), claimed under a lock shared across the fork. The child draws in order; once the
+parent has written everything else (``finish``), it claims the pending jobs from the end and draws
+them too, when enough are left to repay its own matplotlib import (``SHARE_MIN_PENDING``). Many
+per-image plots (``radsfm localize``) are then drawn on two cores.
 
 Protocol: one pipe each way. Parent -> child: length-prefixed pickles of (function, args); EOF
 ends the jobs. Child -> parent: one pickle with the seconds spent drawing and the indices of the
-jobs drawn (the helper's included: it reports to the child the same way). The child and the
-helper end with ``os._exit`` (no atexit handlers, no flush of the parent's buffers) and die on
-SIGINT / SIGTERM like the parent; if the parent goes away, EOF ends the child. ``abandon`` and
-the parent's time-out signal the helper too.
+failed jobs. The child ends with ``os._exit`` (no atexit handlers, no flush of the parent's
+buffers) and dies on SIGINT / SIGTERM like the parent; if the parent goes away, EOF ends it.
 """
 
 from __future__ import annotations
@@ -53,9 +46,8 @@ _HEADER = struct.Struct("<Q")
 _active: PlotProcess | None = None
 MAX_SHARED_JOBS = 4096  # jobs beyond are drawn by the child only
 SHARE = True  # the parent draws pending jobs too (see the module docstring)
-HELPER = True  # the child forks a helper to draw jobs that wait (with SHARE; module docstring)
 SHARE_MIN_PENDING = 4  # the parent helps when this many are pending (or matplotlib is loaded)
-_PENDING, _CHILD, _PARENT, _HELPER = 0, 1, 2, 3
+_PENDING, _CHILD, _PARENT = 0, 1, 2
 # Threads a fork may leave behind: rich's progress-bar refresh thread. The child never uses
 # what it could hold (the console: the child's stdout and stderr go to /dev/null).
 BENIGN_THREADS = ("_RefreshThread",)
@@ -90,111 +82,22 @@ def _write_all(fd: int, data: bytes) -> None:
         view = view[os.write(fd, view) :]
 
 
-def _receive(jobs_fd: int, inbox: queue.SimpleQueue, received: list[bytes]) -> None:
-    """The child's reader thread: every job into ``inbox`` (and ``received``, the copy a helper
-    forks with) as it arrives, then None at EOF. The pipe is drained at once, so the parent's
-    writes never wait for a plot to be drawn."""
+def _receive(jobs_fd: int, inbox: queue.SimpleQueue) -> None:
+    """The child's reader thread: every job into ``inbox`` as it arrives, then None at EOF. The
+    pipe is drained at once, so the parent's writes never wait for a plot to be drawn."""
     try:
         while True:
             head = _read_exact(jobs_fd, _HEADER.size)
             body = None if head is None else _read_exact(jobs_fd, _HEADER.unpack(head)[0])
             if body is None:
                 break
-            received.append(body)
             inbox.put(body)
     finally:
         inbox.put(None)
 
 
-def _draw_from_the_end(bodies, first: int, slots, lock, who: int) -> tuple[list[int], float]:
-    """Claims and draws the pending jobs ``len(bodies) - 1, ..., first`` downwards, past those
-    another helper of the child took, until it meets one the child (drawing upwards) took.
-    Returns the indices drawn and the seconds spent; a job that raises is left undrawn (the
-    parent draws it again)."""
-    drawn: list[int] = []
-    seconds = 0.0
-    for k in range(min(len(bodies), len(slots)) - 1, first - 1, -1):
-        if not _claim(slots, lock, k, who):
-            if slots[k] == _CHILD:
-                break
-            continue
-        t = time.perf_counter()
-        try:
-            fn, args = bodies[k] if isinstance(bodies[k], tuple) else pickle.loads(bodies[k])
-            fn(*args)
-            drawn.append(k)
-        except Exception:
-            pass
-        seconds += time.perf_counter() - t
-    return drawn, seconds
-
-
-def _fork_helper(
-    bodies: list[bytes], first: int, slots, lock, helper_pid, fds: tuple[int, int]
-) -> tuple[int, int] | None:
-    """A second drawer for the child, forked with matplotlib loaded (a fork is cheap; a second
-    import of matplotlib would cost ~0.9 s of CPU): it draws the jobs already received from the
-    end (``_draw_from_the_end``) while the child goes on from the start, so the plots a command
-    sends together are drawn on two cores. Returns (pid, its result pipe) or None."""
-    try:
-        r, w = os.pipe()
-    except OSError:
-        return None
-    try:
-        pid = os.fork()
-    except OSError:
-        os.close(r)
-        os.close(w)
-        return None
-    if pid == 0:  # the helper: never returns
-        status = 0
-        try:
-            os.close(r)
-            for fd in fds:  # the child's pipes to the parent: only the child answers there
-                os.close(fd)
-            drawn, seconds = _draw_from_the_end(bodies, first, slots, lock, _HELPER)
-            _write_all(w, pickle.dumps({"seconds": seconds, "drawn": drawn}))
-        except BaseException:
-            status = 1
-        finally:
-            os._exit(status)
-    os.close(w)
-    helper_pid.value = pid
-    return pid, r
-
-
-def _helper_result(helper: tuple[int, int] | None, helper_pid, timeout: float) -> dict[str, Any]:
-    """The helper's drawn jobs and seconds (none if it died or hung: then it is killed)."""
-    if helper is None:
-        return {"seconds": 0.0, "drawn": []}
-    import select
-
-    pid, fd = helper
-    raw = b""
-    deadline = time.monotonic() + timeout
-    while (left := deadline - time.monotonic()) > 0 and select.select([fd], [], [], left)[0]:
-        b = os.read(fd, 1 << 16)
-        if not b:
-            break
-        raw += b
-    else:
-        raw = b""
-        try:
-            os.kill(pid, signal.SIGKILL)
-        except ProcessLookupError:
-            pass
-    os.close(fd)
-    os.waitpid(pid, 0)
-    helper_pid.value = 0  # reaped: its pid may be reused
-    try:
-        return pickle.loads(raw)
-    except Exception:
-        return {"seconds": 0.0, "drawn": []}
-
-
-def _child(jobs_fd: int, result_fd: int, slots, lock, helper_pid) -> None:
-    """The child's whole life: import matplotlib, draw what arrives until EOF (with a helper
-    when jobs wait: ``_fork_helper``), report, exit."""
+def _child(jobs_fd: int, result_fd: int, slots, lock) -> None:
+    """The child's whole life: import matplotlib, draw what arrives until EOF, report, exit."""
     status = 0
     try:
         import warnings
@@ -202,29 +105,17 @@ def _child(jobs_fd: int, result_fd: int, slots, lock, helper_pid) -> None:
         sys.stdout = sys.stderr = open(os.devnull, "w")  # noqa: SIM115 (until os._exit)
         warnings.simplefilter("ignore")
         inbox: queue.SimpleQueue = queue.SimpleQueue()
-        received: list[bytes] = []
-        threading.Thread(target=_receive, args=(jobs_fd, inbox, received), daemon=True).start()
+        threading.Thread(target=_receive, args=(jobs_fd, inbox), daemon=True).start()
         from radsfm.report import plots
 
         plots._plt()
         drawn: list[int] = []
         seconds = 0.0
         index = 0
-        helper = None
         while True:
             body = inbox.get()
             if body is None:
                 break
-            if (
-                helper is None
-                and HELPER
-                and SHARE
-                and len(received) > index + 1  # jobs waiting behind this one
-                and (os.cpu_count() or 1) > 1
-            ):
-                helper = _fork_helper(
-                    list(received), index + 1, slots, lock, helper_pid, (jobs_fd, result_fd)
-                )
             if _claim(slots, lock, index, _CHILD):
                 t = time.perf_counter()
                 try:
@@ -235,9 +126,6 @@ def _child(jobs_fd: int, result_fd: int, slots, lock, helper_pid) -> None:
                     pass
                 seconds += time.perf_counter() - t
             index += 1
-        helped = _helper_result(helper, helper_pid, CHILD_TIMEOUT_S)
-        drawn += helped["drawn"]
-        seconds += helped["seconds"]
         _write_all(result_fd, pickle.dumps({"seconds": seconds, "drawn": drawn}))
     except BaseException:
         status = 1
@@ -248,9 +136,8 @@ def _child(jobs_fd: int, result_fd: int, slots, lock, helper_pid) -> None:
 class PlotProcess:
     """A forked plotting child (see the module docstring)."""
 
-    def __init__(self, pid: int, jobs_fd: int, result_fd: int, slots, lock, helper_pid) -> None:
+    def __init__(self, pid: int, jobs_fd: int, result_fd: int, slots, lock) -> None:
         self.pid = pid
-        self._helper_pid = helper_pid  # the child's helper, 0 until it forks one
         self._slots, self._lock = slots, lock
         self._jobs_fd: int | None = jobs_fd
         self._result_fd = result_fd
@@ -280,7 +167,6 @@ class PlotProcess:
         ctx = multiprocessing.get_context("fork")
         slots = ctx.RawArray("b", MAX_SHARED_JOBS)  # shared memory, zero = pending
         lock = ctx.Lock()
-        helper_pid = ctx.RawValue("q", 0)
         jobs_r, jobs_w = os.pipe()
         result_r, result_w = os.pipe()
         # SIGINT / SIGTERM blocked across the fork: the child must never run the parent's
@@ -302,13 +188,13 @@ class PlotProcess:
                 signal.pthread_sigmask(signal.SIG_SETMASK, old_mask)
                 os.close(jobs_w)
                 os.close(result_r)
-                _child(jobs_r, result_w, slots, lock, helper_pid)
+                _child(jobs_r, result_w, slots, lock)
             finally:
                 os._exit(1)
         signal.pthread_sigmask(signal.SIG_SETMASK, old_mask)
         os.close(jobs_r)
         os.close(result_w)
-        return cls(pid, jobs_w, result_r, slots, lock, helper_pid)
+        return cls(pid, jobs_w, result_r, slots, lock)
 
     def send(self, fn: Callable[..., Any], args: tuple[Any, ...]) -> None:
         self._sent.append((fn, args))
@@ -371,7 +257,10 @@ class PlotProcess:
             ready = select.select([self._result_fd], [], [], max(left, 0.0))[0] if left > 0 else []
             if not ready:
                 raw = b""
-                self._kill(signal.SIGKILL)
+                try:
+                    os.kill(self.pid, signal.SIGKILL)
+                except ProcessLookupError:
+                    pass
                 break
             b = os.read(self._result_fd, 1 << 16)
             if not b:
@@ -388,17 +277,14 @@ class PlotProcess:
         pending = sum(self._slots[k] == _PENDING for k in range(n))
         if not SHARE or (pending < SHARE_MIN_PENDING and "matplotlib.pyplot" not in sys.modules):
             return []
-        return _draw_from_the_end(self._sent[:n], 0, self._slots, self._lock, _PARENT)[0]
-
-    def _kill(self, sig: int) -> None:
-        """Signals the child and its helper (if one is running: the child clears its pid once
-        it has reaped it)."""
-        for pid in (self._helper_pid.value, self.pid):
-            if pid:
-                try:
-                    os.kill(pid, sig)
-                except ProcessLookupError:
-                    pass
+        mine = []
+        for k in range(n - 1, -1, -1):
+            if not _claim(self._slots, self._lock, k, _PARENT):
+                break  # the child has reached the jobs from here down
+            fn, args = self._sent[k]
+            fn(*args)
+            mine.append(k)
+        return mine
 
     def abandon(self) -> None:
         """On an error: the child ends at EOF without drawing anything more."""
@@ -406,7 +292,10 @@ class PlotProcess:
             return
         self._finished = True
         self._close_jobs()
-        self._kill(signal.SIGTERM)
+        try:
+            os.kill(self.pid, signal.SIGTERM)
+        except ProcessLookupError:
+            pass
         try:
             os.close(self._result_fd)
         except OSError:
