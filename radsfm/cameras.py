@@ -196,3 +196,26 @@ def fold_angle(camera, max_angle: float) -> float | None:
             a = float(theta[int(np.argmin(grows))])
             first = a if first is None else min(first, a)
     return first
+
+
+FIELD_QUANTILE = 0.999  # of the observed incidence angles: the field a camera must image
+
+
+def fold_in_field(camera, points_cam: np.ndarray) -> str | None:
+    """Why ``camera`` cannot image the field its camera-frame points ``points_cam`` reach (the
+    FIELD_QUANTILE quantile of their incidence angles, so a few wrong matches do not widen
+    it): ``fold_angle`` inside it; None where it can (or without points)."""
+    X = np.asarray(points_cam, dtype=np.float64).reshape(-1, 3)
+    n = np.linalg.norm(X, axis=1)
+    ok = n > 0
+    if not np.any(ok):
+        return None
+    angle = np.arccos(np.clip(X[ok, 2] / n[ok], -1.0, 1.0))
+    field = float(np.quantile(angle, FIELD_QUANTILE))
+    at = fold_angle(camera, field)
+    if at is None:
+        return None
+    return (
+        f"its image radius stops growing at {np.degrees(at):.1f} deg from the axis, inside the "
+        f"{np.degrees(field):.1f} deg its observations reach (a pole or fold of the distortion)"
+    )

@@ -36,13 +36,12 @@ from typing import Any
 
 import numpy as np
 
-from radsfm.cameras import fold_angle
+from radsfm.cameras import fold_in_field
 from radsfm.config import LocalizeConfig
 from radsfm.localize.joint_refinement import View, refine_shared, refined_param_indices
 from radsfm.localize.shared_fit import SharedFit, reprojection_errors
 from radsfm.rational import MIN_SIGMA_PX, RAYLEIGH_MEDIAN
 
-FOLD_QUANTILE = 0.999  # of a fit's inlier incidence angles: the field its camera must image
 CV_FOLDS = 5  # folds over images (fewer images: one image per fold)
 CV_MIN_IMAGES = 4  # fewer common posed images than this: the in-sample score decides
 CV_ITERATIONS = 10  # LM iterations of a fold's refit and of a held-out pose (both start close)
@@ -51,30 +50,17 @@ CV_TOLERANCE = 1e-7  # ... ending on a relative cost decrease below this (the er
 
 
 def folds_in_field(fit: SharedFit, usable) -> str | None:
-    """Why the fit's camera cannot represent the lens where its inliers are (``cameras.
-    fold_angle``: its image radius stops growing inside the field the inliers reach, so two ray
-    directions meet at one pixel), or None. A refit can put a rational model's pole just
+    """Why the fit's camera cannot represent the lens where its inliers are
+    (``cameras.fold_in_field``: its image radius stops growing inside the field they reach, so
+    two ray directions meet at one pixel), or None. A refit can put a rational model's pole just
     beyond the rays it was fitted on."""
-    angles = []
-    for im in usable:
-        if im.image_id not in fit.poses:
-            continue
-        R, t = fit.poses[im.image_id]
-        Xc = im.X[fit.inliers[im.image_id]] @ np.asarray(R).T + t
-        n = np.linalg.norm(Xc, axis=1)
-        ok = n > 0
-        angles.append(np.arccos(np.clip(Xc[ok, 2] / n[ok], -1.0, 1.0)))
-    a = np.concatenate(angles) if angles else np.zeros(0)
-    if not len(a):
-        return None
-    field = float(np.quantile(a, FOLD_QUANTILE))
-    at = fold_angle(fit.camera, field)
-    if at is None:
-        return None
-    return (
-        f"its image radius stops growing at {math.degrees(at):.1f} deg from the axis, inside "
-        f"the {math.degrees(field):.1f} deg its inliers reach"
-    )
+    Xc = [
+        im.X[fit.inliers[im.image_id]] @ np.asarray(fit.poses[im.image_id][0]).T
+        + fit.poses[im.image_id][1]
+        for im in usable
+        if im.image_id in fit.poses
+    ]
+    return fold_in_field(fit.camera, np.vstack(Xc)) if Xc else None
 
 
 def _fit_errors(fit: SharedFit, im: Any) -> np.ndarray:

@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 import pycolmap
 
-from radsfm.cameras import check_camera, fold_angle
+from radsfm.cameras import check_camera, fold_in_field
 from radsfm.errors import InvalidCameraError, UnsupportedCameraModelError
 from radsfm.io.colmap import Model, extract_arrays
 from radsfm.rational import MIN_SIGMA_PX, RAYLEIGH_MEDIAN
@@ -128,26 +128,16 @@ def observation_keys(rec: pycolmap.Reconstruction) -> np.ndarray:
     return np.sort(_observations(rec)[0])
 
 
-FOLD_QUANTILE = 0.999  # of a camera's observed incidence angles: the field it must image
-
-
-def _observed_incidence(views, tracks) -> dict[int, float]:
-    """Per camera id, the FOLD_QUANTILE quantile of the incidence angles (rad from the optical
-    axis) of the points its images observe (a few wrong matches do not widen the field)."""
+def _points_per_camera(views, tracks) -> dict[int, np.ndarray]:
+    """Per camera id, the camera-frame positions of the points its images observe (one row per
+    observation)."""
     if not len(tracks.obs_image_index):
         return {}
     v = tracks.obs_image_index
     pt = np.repeat(np.arange(tracks.num_tracks), tracks.track_lengths)
     Xc = np.einsum("nij,nj->ni", views.R[v], tracks.xyz[pt]) + views.t[v]
-    with np.errstate(invalid="ignore", divide="ignore"):
-        angle = np.arccos(np.clip(Xc[:, 2] / np.linalg.norm(Xc, axis=1), -1.0, 1.0))
     cam = views.image_camera[v]
-    out: dict[int, float] = {}
-    for k, cid in enumerate(views.camera_ids):
-        a = angle[(cam == k) & np.isfinite(angle)]
-        if len(a):
-            out[int(cid)] = float(np.quantile(a, FOLD_QUANTILE))
-    return out
+    return {int(cid): Xc[cam == k] for k, cid in enumerate(views.camera_ids)}
 
 
 def invalid_camera(rec: pycolmap.Reconstruction, arrays=None, fold: bool = True) -> str | None:
@@ -165,15 +155,11 @@ def invalid_camera(rec: pycolmap.Reconstruction, arrays=None, fold: bool = True)
     if not fold:
         return None
     views, tracks = arrays if arrays is not None else extract_arrays(Model.from_reconstruction(rec))
-    for cid, field in _observed_incidence(views, tracks).items():
+    for cid, Xc in _points_per_camera(views, tracks).items():
         cam = rec.cameras[cid]
-        a = fold_angle(cam, field)
-        if a is not None:
-            return (
-                f"camera {cid} ({cam.model_name}): its image radius stops growing at "
-                f"{math.degrees(a):.1f} deg from the axis, inside the {math.degrees(field):.1f} "
-                "deg its observations reach (a pole or fold of the distortion)"
-            )
+        why = fold_in_field(cam, Xc)
+        if why is not None:
+            return f"camera {cid} ({cam.model_name}): {why}"
     return None
 
 
