@@ -380,6 +380,15 @@ def test_localize_stereo_13_of_13(stereo_model, cfg):
     assert not bad, _fmt(table, bad)
 
 
+def _rotation_errors(out, ref) -> list[float]:
+    """Per image of ``out``, its rotation error (deg) against ``ref``'s (OpenCV's calibration)."""
+    return [
+        rotation_error_deg(im.cam_from_world().rotation.matrix(),
+                           ref.images[i].cam_from_world().rotation.matrix())
+        for i, im in out.images.items()
+    ]  # fmt: skip
+
+
 def _coverage_grid(rec) -> np.ndarray:
     """40 x 30 pixels over the bounding box of every detected corner (the calibration's
     coverage: the dense-grid error is taken there)."""
@@ -406,11 +415,7 @@ def test_localize_fisheye_shared_camera_matches_the_joint_calibration(fisheye_mo
     assert res.stats["images_localized"] == 24
     assert {int(im.camera_id) for im in out.images.values()} == {1}
     cam = out.cameras[1]
-    rot = [
-        rotation_error_deg(im.cam_from_world().rotation.matrix(),
-                           rec.images[i].cam_from_world().rotation.matrix())
-        for i, im in out.images.items()
-    ]  # fmt: skip
+    rot = _rotation_errors(out, rec)
     assert np.median(rot) <= 0.5, rot
     f = float(np.mean([cam.params[i] for i in cam.focal_length_idxs()]))
     assert abs(f / f_ref - 1) <= 0.02, (f, f_ref)
@@ -452,9 +457,5 @@ def test_refine_recovers_the_opencv_calibration_from_a_guessed_pinhole(fisheye_m
     assert abs(f / f_ref - 1) <= 0.01, (f, f_ref)
     grid = _coverage_grid(ref)
     assert grid_error_px(cam, truth, grid) <= 1.0, cam
-    rot = [
-        rotation_error_deg(im.cam_from_world().rotation.matrix(),
-                           ref.images[i].cam_from_world().rotation.matrix())
-        for i, im in out.images.items()
-    ]  # fmt: skip
+    rot = _rotation_errors(out, ref)
     assert np.median(rot) <= 0.3, rot

@@ -63,11 +63,15 @@ def test_radial_translation_recovers_t12_with_outliers():
     assert np.array_equal(inl[bad], (cross <= 4.0) & (np.einsum("na,na->n", x[bad], v) > 0))
 
 
-def test_unregistered_image_is_resected_on_the_points(scene):
-    rec0 = scene.reconstruction
-    model = Model.from_reconstruction(rec0)
+def _inputs(scene):
+    """The scene's model, its arrays and its known-rotation problem (what resect_images takes)."""
+    model = Model.from_reconstruction(scene.reconstruction)
     views, tracks = extract_arrays(model)
-    problem = problem_from_model(model)
+    return scene.reconstruction, views, tracks, problem_from_model(model)
+
+
+def test_unregistered_image_is_resected_on_the_points(scene):
+    rec0, views, tracks, problem = _inputs(scene)
     iid = int(views.image_ids[5])
     rec = pycolmap.Reconstruction(rec0)
     for pid, X in scene.points3D_true.items():  # the adjusted points: here the truth
@@ -98,10 +102,7 @@ def test_unregistered_image_is_resected_on_the_points(scene):
 
 
 def test_resection_refuses_an_image_without_enough_points(scene):
-    rec0 = scene.reconstruction
-    model = Model.from_reconstruction(rec0)
-    views, tracks = extract_arrays(model)
-    problem = problem_from_model(model)
+    rec0, views, tracks, problem = _inputs(scene)
     iid = int(views.image_ids[2])
     rec = pycolmap.Reconstruction(rec0)
     # Every point this image sees is deleted: nothing to resect it on.
