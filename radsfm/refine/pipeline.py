@@ -42,7 +42,7 @@ import pycolmap
 from radsfm.config import KEEP_INPUT_MODEL, Config
 from radsfm.engine import Executor, command_executor, distributes
 from radsfm.errors import ModelError
-from radsfm.io.colmap import Model, check_model
+from radsfm.io.colmap import Model, check_model, extract_arrays
 from radsfm.localize import localize
 from radsfm.localize.joint_refinement import refined_param_indices
 from radsfm.refine.bundle import (
@@ -57,6 +57,7 @@ from radsfm.refine.bundle import (
 from radsfm.refine.known_rotation_start import known_rotation_start
 from radsfm.refine.lens_report import lens_curves, radius_table
 from radsfm.refine.model_state import model_state, worse_than_input
+from radsfm.refine.tracks import restore_tracks
 from radsfm.retriangulate import retriangulate
 
 SELECT_ITERATIONS = 25  # Ceres iterations of a model-selection run
@@ -322,11 +323,18 @@ def refine(
     tri_cfg = dataclasses.replace(
         config.retriangulate, seed=rc.seed, threads=rc.threads, plots=False
     )
+    start_tracks = extract_arrays(Model.from_reconstruction(start))[1]
+
+    def retriangulated(rec_: pycolmap.Reconstruction):
+        # every track of the start, with what earlier steps detached, triangulated again
+        # with the current cameras and poses (refine.tracks); ``rec_`` is not modified
+        full = pycolmap.Reconstruction(rec_)
+        restored = restore_tracks(full, start_tracks, observation_keys(full))
+        return retriangulate(Model.from_reconstruction(full), tri_cfg, executor=executor), restored
+
     if selection.get("poses_from_selection") and not rc.fix_points:
         say("re-triangulating with the selection's cameras and poses")
-        rec = retriangulate(
-            Model.from_reconstruction(rec), tri_cfg, executor=executor
-        ).reconstruction
+        rec = retriangulated(rec)[0].reconstruction
     timings["select_s"] = time.perf_counter() - t
     say("bundle adjustment")
     t = time.perf_counter()
@@ -378,9 +386,10 @@ def refine(
                         "projection_std_px": _projection_std(res.stats),
                     }
             elif step == "retriangulate":
-                tri = retriangulate(Model.from_reconstruction(rec), tri_cfg, executor=executor)
+                tri, restored = retriangulated(rec)
                 rec = tri.reconstruction
                 extra = {k: tri.stats.get(k) for k in ("points_out", "observations_kept")}
+                extra["observations_restored"] = restored
             else:
                 extra = {
                     "ba": bundle_adjust(
