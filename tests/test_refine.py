@@ -37,7 +37,8 @@ def test_refine_auto_repairs_what_colmaps_way_cannot(broken_room):
     assert ours["median_rotation_error_deg"] < 0.1
     assert ours["median_center_error_m"] < 0.01 and ours["median_point_error_m"] < 0.02
     assert ours["median_grid_error_px"] < 0.5
-    assert ours["observations_kept"] >= 0.99 * ours["observations_truth"]
+    # every true observation kept: those an early step detached come back (refine.tracks)
+    assert ours["observations_kept"] == ours["observations_truth"]
     # the noise floor: the same adjustment from the truth, converged (the ML estimate's errors);
     # the repaired model must be there (measured: within 0.3% on each figure)
     floor = noise_floor(scene, 0)
