@@ -221,11 +221,22 @@ def test_cli_papers_data_absent(tmp_path, monkeypatch):
 
     from radsfm.cli import cli
 
-    monkeypatch.setattr(common, "DEFAULT_DATA_ROOT", tmp_path / "no-data")
+    # the command resolves its data folder itself (--data, $RADSFM_SHARED_DATA, ../shared/data):
+    # the absent folder is given on the command line (patching the library's default is not
+    # enough: the command found ../shared/data and ran every section on the real data)
+    monkeypatch.delenv("RADSFM_SHARED_DATA", raising=False)
+    absent = tmp_path / "no-data"
     out = tmp_path / "rep"
-    res = CliRunner().invoke(cli, ["bench", "papers", "--quick", "--out", str(out)])
-    assert res.exit_code == 0, res.output
-    assert (out / "report.md").is_file()
+    args = ["bench", "papers", "--quick", "--data", str(absent), "--out", str(out)]
+    res = CliRunner().invoke(cli, args)
+    # nothing could run: a clear message naming the folder looked in, a non-zero exit, no
+    # traceback, and the report still written with every section's reason
+    assert res.exit_code == 1, res.output
+    assert "no section could run" in res.output and "--data DIR" in res.output
+    assert res.exception is None or isinstance(res.exception, SystemExit)
+    md = (out / "report.md").read_text()
+    assert "Skipped" in md and "is absent" in md
+    assert json.loads((out / "report.json").read_text())["quick"] is True
 
 
 def _finite_numbers(o):
