@@ -39,11 +39,14 @@ MAX_ERROR_PX = 4.0
 MIN_TRI_ANGLE = 1.5
 
 
-def evaluate(rec: pycolmap.Reconstruction, scene: RoomScene, wall: float) -> dict[str, Any]:
-    """The errors of the module docstring."""
+def evaluate(
+    rec: pycolmap.Reconstruction, scene: RoomScene, wall: float, cpu: float | None = None
+) -> dict[str, Any]:
+    """The errors of the module docstring; ``wall`` and ``cpu`` (process time, all threads:
+    less sensitive than wall time to other work on the machine) seconds as measured."""
     ids = [int(i) for i, im in rec.images.items() if im.has_pose and i in scene.true_poses]
     if len(ids) < 3:
-        return {"images_registered": len(ids), "wall_s": wall}
+        return {"images_registered": len(ids), "wall_s": wall, "cpu_s": cpu}
     C = np.array([rec.images[i].projection_center() for i in ids])
     Ct = np.array([-scene.true_poses[i][:, :3].T @ scene.true_poses[i][:, 3] for i in ids])
     s, Q, d = umeyama(C, Ct)
@@ -74,19 +77,20 @@ def evaluate(rec: pycolmap.Reconstruction, scene: RoomScene, wall: float) -> dic
         "observations_kept": int(rec.compute_num_observations()),
         "observations_truth": int(scene.reconstruction.compute_num_observations()),
         "wall_s": wall,
+        "cpu_s": cpu,
     }
 
 
 def colmap_way(scene: RoomScene, model_name: str | None, threads: int) -> dict[str, Any]:
     rec = pycolmap.Reconstruction(scene.reconstruction)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     if model_name:
         rec.cameras[1] = convert_camera(rec.cameras[1], model_name)
     try:
         bundle_adjust(rec, MAX_ERROR_PX, MIN_TRI_ANGLE, 100, threads)
     except (RuntimeError, ValueError) as e:
         return {"failed": f"{type(e).__name__}: {e}"}
-    return evaluate(rec, scene, time.perf_counter() - t0)
+    return evaluate(rec, scene, time.perf_counter() - t0, time.process_time() - c0)
 
 
 NOISE_FLOOR_TOLERANCE = 1e-10  # converged: the noise floor is the optimum, not where Ceres stops
@@ -105,9 +109,9 @@ def noise_floor(scene: RoomScene, threads: int) -> dict[str, Any]:
     for pid, X in scene.true_points.items():
         if pid in rec.points3D:
             rec.points3D[pid].xyz = X
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     bundle_adjust(rec, MAX_ERROR_PX, MIN_TRI_ANGLE, 300, threads, tolerance=NOISE_FLOOR_TOLERANCE)
-    return evaluate(rec, scene, time.perf_counter() - t0)
+    return evaluate(rec, scene, time.perf_counter() - t0, time.process_time() - c0)
 
 
 def room(num_images: int, seed: int, threads: int) -> dict[str, Any]:
@@ -120,10 +124,10 @@ def room(num_images: int, seed: int, threads: int) -> dict[str, Any]:
         "threads": threads,
     }
     cfg = Config(refine=RefineConfig(plots=False, seed=seed, threads=threads))
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     res = refine(Model.from_reconstruction(scene.reconstruction), cfg)
     out["radsfm refine (auto)"] = {
-        **evaluate(res.reconstruction, scene, time.perf_counter() - t0),
+        **evaluate(res.reconstruction, scene, time.perf_counter() - t0, time.process_time() - c0),
         "chosen": res.stats["selection"].get("chosen"),
         "timings": res.timings,
     }
@@ -146,14 +150,15 @@ def run(quick: bool = False, seed: int = 0, console=None, data=None) -> dict[str
         from rich.table import Table
 
         t = Table(title="radsfm bench refine", header_style="bold")
-        for c in ("scene", "method", "rot deg", "centre m", "point m", "grid px", "obs", "s"):
+        cols = ("scene", "method", "rot deg", "centre m", "point m", "grid px", "obs", "s", "cpu s")
+        for c in cols:
             t.add_column(c, justify="left" if c in ("scene", "method") else "right")
         for name, row in figures["rooms"].items():
             for method, r in row.items():
                 if not isinstance(r, dict) or "timings" in r and "wall_s" not in r:
                     continue
                 if "failed" in r or "median_rotation_error_deg" not in r:
-                    t.add_row(name, method, "failed", "", "", "", "", "")
+                    t.add_row(name, method, "failed", *[""] * (len(cols) - 3))
                     continue
                 t.add_row(
                     name,
@@ -164,6 +169,7 @@ def run(quick: bool = False, seed: int = 0, console=None, data=None) -> dict[str
                     _fmt(r["median_grid_error_px"], ".3f"),
                     f"{r['observations_kept']}/{r['observations_truth']}",
                     f"{r['wall_s']:.1f}",
+                    _fmt(r.get("cpu_s"), ".1f"),
                 )
         console.print(t)
     return figures
