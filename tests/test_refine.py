@@ -370,3 +370,10 @@ def test_refine_on_worker_processes_gives_the_same_model(tmp_path, broken_room):
             a.images[iid].cam_from_world().matrix(), b.images[iid].cam_from_world().matrix(),
             rtol=0, atol=1e-9,
         )  # fmt: skip
+
+
+def test_bench_chessboard_rows_say_why_they_are_skipped(tmp_path):
+    from radsfm.bench.refine import chessboard
+
+    out = chessboard(tmp_path, 1)
+    assert out == {"skipped": f"{tmp_path / 'ros-fisheye-chessboard' / 'mono'} is absent"}

@@ -17,11 +17,21 @@ maximum-likelihood estimate's errors; what the observations allow).
 Errors after a similarity alignment of the camera centres to the truth (Umeyama): median
 rotation (deg), centre (m) and point (m) errors, dense-grid error of the camera (px, 40 x 40
 pixels over the image through the true camera's rays), observations kept of the truth's.
+
+The chessboard rows (where ``../shared/data/ros-fisheye-chessboard`` and OpenCV are present): the
+24 views' corners with ONE SIMPLE_PINHOLE camera at a guessed focal length
+(``chessboard_model(calibration="none")``), the board's points fixed; ``radsfm refine`` (auto)
+against COLMAP's way (the same adjustment with the points fixed and the principal point refined,
+as COLMAP calibrates from a known target) with the camera as handed out and switched by hand to
+OPENCV_FISHEYE. Measured against OpenCV's fisheye calibration of the same corners: focal error,
+dense-grid error over the corners' bounding box (40 x 30 pixels), rotation errors, views posed
+on the camera.
 """
 
 from __future__ import annotations
 
 import time
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -29,6 +39,7 @@ import pycolmap
 
 from radsfm.bench.localize_shared import _image_grid, grid_error_px
 from radsfm.config import Config, RefineConfig
+from radsfm.datasets.root import data_root
 from radsfm.geometry import rotation_angle_deg, umeyama
 from radsfm.io.colmap import Model
 from radsfm.refine import refine
@@ -137,6 +148,78 @@ def room(num_images: int, seed: int, threads: int) -> dict[str, Any]:
     return out
 
 
+CHESSBOARD = "ros-fisheye-chessboard/mono"
+
+
+def _coverage_grid(rec: pycolmap.Reconstruction) -> np.ndarray:
+    """40 x 30 pixels over the bounding box of every detected corner (the calibration's
+    coverage: the dense-grid error is taken there)."""
+    corners = np.vstack([np.array([p.xy for p in im.points2D]) for im in rec.images.values()])
+    lo, hi = corners.min(axis=0), corners.max(axis=0)
+    gx, gy = np.meshgrid(np.linspace(lo[0], hi[0], 40), np.linspace(lo[1], hi[1], 30))
+    return np.column_stack([gx.ravel(), gy.ravel()])
+
+
+def _board_errors(rec, ref, grid: np.ndarray, wall: float, cpu: float) -> dict[str, Any]:
+    truth = ref.cameras[1]
+    posed = [i for i, im in rec.images.items() if im.has_pose]
+    cams = sorted({int(rec.images[i].camera_id) for i in posed})
+    cam = rec.cameras[cams[0]]
+    f = float(np.mean([cam.params[i] for i in cam.focal_length_idxs()]))
+    f_ref = float(np.mean([truth.params[i] for i in truth.focal_length_idxs()]))
+    rot = [
+        rotation_angle_deg(rec.images[i].cam_from_world().rotation.matrix(),
+                           ref.images[i].cam_from_world().rotation.matrix())
+        for i in posed
+    ]  # fmt: skip
+    return {
+        "camera_model": cam.model_name,
+        "cameras": len(cams),
+        "views_posed": len(posed),
+        "focal_error_rel": abs(f / f_ref - 1),
+        "grid_error_px": grid_error_px(cam, truth, grid),
+        "median_rotation_error_deg": float(np.median(rot)),
+        "max_rotation_error_deg": float(np.max(rot)),
+        "wall_s": wall,
+        "cpu_s": cpu,
+    }
+
+
+def chessboard(root, threads: int, seed: int = 0) -> dict[str, Any]:
+    """The chessboard rows of the module docstring; {"skipped": why} without the data."""
+    from radsfm.datasets.chessboard import ChessboardError, chessboard_model
+
+    folder = Path(root) / CHESSBOARD
+    if not folder.is_dir():
+        return {"skipped": f"{folder} is absent"}
+    try:
+        ref, _ = chessboard_model(folder, (8, 6))  # OpenCV's fisheye calibration: the reference
+        guess, _ = chessboard_model(folder, (8, 6), calibration="none")
+    except ChessboardError as e:
+        return {"skipped": str(e)}
+    grid = _coverage_grid(ref)
+    out: dict[str, Any] = {"threads": threads}
+    cfg = Config(refine=RefineConfig(plots=False, fix_points=True, seed=seed, threads=threads))
+    t0, c0 = time.perf_counter(), time.process_time()
+    res = refine(Model.from_reconstruction(guess), cfg)
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    out["radsfm refine (auto)"] = _board_errors(res.reconstruction, ref, grid, wall, cpu)
+    for name, model_name in (("as handed out", None), ("OPENCV_FISHEYE by hand", "OPENCV_FISHEYE")):
+        rec = pycolmap.Reconstruction(guess)
+        t0, c0 = time.perf_counter(), time.process_time()
+        if model_name:
+            rec.cameras[1] = convert_camera(rec.cameras[1], model_name)
+        try:
+            bundle_adjust(rec, MAX_ERROR_PX, MIN_TRI_ANGLE, 100, threads, fix_points=True,
+                          principal_point=True)  # fmt: skip
+        except (RuntimeError, ValueError) as e:
+            out[f"colmap BA, {name}"] = {"failed": f"{type(e).__name__}: {e}"}
+            continue
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+        out[f"colmap BA, {name}"] = _board_errors(rec, ref, grid, wall, cpu)
+    return out
+
+
 def _fmt(v, spec: str) -> str:
     return "-" if v is None else format(v, spec)
 
@@ -146,6 +229,7 @@ def run(quick: bool = False, seed: int = 0, console=None, data=None) -> dict[str
     for n in (20,) if quick else (60, 120):
         for threads in (1, 2):
             figures["rooms"][f"{n} images, {threads} thread(s)"] = room(n, seed, threads)
+    figures["chessboard"] = chessboard(data_root(data), 2, seed)
     if console is not None:
         from rich.table import Table
 
@@ -172,4 +256,35 @@ def run(quick: bool = False, seed: int = 0, console=None, data=None) -> dict[str
                     _fmt(r.get("cpu_s"), ".1f"),
                 )
         console.print(t)
+        print_chessboard(figures["chessboard"], console)
     return figures
+
+
+def print_chessboard(board: dict[str, Any], console) -> None:
+    from rich.table import Table
+
+    if "skipped" in board:
+        console.print(f"chessboard rows skipped: {board['skipped']}")
+        return
+    t = Table(title="fisheye chessboard from a guessed pinhole (points fixed)", header_style="bold")
+    cols = ("method", "model", "views", "f err %", "grid px", "rot med", "rot max", "s", "cpu s")
+    for c in cols:
+        t.add_column(c, justify="left" if c in ("method", "model") else "right")
+    for method, r in board.items():
+        if not isinstance(r, dict):
+            continue
+        if "failed" in r:
+            t.add_row(method, "failed", *[""] * (len(cols) - 2))
+            continue
+        t.add_row(
+            method,
+            r["camera_model"],
+            f"{r['views_posed']} on {r['cameras']}",
+            f"{100 * r['focal_error_rel']:.3f}",
+            f"{r['grid_error_px']:.3f}",
+            f"{r['median_rotation_error_deg']:.3f}",
+            f"{r['max_rotation_error_deg']:.3f}",
+            f"{r['wall_s']:.1f}",
+            f"{r['cpu_s']:.1f}",
+        )
+    console.print(t)
