@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 import re
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -56,7 +57,6 @@ AUTO_CANDIDATES: tuple[str, ...] = ("D10", "D20", "D30", "U01", "U10", "U02", "U
 AUTO_PENALTY = 2.0
 # Rayleigh median: the median of |e| for isotropic 2D Gaussian noise of per-axis std sigma.
 RAYLEIGH_MEDIAN = math.sqrt(2.0 * math.log(2.0))  # median of a 2D Gaussian error norm / sigma
-_RAYLEIGH_MEDIAN = RAYLEIGH_MEDIAN
 MIN_SIGMA_PX = 0.05  # floor of the noise estimate of the auto score (noise-free data)
 
 
@@ -117,34 +117,42 @@ def project(
     return uv, valid
 
 
+def noise_sigma(errors: Sequence[np.ndarray], max_error: float) -> float:
+    """One noise estimate (px) for candidate fits of the same matches: the lowest of their median
+    inlier errors (<= ``max_error``) over the Rayleigh median (the median of a 2D Gaussian error
+    norm is sigma sqrt(2 ln 2)), floored at MIN_SIGMA_PX; 1 when no fit has an inlier."""
+    medians = [float(np.median(e[e <= max_error])) for e in errors if np.any(e <= max_error)]
+    return max(min(medians) / RAYLEIGH_MEDIAN, MIN_SIGMA_PX) if medians else 1.0
+
+
+def truncated_score(
+    errors: np.ndarray, max_error: float, num_params: int, sigma: float, penalty: float = 1.0
+) -> float:
+    """sum_i min(e_i^2, max_error^2) / sigma^2 + penalty * num_params * ln(n) (non-finite
+    errors count as max_error): the auto score's formula, shared by every model choice."""
+    e = np.where(np.isfinite(errors), errors, np.inf)
+    fit = float(np.sum(np.minimum(e**2, max_error**2))) / sigma**2
+    return fit + penalty * num_params * math.log(max(len(e), 2))
+
+
 def auto_scores(
     errors: dict[str, np.ndarray], max_error: float, penalty: float = AUTO_PENALTY
 ) -> dict[str, dict[str, Any]]:
     """The auto score of each candidate model (lower is better) from its reprojection errors
-    (px, inf where a match does not project) on the same matches:
+    (px, inf where a match does not project) on the same matches (``truncated_score``):
 
         score = sum_i min(e_i^2, max_error^2) / sigma^2 + penalty * k * ln(n),
 
     k the model's distortion parameters, n the matches, sigma one noise estimate shared by the
-    candidates (the best candidate's median inlier error over the Rayleigh median, floored at
-    MIN_SIGMA_PX) so that the fits are compared on one scale; truncation makes the score robust to
-    the outliers any candidate leaves."""
-    T2 = max_error**2
-    medians = []
-    clean: dict[str, np.ndarray] = {}
-    for code, e in errors.items():
-        e = np.where(np.isfinite(e), e, np.inf)
-        clean[code] = e
-        inl = e[e <= max_error]
-        if inl.size:
-            medians.append(float(np.median(inl)))
-    sigma = max(min(medians) / _RAYLEIGH_MEDIAN, MIN_SIGMA_PX) if medians else 1.0
+    candidates (``noise_sigma``) so that the fits are compared on one scale; truncation makes the
+    score robust to the outliers any candidate leaves."""
+    clean = {code: np.where(np.isfinite(e), e, np.inf) for code, e in errors.items()}
+    sigma = noise_sigma(list(clean.values()), max_error)
     scores: dict[str, dict[str, Any]] = {}
     for code, e in clean.items():
         k = MODELS[code].num_params
-        fit = float(np.sum(np.minimum(e**2, T2))) / sigma**2
         scores[code] = {
-            "score": fit + penalty * k * math.log(max(len(e), 2)),
+            "score": truncated_score(e, max_error, k, sigma, penalty),
             "inliers": int(np.sum(e <= max_error)),
             "num_params": k,
             "sigma_px": sigma,

@@ -40,7 +40,7 @@ from radsfm.cameras import fold_in_field
 from radsfm.config import LocalizeConfig
 from radsfm.localize.joint_refinement import View, refine_shared, refined_param_indices
 from radsfm.localize.shared_fit import SharedFit, reprojection_errors
-from radsfm.rational import MIN_SIGMA_PX, RAYLEIGH_MEDIAN
+from radsfm.rational import noise_sigma, truncated_score
 
 CV_FOLDS = 5  # folds over images (fewer images: one image per fold)
 CV_MIN_IMAGES = 4  # fewer common posed images than this: the in-sample score decides
@@ -75,14 +75,17 @@ def auto_scores(fits: dict[str, SharedFit], usable, cfg: LocalizeConfig) -> dict
     inlier error."""
     T = float(cfg.max_error)
     errs = {m: np.concatenate([_fit_errors(fit, im) for im in usable]) for m, fit in fits.items()}
-    medians = [float(np.median(e[e <= T])) for e in errs.values() if np.any(e <= T)]
-    sigma = max(min(medians) / RAYLEIGH_MEDIAN, MIN_SIGMA_PX) if medians else 1.0
-    scores: dict[str, float] = {}
-    for m, e in errs.items():
-        k = len(refined_param_indices(fits[m].camera, cfg.refine_principal_point))
-        data = float(np.sum(np.minimum(e**2, T * T))) / sigma**2
-        scores[m] = data + float(cfg.auto_penalty) * k * math.log(max(len(e), 2))
-    return scores
+    sigma = noise_sigma(list(errs.values()), T)
+    return {
+        m: truncated_score(
+            e,
+            T,
+            len(refined_param_indices(fits[m].camera, cfg.refine_principal_point)),
+            sigma,
+            float(cfg.auto_penalty),
+        )
+        for m, e in errs.items()
+    }
 
 
 def _view(fit: SharedFit, im: Any) -> View:

@@ -6,13 +6,12 @@ COLMAP's filter (observations above ``max_error`` or of points under ``min_tri_a
 camera) and a second adjustment, as ``colmap bundle_adjuster`` + the mapper's filter do.
 ``convert_camera`` switches a camera to another model at the same focal length and principal
 point with zero distortion; ``observation_errors`` measures a model on another's observations
-(the core's reprojection errors, matched by image and point2D index) and ``robust_score``
-compares models on the same observations.
+(the core's reprojection errors, matched by image and point2D index); models are compared on
+the same observations by ``radsfm.rational.truncated_score``.
 """
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import numpy as np
@@ -21,7 +20,6 @@ import pycolmap
 from radsfm.cameras import check_camera, fold_in_field
 from radsfm.errors import InvalidCameraError, UnsupportedCameraModelError
 from radsfm.io.colmap import Model, extract_arrays
-from radsfm.rational import MIN_SIGMA_PX, RAYLEIGH_MEDIAN
 
 
 def _options(
@@ -187,18 +185,3 @@ def observation_errors(
     out = np.full(len(keys), np.inf)
     out[found] = e[pos[found]]
     return np.where(np.isfinite(out), out, np.inf)
-
-
-def robust_score(errors: np.ndarray, max_error: float, num_params: int, sigma: float) -> float:
-    """The auto score on a fixed observation set: sum min(e^2, T^2) / sigma^2 + params ln(n)."""
-    T2 = max_error**2
-    fit = float(np.sum(np.minimum(np.where(np.isfinite(errors), errors, math.inf) ** 2, T2)))
-    return fit / sigma**2 + num_params * math.log(max(len(errors), 2))
-
-
-def noise_sigma(errors: np.ndarray, max_error: float) -> float:
-    """Noise estimate from the median error of the observations under ``max_error``."""
-    inl = errors[errors <= max_error]
-    if not inl.size:
-        return 1.0
-    return max(float(np.median(inl)) / RAYLEIGH_MEDIAN, MIN_SIGMA_PX)

@@ -10,7 +10,7 @@ import numpy as np
 import pycolmap
 
 from radsfm.localize.joint_refinement import refined_param_indices
-from radsfm.refine.bundle import robust_score
+from radsfm.rational import truncated_score
 from radsfm.report.stats import error_stats
 
 
@@ -36,7 +36,7 @@ def model_state(rec, e: np.ndarray, max_error: float, sigma: float) -> dict[str,
     kept = np.isfinite(e)
     k = sum(len(refined_param_indices(rec.cameras[c["camera_id"]])) for c in cameras_summary(rec))
     return {
-        "cost": robust_score(e, max_error, k, sigma),
+        "cost": truncated_score(e, max_error, k, sigma),
         "observations_kept": int(kept.sum()),
         "observations_input": len(e),
         "reprojection_error_px": error_stats(e[kept]),

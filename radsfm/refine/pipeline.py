@@ -45,14 +45,13 @@ from radsfm.errors import ModelError
 from radsfm.io.colmap import Model, check_model, extract_arrays
 from radsfm.localize import localize
 from radsfm.localize.joint_refinement import refined_param_indices
+from radsfm.rational import noise_sigma, truncated_score
 from radsfm.refine.bundle import (
     bundle_adjust,
     convert_camera,
     invalid_camera,
-    noise_sigma,
     observation_errors,
     observation_keys,
-    robust_score,
 )
 from radsfm.refine.known_rotation_start import known_rotation_start
 from radsfm.refine.lens_report import lens_curves, radius_table
@@ -146,9 +145,9 @@ def select_camera_models(rec, cfg, threads: int) -> dict[str, Any]:
         return record
     chosen: dict[int, str] = {}
     for cid, ks in per_camera.items():
-        sigma = min(noise_sigma(errors[m][ks], rc.max_error) for m in errors)
+        sigma = noise_sigma([errors[m][ks] for m in errors], rc.max_error)
         scores = {
-            m: robust_score(errors[m][ks], rc.max_error, params[m][cid], sigma) for m in errors
+            m: truncated_score(errors[m][ks], rc.max_error, params[m][cid], sigma) for m in errors
         }
         best = min(scores, key=lambda m: scores[m])
         chosen[cid] = best
@@ -238,7 +237,7 @@ def refine(
     fold_in = invalid_camera(src)
     if fold_in is not None:
         warnings.append(f"the input's {fold_in}")
-    sigma_in = noise_sigma(e_in, rc.max_error)
+    sigma_in = noise_sigma([e_in], rc.max_error)
     state_in = model_state(src, e_in, rc.max_error, sigma_in)
     steps: list[dict[str, Any]] = []
 
@@ -280,7 +279,7 @@ def refine(
         if bad:  # every error is inf: the step is undone, and the record says why
             extra = {**extra, "invalid_camera": bad[0]}
         if sigma is None:
-            sigma = noise_sigma(e, rc.max_error)
+            sigma = noise_sigma([e], rc.max_error)
         state = model_state(rec_, e, rc.max_error, sigma)
         why = worse_than_input(state, state_in, e, e_in, rc.max_error, rc.min_kept_inliers)
         steps.append({"round": rnd, "step": step, **extra, **state, "worse_than_input": why})
