@@ -377,3 +377,23 @@ def test_bench_chessboard_rows_say_why_they_are_skipped(tmp_path):
 
     out = chessboard(tmp_path, 1)
     assert out == {"skipped": f"{tmp_path / 'ros-fisheye-chessboard' / 'mono'} is absent"}
+
+
+def test_the_second_adjustment_runs_only_when_the_first_left_something_to_do():
+    """COLMAP's adjust-filter-adjust: after a converged first adjustment with nothing filtered,
+    the second would start at its own optimum; it runs when the filter changed the problem."""
+    from radsfm.bench.refine import true_reconstruction
+
+    scene = make_room_scene(RoomOptions(num_images=6, num_points=200, seed=5))
+    out = bundle_adjust(true_reconstruction(scene), 4.0, 1.5, 100)
+    assert out["first"]["termination"] == "CONVERGENCE"
+    assert out["observations_filtered"] == 0 and "skipped" in out["second"]
+    # one observation moved 40 px: the filter removes it, and the second adjustment runs
+    rec = true_reconstruction(scene)
+    pid = min(p for p, pt in rec.points3D.items() if pt.track.length() >= 3)
+    el = rec.points3D[pid].track.elements[0]
+    p2d = rec.images[el.image_id].points2D[el.point2D_idx]
+    p2d.xy = p2d.xy + np.array([40.0, 0.0])
+    out = bundle_adjust(rec, 4.0, 1.5, 100)
+    assert out["observations_filtered"] >= 1
+    assert "skipped" not in out["second"] and out["second"]["iterations"] >= 1

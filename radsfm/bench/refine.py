@@ -107,11 +107,9 @@ def colmap_way(scene: RoomScene, model_name: str | None, threads: int) -> dict[s
 NOISE_FLOOR_TOLERANCE = 1e-10  # converged: the noise floor is the optimum, not where Ceres stops
 
 
-def noise_floor(scene: RoomScene, threads: int) -> dict[str, Any]:
-    """What the observations allow: the same bundle adjustment started from the TRUE camera,
-    poses and points (every true observation) and run to convergence. Its errors are those of
-    the maximum-likelihood estimate (for Gaussian noise), which no method can beat except by
-    chance; a method below it on one figure is lucky there, not better."""
+def true_reconstruction(scene: RoomScene) -> pycolmap.Reconstruction:
+    """The handed-out model with the TRUE camera, poses and points (its observations: the true
+    projections with the scene's noise)."""
     rec = pycolmap.Reconstruction(scene.reconstruction)
     rec.cameras[1] = scene.true_camera
     for i, P in scene.true_poses.items():  # the room's images are alone in trivial frames
@@ -120,6 +118,15 @@ def noise_floor(scene: RoomScene, threads: int) -> dict[str, Any]:
     for pid, X in scene.true_points.items():
         if pid in rec.points3D:
             rec.points3D[pid].xyz = X
+    return rec
+
+
+def noise_floor(scene: RoomScene, threads: int) -> dict[str, Any]:
+    """What the observations allow: the same bundle adjustment started from the TRUE camera,
+    poses and points (every true observation) and run to convergence. Its errors are those of
+    the maximum-likelihood estimate (for Gaussian noise), which no method can beat except by
+    chance; a method below it on one figure is lucky there, not better."""
+    rec = true_reconstruction(scene)
     t0, c0 = time.perf_counter(), time.process_time()
     bundle_adjust(rec, MAX_ERROR_PX, MIN_TRI_ANGLE, 300, threads, tolerance=NOISE_FLOOR_TOLERANCE)
     return evaluate(rec, scene, time.perf_counter() - t0, time.process_time() - c0)

@@ -81,12 +81,22 @@ def bundle_adjust(
     the points stay (known 3D points, e.g. a calibration target); ``principal_point``: it is
     refined too (what a calibration target determines; SfM data rarely do, so COLMAP keeps it);
     ``tolerance``: Ceres' relative function tolerance (its default, 1e-6, if None; the gradient
-    and parameter tolerances follow at 1e-4 and 1e-2 of it), e.g. to converge fully."""
+    and parameter tolerances follow at 1e-4 and 1e-2 of it), e.g. to converge fully.
+
+    The second adjustment runs when the first stopped short (its iteration cap) or the filter
+    changed the problem; after a converged first adjustment and an empty filter it would start
+    at its own optimum (measured on a 60-image room: 16-18 Ceres iterations, 9 s, the cost
+    unchanged in 13 digits), so it is skipped and the summary says so."""
     opts = _options(max_error, iterations, threads, fix_points, principal_point, tolerance)
     first = _adjust_once(rec, opts)
     filtered = int(pycolmap.ObservationManager(rec).filter_all_points3D(max_error, min_tri_angle))
-    second = _adjust_once(rec, opts)
-    filtered += int(pycolmap.ObservationManager(rec).filter_all_points3D(max_error, min_tri_angle))
+    if filtered == 0 and first["termination"] == "CONVERGENCE":
+        second: dict[str, Any] = {"skipped": "converged, and the filter removed nothing"}
+    else:
+        second = _adjust_once(rec, opts)
+        filtered += int(
+            pycolmap.ObservationManager(rec).filter_all_points3D(max_error, min_tri_angle)
+        )
     return {"first": first, "second": second, "observations_filtered": filtered}
 
 
