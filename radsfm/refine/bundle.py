@@ -76,6 +76,7 @@ def bundle_adjust(
     fix_points: bool = False,
     principal_point: bool = False,
     tolerance: float | None = None,
+    second: bool = True,
 ) -> dict[str, Any]:
     """Adjust, filter, adjust (module docstring), in place; a JSON-able summary. ``fix_points``:
     the points stay (known 3D points, e.g. a calibration target); ``principal_point``: it is
@@ -86,18 +87,21 @@ def bundle_adjust(
     The second adjustment runs when the first stopped short (its iteration cap) or the filter
     changed the problem; after a converged first adjustment and an empty filter it would start
     at its own optimum (measured on a 60-image room: 16-18 Ceres iterations, 9 s, the cost
-    unchanged in 13 digits), so it is skipped and the summary says so."""
+    unchanged in 13 digits), so it is skipped and the summary says so; ``second=False``: never
+    (a start that later steps continue)."""
     opts = _options(max_error, iterations, threads, fix_points, principal_point, tolerance)
     first = _adjust_once(rec, opts)
     filtered = int(pycolmap.ObservationManager(rec).filter_all_points3D(max_error, min_tri_angle))
-    if filtered == 0 and first["termination"] == "CONVERGENCE":
-        second: dict[str, Any] = {"skipped": "converged, and the filter removed nothing"}
+    if not second:
+        again: dict[str, Any] = {"skipped": "not asked"}
+    elif filtered == 0 and first["termination"] == "CONVERGENCE":
+        again = {"skipped": "converged, and the filter removed nothing"}
     else:
-        second = _adjust_once(rec, opts)
+        again = _adjust_once(rec, opts)
         filtered += int(
             pycolmap.ObservationManager(rec).filter_all_points3D(max_error, min_tri_angle)
         )
-    return {"first": first, "second": second, "observations_filtered": filtered}
+    return {"first": first, "second": again, "observations_filtered": filtered}
 
 
 def convert_camera(camera: pycolmap.Camera, model_name: str) -> pycolmap.Camera:

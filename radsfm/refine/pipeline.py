@@ -341,8 +341,11 @@ def refine(
     first_iterations = (
         min(rc.first_ba_iterations, rc.ba_max_iterations) if rc.rounds else (rc.ba_max_iterations)
     )  # without rounds, the first adjustment is the last one
+    # with rounds to follow, one pass: the rounds re-localise, re-triangulate the full tracks
+    # and adjust again (a second pass of the capped first adjustment moved the 60-image room's
+    # cost by 0.07% for a third of the first adjustment's time)
     ba0 = bundle_adjust(rec, rc.max_error, rc.min_tri_angle, first_iterations, rc.threads,
-                        rc.fix_points, _ba_principal_point(rc))  # fmt: skip
+                        rc.fix_points, _ba_principal_point(rc), second=not rc.rounds)  # fmt: skip
     bad = invalid_camera(rec)
     if bad is not None:  # diverged: the rounds start from the model before it
         ba0["undone"] = bad
