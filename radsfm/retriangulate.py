@@ -343,39 +343,32 @@ def write_outputs(
     """Model files + plots/*.png + points.ply into ``out_dir`` (report.json: ``run_command``)."""
     out_dir = Path(out_dir)
     if config.plots:
-        # First, so that a plot process (report.plot_process) draws them while the model is
-        # written; without one they are drawn here, now.
-        from radsfm.report import plots  # matplotlib: only when drawing
-        from radsfm.report.plot_process import draw
+        # Pillow-drawn (report.raster): a few ms each, here, with nothing to wait for
+        from radsfm.report import retriangulation_plots as rplots
+        from radsfm.report.plots import histogram_summary
 
         t = time.perf_counter()
         (out_dir / "plots").mkdir(exist_ok=True)
         st = result.stats
-        draw(  # the histograms' counts from here: kilobytes to the plot process, not the errors
-            plots.plot_error_histogram_summaries,
+        rplots.plot_error_histogram_summaries(
             out_dir / "plots" / "error_histogram.png",
-            plots.histogram_summary(
-                result.errors_before,
-                config.max_error,
-                st["reprojection_error_before_px"]["median"],
+            histogram_summary(
+                result.errors_before, config.max_error, st["reprojection_error_before_px"]["median"]
             ),
-            plots.histogram_summary(
+            histogram_summary(
                 result.errors_after[result.keep_obs],
                 config.max_error,
                 st["reprojection_error_after_px"]["median"],
             ),
             config.max_error,
         )
-        draw(
-            plots.plot_error_vs_radius,
-            out_dir / "plots" / "error_vs_radius.png",
-            result.stats["error_vs_radius"],
+        rplots.plot_error_vs_radius(
+            out_dir / "plots" / "error_vs_radius.png", st["error_vs_radius"]
         )
-        if result.stats["itd"]["iteration_histogram"]:
-            draw(
-                plots.plot_iteration_histogram,
+        if st["itd"]["iteration_histogram"]:
+            rplots.plot_iteration_histogram(
                 out_dir / "plots" / "itd_iterations.png",
-                result.stats["itd"]["iteration_histogram"],
+                st["itd"]["iteration_histogram"],
                 config.itd.max_iterations,
             )
         result.timings["plots_s"] = time.perf_counter() - t
@@ -435,6 +428,6 @@ def main(
         config=full_config if full_config is not None else {"retriangulate": to_dict(config)},
         seed=config.seed,
         overwrite=overwrite,
-        plots=config.plots,
+        plots=False,  # no plot process: the plots are drawn with Pillow in write_outputs
         points=False,  # the points come from the core's arrays: pycolmap reads the skeleton only
     )

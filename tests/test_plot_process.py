@@ -156,17 +156,19 @@ def test_without_fork_plots_are_drawn_in_process(tmp_path, monkeypatch):
     assert int((tmp_path / "pid.txt").read_text()) == PARENT
 
 
-def test_retriangulate_cli_plots_complete_in_the_output(tmp_path, small_model_dir):
+def test_retriangulate_draws_its_plots_in_process_without_a_child(tmp_path, small_model_dir):
+    """retriangulate's plots are Pillow-drawn (report.raster) in the command's own process: no
+    plot process is forked or waited for, and the three PNGs are in the output."""
     from radsfm.retriangulate import main
 
-    forks = plot_process.PlotProcess.available()
     _, report = main(small_model_dir(), tmp_path / "out")
     names = sorted(p.name for p in (tmp_path / "out" / "plots").iterdir())
     assert names == ["error_histogram.png", "error_vs_radius.png", "itd_iterations.png"]
     for p in (tmp_path / "out" / "plots").iterdir():
         assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and p.stat().st_size > 1000
     assert report["timings_s"]["plots_s"] > 0
-    assert ("plots_wait_s" in report["timings_s"]) == forks  # drawn by the child when it can be
+    assert "plots_wait_s" not in report["timings_s"]  # no child
+    assert plot_process._active is None and plot_process._prestarted is None
 
 
 def hangs_in_child(path: Path) -> None:
@@ -215,31 +217,42 @@ def test_rich_progress_bars_do_not_prevent_the_fork():
 def test_the_entry_point_prestarts_the_child_only_for_plotting_commands():
     from radsfm.cli.entry import will_plot
 
-    assert will_plot(["retriangulate", "in", "out"])
+    assert will_plot(["localize", "in", "out"])
     assert will_plot(["localize", "in", "out", "--set", "max_error=3"])
-    assert not will_plot(["retriangulate", "in", "out", "--set", "plots=false"])
+    assert will_plot(["refine", "in", "out"]) and will_plot(["known-rotation", "in", "out"])
+    assert not will_plot(["localize", "in", "out", "--set", "plots=false"])
     assert not will_plot(["refine", "in", "out", "--set", "refine.plots=false"])
-    assert not will_plot(["retriangulate", "--help"])
+    assert not will_plot(["localize", "--help"])
+    # retriangulate draws with Pillow in its own process (report.raster): no child
+    assert not will_plot(["retriangulate", "in", "out"])
     assert not will_plot(["demo", "out"]) and not will_plot([])
 
 
 def test_the_command_line_draws_with_the_prestarted_child(tmp_path, small_model_dir):
-    """``python -m radsfm.cli`` (the console script's path): the child forked before the CLI's
-    imports draws the plots; with plots off it is ended and nothing is drawn."""
+    """``python -m radsfm.cli`` (the console script's path) for a matplotlib-plotting command
+    (localize, one image's plots): the prestarted child draws the plots; with plots off in a
+    config file (the command line said nothing, so the child was started) the command ends it
+    and nothing is drawn. retriangulate draws in process, plots on or off alike."""
     import json
 
     inp = small_model_dir()
-    cmd = [sys.executable, "-m", "radsfm.cli", "retriangulate", str(inp)]
-    subprocess.run([*cmd, str(tmp_path / "a"), "-q"], check=True, timeout=300)
+    loc = [sys.executable, "-m", "radsfm.cli", "localize", str(inp)]
+    one = ["--set", "plots_max_images=1"]
+    subprocess.run([*loc, str(tmp_path / "a"), "-q", *one], check=True, timeout=300)
     report = json.loads((tmp_path / "a" / "report.json").read_text())
     assert "plots_wait_s" in report["timings_s"]  # drawn by a child
     assert len(list((tmp_path / "a" / "plots").glob("*.png"))) == 3
-    r = subprocess.run([*cmd, str(tmp_path / "b"), "-q", "--set", "plots=false"], timeout=300)
-    assert r.returncode == 0 and not (tmp_path / "b" / "plots").exists()
-    # plots off in a config file: the command line said nothing, the child was started and the
-    # command ends it
     cfg = tmp_path / "noplots.yaml"
-    cfg.write_text("retriangulate:\n  plots: false\n")
-    r = subprocess.run([*cmd, str(tmp_path / "c"), "-q", "--config", str(cfg)], timeout=300)
+    cfg.write_text("localize:\n  plots: false\nretriangulate:\n  plots: false\n")
+    r = subprocess.run([*loc, str(tmp_path / "c"), "-q", "--config", str(cfg)], timeout=300)
     assert r.returncode == 0 and not (tmp_path / "c" / "plots").exists()
-    assert (tmp_path / "c" / "points3D.bin").is_file()
+    tri = [sys.executable, "-m", "radsfm.cli", "retriangulate", str(inp)]
+    subprocess.run([*tri, str(tmp_path / "d"), "-q"], check=True, timeout=300)
+    report = json.loads((tmp_path / "d" / "report.json").read_text())
+    assert "plots_wait_s" not in report["timings_s"]  # drawn in process
+    assert len(list((tmp_path / "d" / "plots").glob("*.png"))) == 3
+    for extra in (["--set", "plots=false"], ["--config", str(cfg)]):
+        out = tmp_path / f"e{len(extra[1])}"
+        r = subprocess.run([*tri, str(out), "-q", *extra], timeout=300)
+        assert r.returncode == 0 and not (out / "plots").exists()
+        assert (out / "points3D.bin").is_file()

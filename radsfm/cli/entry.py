@@ -11,8 +11,9 @@ from __future__ import annotations
 
 import sys
 
-# Commands whose default is to draw plots (``--set [section.]plots=false`` turns them off).
-PLOTTING_COMMANDS = ("retriangulate", "localize", "known-rotation", "refine")
+# Commands whose default is to draw plots with matplotlib (``--set [section.]plots=false`` turns
+# them off). Not retriangulate: its plots are drawn with Pillow (report.raster), in milliseconds.
+PLOTTING_COMMANDS = ("localize", "known-rotation", "refine")
 
 
 def will_plot(argv: list[str]) -> bool:
