@@ -36,7 +36,7 @@ from radsfm.io.colmap import (
 )
 from radsfm.io.run import run_command
 from radsfm.report.ply import error_colors, write_ply
-from radsfm.report.stats import error_stats, error_vs_radius
+from radsfm.report.stats import error_stats, error_vs_radius, histogram_summary
 
 # Track status codes of the core's track triangulator -> names (one C++ table).
 TRACK_STATUS = dict(enumerate(_core.track_status_names()))
@@ -345,7 +345,6 @@ def write_outputs(
     if config.plots:
         # Pillow-drawn (report.raster): a few ms each, here, with nothing to wait for
         from radsfm.report import retriangulation_plots as rplots
-        from radsfm.report.plots import histogram_summary
 
         t = time.perf_counter()
         (out_dir / "plots").mkdir(exist_ok=True)

@@ -21,21 +21,63 @@ if not os.environ.get("RADSFM_DEBUG"):
 
 import click  # noqa: E402
 
-from radsfm import __version__  # noqa: E402
+# Subcommand -> module (each defines ``command``), imported when the command is looked up: a run
+# imports its own command's module only (the others cost a short command's start-up ~20-40 ms),
+# ``--help`` all of them.
+COMMANDS = {
+    "retriangulate": "radsfm.cli.retriangulate",
+    "localize": "radsfm.cli.localize",
+    "known-rotation": "radsfm.cli.known_rotation",
+    "refine": "radsfm.cli.refine",
+    "batch": "radsfm.cli.batch",
+    "demo": "radsfm.cli.demo",
+    "bench": "radsfm.cli.bench",
+}
 
 
-def _core_version() -> str:
+class _LazyGroup(click.Group):
+    """A click group whose subcommands are imported on first use (``COMMANDS``)."""
+
+    def list_commands(self, ctx: click.Context) -> list[str]:
+        return sorted(set(COMMANDS) | set(self.commands))
+
+    def get_command(self, ctx: click.Context, cmd_name: str) -> click.Command | None:
+        if cmd_name not in self.commands and cmd_name in COMMANDS:
+            import importlib
+
+            self.add_command(importlib.import_module(COMMANDS[cmd_name]).command, cmd_name)
+        return self.commands.get(cmd_name)
+
+
+def _print_version(ctx: click.Context, _param: click.Parameter, value: bool) -> None:
+    """``--version``: radsfm's version and whether its C++ core loads (both looked up only
+    when asked: the version from the installed metadata, the core by importing it)."""
+    if not value or ctx.resilient_parsing:
+        return
+    from radsfm import __version__
+
     try:
         from radsfm import _core
 
-        core_version = getattr(_core, "__version__", "?")
-        return f"radsfm {__version__} (C++ core {core_version} loaded)"
+        core = f"(C++ core {getattr(_core, '__version__', '?')} loaded)"
     except ImportError as e:  # pragma: no cover - a broken install
-        return f"radsfm {__version__} (C++ core FAILED to load: {e})"
+        core = f"(C++ core FAILED to load: {e})"
+    click.echo(f"radsfm {__version__} {core}")
+    ctx.exit()
 
 
-@click.group(context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 100})
-@click.version_option(__version__, message=_core_version())
+@click.group(
+    cls=_LazyGroup,
+    context_settings={"help_option_names": ["-h", "--help"], "max_content_width": 100},
+)
+@click.option(
+    "--version",
+    is_flag=True,
+    expose_value=False,
+    is_eager=True,
+    callback=_print_version,
+    help="Show the version and exit.",
+)
 def cli() -> None:
     """radsfm: refine COLMAP sparse models taken with wide-angle, fisheye and phone cameras.
 
@@ -49,21 +91,6 @@ def cli() -> None:
       demo           synthesise a GoPro-like model and re-triangulate it
       bench          benchmarks against the papers' figures and COLMAP
     """
-
-
-def _register() -> None:
-    from radsfm.cli import batch, bench, demo, known_rotation, localize, refine, retriangulate
-
-    cli.add_command(retriangulate.command)
-    cli.add_command(localize.command)
-    cli.add_command(known_rotation.command)
-    cli.add_command(refine.command)
-    cli.add_command(batch.command)
-    cli.add_command(demo.command)
-    cli.add_command(bench.command)
-
-
-_register()
 
 
 class Terminated(BaseException):

@@ -18,6 +18,7 @@ A command supplies ``solve(model) -> result`` (the result has ``stats`` and ``ti
 
 from __future__ import annotations
 
+import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -26,7 +27,6 @@ from typing import Any, Protocol, TypeVar
 from radsfm.io.colmap import Model, read_model
 from radsfm.io.output import atomic_output_dir, check_output
 from radsfm.report.json_report import build_report, write_report
-from radsfm.report.plot_process import plots_off_critical_path
 
 
 class CommandResult(Protocol):
@@ -57,6 +57,13 @@ def run_command(
     ModelError / ConfigError on bad input, before anything is written."""
     input_path, output_path = Path(input_path), Path(output_path)
     check_output(input_path, output_path, overwrite)
+    if not plots and "radsfm.report.plot_process" not in sys.modules:
+        # no plot process to start, and none prestarted to end (the entry point's would have
+        # imported the module): its fork machinery is not even imported
+        return _run(command, input_path, output_path, solve, write, config, seed, overwrite,
+                    extra, None, points)  # fmt: skip
+    from radsfm.report.plot_process import plots_off_critical_path
+
     with plots_off_critical_path(plots) as plotter:
         return _run(command, input_path, output_path, solve, write, config, seed, overwrite,
                     extra, plotter, points)  # fmt: skip

@@ -7,6 +7,9 @@ from typing import Any
 
 import numpy as np
 
+# histogram_summary lives in report.stats (computed by commands that need no matplotlib)
+from radsfm.report.stats import histogram_summary  # noqa: F401
+
 
 def _plt():
     import matplotlib
@@ -63,22 +66,6 @@ def _save_per_image(fig, path: Path) -> None:
     right = 0.98 if len(fig.axes) == 1 else 0.88  # room for a twin axis' labels
     fig.subplots_adjust(left=0.13, right=right, bottom=0.12, top=0.92)
     _savefig(fig, path)
-
-
-def histogram_summary(
-    values: np.ndarray, max_error: float, median: float | None = None
-) -> dict[str, Any]:
-    """What ``plot_error_histograms`` draws of one set of errors: the counts of its 60 bins over
-    [0, 3 max_error] (errors above counted in the last bin), how many are above, the median and
-    the count. Small and picklable: a command computes it where the errors are (``median``: one
-    it already has) and sends the plot process kilobytes instead of the errors themselves."""
-    v = np.asarray(values, dtype=float)
-    v = v[np.isfinite(v)]
-    hi = 3.0 * max_error
-    counts, _ = np.histogram(np.clip(v, 0, hi), bins=np.linspace(0.0, hi, 61))
-    if median is None and v.size:
-        median = float(np.median(v))
-    return {"counts": counts, "over": int(np.sum(v > hi)), "median": median, "size": int(v.size)}
 
 
 def plot_error_histograms(
