@@ -30,6 +30,10 @@ class DemoResult:
     rows: dict[str, dict[str, Any]]  # method -> metrics
     localize: dict[str, Any] | None = None  # metrics of the localisation
     known_rotation: dict[str, Any] | None = None  # metrics of known-rotation
+    # 3D errors on the points radsfm and COLMAP both keep (with the COLMAP comparison): each
+    # method's own points differ by the few hard tracks one keeps and the other deletes, whose
+    # large errors move the means of the table's rows
+    common: dict[str, Any] | None = None
 
 
 def point_errors(rec, points_true: dict[int, np.ndarray]) -> np.ndarray:
@@ -40,6 +44,25 @@ def point_errors(rec, points_true: dict[int, np.ndarray]) -> np.ndarray:
     est = np.array([rec.points3D[pid].xyz for pid in ids])
     gt = np.array([points_true[pid] for pid in ids])
     return np.linalg.norm(est - gt, axis=1)
+
+
+def common_point_errors(recs: dict[str, Any], points_true: dict[int, np.ndarray]) -> dict:
+    """Median and mean 3D error of each model in ``recs`` (name -> reconstruction) on the points
+    with a ground truth that every one of them keeps."""
+    ids = set(points_true)
+    for rec in recs.values():
+        ids &= set(rec.points3D.keys())
+    order = sorted(ids)
+    out: dict[str, Any] = {"points": len(order)}
+    gt = np.array([points_true[p] for p in order]).reshape(-1, 3)
+    for name, rec in recs.items():
+        est = np.array([rec.points3D[p].xyz for p in order]).reshape(-1, 3)
+        e = np.linalg.norm(est - gt, axis=1)
+        out[name] = {
+            "median_3d_error": float(np.median(e)) if e.size else None,
+            "mean_3d_error": float(np.mean(e)) if e.size else None,
+        }
+    return out
 
 
 def _metrics(rec, gt, seconds: float | None) -> dict[str, Any]:
@@ -83,6 +106,7 @@ def run_demo(
     )
     gt = synth.points3D_true
     rows: dict[str, dict[str, Any]] = {"input": _metrics(synth.reconstruction, gt, None)}
+    common = None
     # Everything is built in a temporary folder and renamed into place at the end.
     with atomic_output_dir(out_dir, overwrite) as tmp:
         (tmp / "input").mkdir()
@@ -102,10 +126,13 @@ def run_demo(
             (tmp / "colmap_retriangulated").mkdir()
             crec.write_binary(str(tmp / "colmap_retriangulated"))
             rows["COLMAP (DLT + BA)"] = _metrics(crec, gt, time.perf_counter() - t)
+            common = common_point_errors(
+                {"radsfm (ITD)": result.reconstruction, "COLMAP (DLT + BA)": crec}, gt
+            )
         loc = _demo_localize(tmp, synth, demo) if demo.localize else None
         kr = _demo_known_rotation(tmp, demo) if demo.known_rotation else None
     input_model, output_model = out_dir / "input", out_dir / "retriangulated"
-    return DemoResult(input_model, output_model, rows, loc, kr)
+    return DemoResult(input_model, output_model, rows, loc, kr, common)
 
 
 def _demo_localize(tmp: Path, synth, demo: DemoConfig) -> dict[str, Any]:

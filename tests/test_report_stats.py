@@ -67,3 +67,16 @@ def test_median_is_numpys(n):
     rng = np.random.default_rng(100 + n)
     for x in (rng.gamma(2.0, 1.0, n), rng.integers(0, 3, n).astype(float), np.full(n, 0.1)):
         assert median(x) == float(np.median(x))
+
+
+def test_histogram_summary_counts_as_numpy_histogram_with_the_overflow_in_the_last_bin():
+    from radsfm.report.stats import histogram_summary
+
+    rng = np.random.default_rng(3)
+    v = np.concatenate([np.abs(rng.normal(0, 4, 5000)), [np.nan, np.inf, -1.0, 0.0, 12.0, 50.0]])
+    h = histogram_summary(v, 4.0)
+    finite = v[np.isfinite(v)]
+    want, _ = np.histogram(np.clip(finite, 0, 12.0), bins=np.linspace(0.0, 12.0, 61))
+    assert np.array_equal(h["counts"], want)
+    assert h["size"] == finite.size and h["over"] == int(np.sum(finite > 12.0))
+    assert h["median"] == float(np.median(finite))

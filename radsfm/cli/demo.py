@@ -70,6 +70,15 @@ def command(output_path, camera_model, no_colmap, config_file, set_, overwrite):
             "-" if r["seconds"] is None else f"{r['seconds']:.2f}",
         )
     console.print(t)
+    if res.common is not None:
+        c = res.common
+        names = [n for n in c if n != "points"]
+        console.print(
+            f"on the {c['points']} points both keep: median 3D error "
+            + " vs ".join(f"{n} {c[n]['median_3d_error']:.4g}" for n in names)
+            + "; mean "
+            + " vs ".join(f"{c[n]['mean_3d_error']:.4g}" for n in names)
+        )
     if res.localize is not None:
         lo = res.localize
         console.print(

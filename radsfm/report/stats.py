@@ -119,7 +119,10 @@ def histogram_summary(
     v = np.asarray(values, dtype=float)
     v = v[np.isfinite(v)]
     hi = 3.0 * max_error
-    counts, _ = np.histogram(np.clip(v, 0, hi), bins=np.linspace(0.0, hi, 61))
+    # np.histogram's bins by index arithmetic, not its search over the edges (4x slower on a
+    # million errors): bin floor(60 v / hi), errors <= 0 in the first, >= hi in the last
+    index = np.clip(np.floor(v * (60.0 / hi)), 0, 59).astype(np.intp)
+    counts = np.bincount(index, minlength=60)
     if median is None and v.size:
         median = float(np.median(v))
     return {"counts": counts, "over": int(np.sum(v > hi)), "median": median, "size": int(v.size)}
