@@ -217,14 +217,17 @@ def test_real_video_model_long_tracks():
         assert np.degrees(np.arccos(np.clip(v @ v.T, -1, 1).min())) < 1.5
 
 
-def test_outlier_free_tracks_stop_at_the_first_pair_that_explains_them():
+@pytest.mark.parametrize("num_images", [6, 14])
+def test_outlier_free_tracks_stop_at_the_first_pair_that_explains_them(num_images):
     """Adaptive stop for every track (LO-RANSAC, N = 0 for an inlier ratio of 1): on a model with
-    no outliers and its true distortion, almost every track takes one pair hypothesis, and the
-    points are as accurate as COLMAP's way on the same input."""
+    no outliers and its true distortion, almost every track takes one pair hypothesis, short
+    tracks (all pairs) and long ones (sampled, where min_pairs no longer applies once a refined
+    point has every observation as inlier) alike, and each point is the optimum COLMAP's way
+    reaches on the same observations."""
     from radsfm.io.colmap import Model
 
     synth = make_synthetic_model(
-        SyntheticOptions(num_images=6, num_points=400, noise_px=0.5, outlier_ratio=0.0,
+        SyntheticOptions(num_images=num_images, num_points=400, noise_px=0.5, outlier_ratio=0.0,
                          distortion_error=0.0, seed=4)
     )  # fmt: skip
     res = retriangulate(Model.from_reconstruction(synth.reconstruction),
@@ -237,6 +240,15 @@ def test_outlier_free_tracks_stop_at_the_first_pair_that_explains_them():
     colmap, _ = colmap_retriangulate(pycolmap.Reconstruction(synth.reconstruction))
     ref = [np.linalg.norm(p.xyz - gt[i]) for i, p in colmap.points3D.items()]
     assert np.median(err) <= 1.05 * np.median(ref)
+    ours = res.reconstruction
+    same = [
+        i for i in _common(ours, colmap)
+        if ours.points3D[i].track.length() == colmap.points3D[i].track.length()
+        == synth.reconstruction.points3D[i].track.length()
+    ]  # fmt: skip
+    assert len(same) >= 0.95 * tracks
+    gap = [np.linalg.norm(ours.points3D[i].xyz - colmap.points3D[i].xyz) for i in same]
+    assert np.max(gap) < 1e-6 * max(np.linalg.norm(gt[i]) for i in same)
 
 
 def _model_content(path: Path) -> tuple[dict, dict, dict]:
@@ -300,3 +312,57 @@ def test_bulk_binary_output_is_the_model_pycolmap_writes(tmp_path):
     assert got[1] == want[1] and got[2] == want[2]
     for name in ("cameras.bin", "rigs.bin", "frames.bin"):
         assert (tmp_path / "bulk" / name).read_bytes() == (src / name).read_bytes()
+
+
+def _refit(cams, poses, xy, X, iterations=15):
+    """Gauss-Newton on the distorted reprojection error with numerical derivatives (pycolmap's
+    projection): an independent refinement of one point on the given observations."""
+
+    def residuals(P):
+        return np.concatenate(
+            [
+                c.img_from_cam((R @ P + t)[None], False)[0] - x
+                for c, (R, t), x in zip(cams, poses, xy, strict=True)
+            ]
+        )
+
+    X = np.array(X, float)
+    for _ in range(iterations):
+        r = residuals(X)
+        h = 1e-6 * max(1.0, np.linalg.norm(X))
+        J = np.stack([(residuals(X + h * np.eye(3)[k]) - r) / h for k in range(3)], axis=1)
+        X = X - np.linalg.lstsq(J, r, rcond=None)[0]
+    return X, np.linalg.norm(residuals(X).reshape(-1, 2), axis=1)
+
+
+def test_a_single_near_miss_is_never_a_consistent_inlier():
+    """Bistable inlier sets: on a clean model (1 px noise, true distortion) the final inlier set of
+    a point is not one observation short of a larger consistent set. For every point with exactly
+    one detached observation just above max_error (< 2 max_error), refitting independently on
+    its inliers plus that observation leaves some error of that set at or above max_error."""
+    synth = make_synthetic_model(
+        SyntheticOptions(num_images=10, num_points=3000, noise_px=1.0, outlier_ratio=0.0,
+                         distortion_error=0.0, point_init_noise=0.05, seed=0)
+    )  # fmt: skip
+    rec = synth.reconstruction
+    res = retriangulate(Model.from_reconstruction(rec), RetriangulateConfig(plots=False, ply=False))
+    thr = RetriangulateConfig().max_error
+    tr, views = res.tracks, res.views
+    cams = [rec.cameras[int(views.camera_ids[c])] for c in views.image_camera]
+    checked = 0
+    for k in np.flatnonzero(res.status == 0):
+        o = np.arange(tr.offsets[k], tr.offsets[k + 1])
+        img = tr.obs_image_index[o]
+        poses = [(views.R[i], views.t[i]) for i in img]
+        xy = tr.obs_xy[o]
+        c = [cams[i] for i in img]
+        _, e = _refit(c, poses, xy, res.xyz[k], iterations=0)  # errors at the point found
+        near = ~res.keep_obs[o] & (e >= thr) & (e < 2 * thr)
+        if near.sum() != 1:
+            continue
+        use = res.keep_obs[o] | near
+        _, e2 = _refit([c[j] for j in np.flatnonzero(use)], [poses[j] for j in np.flatnonzero(use)],
+                       xy[use], res.xyz[k])  # fmt: skip
+        assert e2.max() >= thr - 1e-6, (int(tr.point3D_ids[k]), e2)
+        checked += 1
+    assert checked >= 3  # the case occurs on this model (radsfm kept the smaller set before)

@@ -63,6 +63,8 @@ void parallel_for(int64_t n, int num_threads, int64_t chunk,
 namespace {
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
+// grow_inlier_set tries a final point with exactly this many near misses at most (see there).
+constexpr int kMaxNearMisses = 1;
 
 // True if the angle at X between the rays to C1 and C2 is below acos(cos_min) (no acos needed).
 bool angle_below(const Eigen::Vector3d& X, const Eigen::Vector3d& C1, const Eigen::Vector3d& C2,
@@ -90,7 +92,7 @@ struct Worker {
   std::vector<uint64_t> seen_sets;
   SplitMix64 rng{0};
   int64_t sample_left = 0;
-  std::vector<double> err, best_err, cand_err;
+  std::vector<double> err, best_err, cand_err, grown_err;
   std::vector<int> in_image;
   std::vector<Eigen::Vector2d> in_xy;
 
@@ -199,6 +201,14 @@ struct Worker {
     return added;
   }
 
+  // FNV-1a hash of the indices of the inliers (e_k < max_error): the identity of an inlier set.
+  uint64_t inlier_set_hash(const std::vector<double>& e, int n) const {
+    uint64_t h = 1469598103934665603ULL;
+    for (int k = 0; k < n; ++k)
+      if (e[k] < opt.max_error_px) h = (h ^ static_cast<uint64_t>(k + 1)) * 1099511628211ULL;
+    return h;
+  }
+
   void errors(const int32_t* img, const Eigen::Vector2d* xy, int n, const Eigen::Vector3d& X,
               std::vector<double>* e) {
     e->resize(n);
@@ -224,12 +234,14 @@ struct Worker {
   // LM on the inliers of *e (e_k < max_error), inliers re-selected and re-refined until the set
   // is stable (at most 3 rounds); updates X and e. False if a refinement fails. *converged: the
   // last LM stopped by its tolerances (not its iteration limit) and the inlier set is stable, so
-  // refining again from X would not move it.
+  // refining again from X would not move it. *stable: the inlier set of the returned errors is
+  // the one the last LM ran on.
   bool refine_inliers(const int32_t* img, const Eigen::Vector2d* xy, int n,
                       const PointRefinementOptions& ropt, Eigen::Vector3d* X,
-                      std::vector<double>* e, bool* converged = nullptr) {
+                      std::vector<double>* e, bool* converged = nullptr, bool* stable = nullptr) {
     const double thr = opt.max_error_px;
     if (converged) *converged = false;
+    if (stable) *stable = false;
     for (int round = 0; round < 3; ++round) {
       in_image.clear();
       in_xy.clear();
@@ -250,10 +262,44 @@ struct Worker {
       e->swap(err);
       if (same) {
         if (converged) *converged = summary.converged;
+        if (stable) *stable = true;
         break;
       }
     }
     return true;
+  }
+
+  // Inlier sets near the threshold can be bistable: the optimum on S leaves an observation o
+  // just above max_error, while the optimum on S + {o} has every error of S + {o} below it (the
+  // point moves towards o). Which of the two LO-RANSAC ends on depends on the pairs drawn; COLMAP's
+  // exhaustive sampling of short tracks finds the larger one. So a final point with a single near
+  // miss (max_error <= e < 2 max_error) is also refined on its inliers plus that observation,
+  // inliers re-selected until stable, and replaced if better by the search's criterion (more
+  // inliers, then lower MSAC; or lower MSAC). Several near misses are the signature of a camera
+  // whose model is off towards the border (5% distortion error: a dozen per long track), not of
+  // one observation on the fence; refining with all of them cost a third more LM work there and
+  // hardly ever gained, so those tracks are left as they are.
+  void grow_inlier_set(const int32_t* img, const Eigen::Vector2d* xy, int n, Eigen::Vector3d* X,
+                       std::vector<double>* e) {
+    const double thr = opt.max_error_px;
+    grown_err = *e;
+    int near = 0;
+    for (int k = 0; k < n; ++k)
+      if (grown_err[k] >= thr && grown_err[k] < 2.0 * thr) grown_err[k] = 0.0, ++near;
+    if (near == 0 || near > kMaxNearMisses) return;
+    Eigen::Vector3d Xg = *X;
+    if (!refine_inliers(img, xy, n, opt.refinement, &Xg, &grown_err)) return;
+    int inl = 0, inl0 = 0;
+    double sc = 0.0, sc0 = 0.0;
+    for (int k = 0; k < n; ++k) {
+      inl += grown_err[k] < thr, inl0 += (*e)[k] < thr;
+      sc += std::min(grown_err[k] * grown_err[k], thr * thr);
+      sc0 += std::min((*e)[k] * (*e)[k], thr * thr);
+    }
+    const bool better = opt.prefer_inliers ? (inl > inl0 || (inl == inl0 && sc < sc0)) : sc < sc0;
+    if (!better) return;
+    *X = Xg;
+    e->swap(grown_err);
   }
 
   // Errors of X on every observation and their MSAC score; stops early (returns false) once X
@@ -331,14 +377,20 @@ struct Worker {
     Eigen::Vector3d X_best;
     std::vector<double>& e_best = best_err;
     bool any = false, refine_failed = false, best_converged = false;
-    int drawn = 0, valid = 0, angle_rejected = 0;
+    int drawn = 0, valid = 0, angle_rejected = 0, lo_done = 0;
     seen_sets.clear();
     PointRefinementOptions lo_refinement = opt.refinement;
     lo_refinement.max_iterations = std::min(opt.refinement.max_iterations, opt.lo_iterations);
     // The stopping rule, checked before every hypothesis and before solving a group (a group
     // solved past the stop would be wasted: lanes are independent, so the group sizes do not
     // change any result).
+    //
+    // With refinement, a refined best on which every observation is an inlier ends the search at
+    // once, min_pairs or not: no hypothesis can have more inliers, and one with as many has the
+    // same inlier set, whose refinement is the same optimum (its local optimisation would even be
+    // skipped as a repeated set), so the remaining pairs could not change the result.
     auto done = [&]() {
+      if (opt.refine && any && best_inliers == n) return true;
       const int best_w = std::max(hyp_inliers, best_inliers);
       return (sampled && valid >= opt.max_pairs) ||
              (any && drawn >= min_drawn && drawn >= needed(best_w));
@@ -423,17 +475,24 @@ struct Worker {
         cand_err = err;
         bool cand_converged = false;
         if (opt.refine) {
-          uint64_t set_hash = 1469598103934665603ULL;
-          for (int k = 0; k < n; ++k)
-            if (cand_err[k] < thr)
-              set_hash = (set_hash ^ static_cast<uint64_t>(k + 1)) * 1099511628211ULL;
+          const uint64_t set_hash = inlier_set_hash(cand_err, n);
           if (std::find(seen_sets.begin(), seen_sets.end(), set_hash) != seen_sets.end()) continue;
-          if (static_cast<int>(seen_sets.size()) >= opt.lo_candidates) continue;  // LO budget
+          if (lo_done >= opt.lo_candidates) continue;  // LO budget
           seen_sets.push_back(set_hash);
+          ++lo_done;
           ++stats.lo_runs;
-          if (!refine_inliers(img, xy, n, lo_refinement, &Xh, &cand_err, &cand_converged)) {
+          bool settled = false;
+          if (!refine_inliers(img, xy, n, lo_refinement, &Xh, &cand_err, &cand_converged,
+                              &settled)) {
             refine_failed = true;
             continue;
+          }
+          // The set the refinement settled on (stable: its last LM ran on it) is seen too: a
+          // later hypothesis with exactly these inliers would refine the same set again.
+          if (settled) {
+            const uint64_t result_hash = inlier_set_hash(cand_err, n);
+            if (std::find(seen_sets.begin(), seen_sets.end(), result_hash) == seen_sets.end())
+              seen_sets.push_back(result_hash);
           }
           inl = count_inliers(cand_err);
           if (inl < 2) continue;
@@ -471,6 +530,7 @@ struct Worker {
         e_best = cand_err;
       }
     }
+    if (opt.refine) grow_inlier_set(img, xy, n, &X_best, &e_best);
     if (!spans_min_angle(img, n, e_best, X_best, cos_min_angle)) return TrackStatus::kSmallAngle;
     *X_out = X_best;
     for (int k = 0; k < n; ++k) {

@@ -10,15 +10,19 @@
 //     error in pixels: sum_i min(e_i^2, max_error^2), with an early exit once it cannot beat the
 //     best hypothesis so far (more outliers, or as many with a partial sum already above its);
 //  3. local optimisation on every new best hypothesis (more inliers, then lower MSAC), once per
-//     inlier set and at most lo_candidates times: Levenberg-Marquardt on its inliers
+//     inlier set (a hypothesis's, or one a refinement settled on) and at most lo_candidates
+//     times: Levenberg-Marquardt on its inliers
 //     (lo_iterations steps, inliers re-selected until stable, at most 3 rounds), re-scored; the
 //     best refined point wins: most inliers, then lowest MSAC (prefer_inliers, COLMAP's support
 //     measure), or lowest MSAC;
 //  4. adaptive stop for every track: once N = log(1 - confidence) / log(1 - w^2) pairs were drawn
 //     for the best inlier ratio w (N = 0 when every observation is an inlier: the first pair that
-//     explains the whole track ends the search), at least min_pairs for sampled tracks, at most
-//     max_pairs valid hypotheses; the winner is refined once more, to convergence (unless its local
-//     optimisation already converged on a stable inlier set);
+//     explains the whole track ends the search), at least min_pairs for sampled tracks (unless,
+//     with refinement, a refined point already has every observation as inlier: nothing can
+//     beat it), at most max_pairs valid hypotheses; the winner is refined once more, to
+//     convergence (unless its local optimisation already converged on a stable inlier set), and
+//     a winner with one near miss (max_error <= e < 2 max_error) once more with it among its
+//     inliers, kept if that gains inliers (bistable inlier sets, see grow_inlier_set);
 //  5. a track is kept when >= 2 inliers remain with a triangulation angle >= min_tri_angle_deg
 //  among
 //     them; the other observations are outliers (to detach). Failed tracks carry a status.
