@@ -361,8 +361,10 @@ def refine(
         if rc.camera_model == "auto"
         else loc_cfg
     )
+    ended = f"{rc.rounds} rounds (--rounds)" if rc.rounds else "no rounds asked"
     for r in range(1, rc.rounds + 1):
         cost = cost_prev
+        settled = False
         for step in steps_used:
             say(f"round {r}: {step}")
             t = time.perf_counter()
@@ -410,7 +412,16 @@ def refine(
             if cost > cost_before * (1 + tol):  # a step that made the model worse is undone
                 steps[-1]["undone"] = True
                 rec, cost = before, cost_before
+            # An adjustment that no longer moves the cost leaves the cameras and poses the
+            # round's re-triangulation saw: the next round would localise and re-triangulate
+            # with the same ones (measured on the 60-image room: a third round, 22 s, changed
+            # the cost by 1e-7).
+            settled |= step == "ba" and not cost < cost_before * (1 - rc.min_improvement)
         if not cost < cost_prev * (1 - rc.min_improvement):
+            ended = f"round {r} lowered the cost by less than min_improvement"
+            break
+        if settled and r < rc.rounds:
+            ended = f"round {r}'s adjustment lowered the cost by less than min_improvement"
             break
         cost_prev = cost
     assert sigma is not None
@@ -437,6 +448,7 @@ def refine(
         "input": {**state_in, "cost_same_sigma": state_in_same["cost"]},
         "output": state_out,
         "best_round": best_round,
+        "rounds_ended": ended,
         "kept_input": kept_input,
         "steps": steps,
         "sigma_px": sigma,
