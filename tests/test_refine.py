@@ -58,6 +58,12 @@ def test_refine_auto_repairs_what_colmaps_way_cannot(broken_room):
     assert not sel["probe"]["points_trusted"]  # points 1 m off: not localised from
     assert sel["chosen"] == {"1": "OPENCV_FISHEYE"}
     assert [s["step"] for s in stats["steps"]][:4] == ["ba", "localize", "retriangulate", "ba"]
+    # the rounds end when a round no longer pays: its adjustment (or the whole round) moved the
+    # cost by less than min_improvement, which the last round's records show
+    last = [s for s in stats["steps"] if s["round"] == stats["steps"][-1]["round"]]
+    assert "lowered the cost by less than min_improvement" in stats["rounds_ended"]
+    if "adjustment" in stats["rounds_ended"]:
+        assert last[-1]["step"] == "ba" and last[-1]["cost"] >= 0.99 * last[-2]["cost"]
     assert stats["output"]["cost"] <= stats["input"]["cost_same_sigma"]
     # the input model is untouched
     assert scene.reconstruction.cameras[1].model_name == "SIMPLE_RADIAL"
