@@ -85,3 +85,26 @@ def test_a_log_histogram_fills_each_bin_to_its_count(tmp_path):
             assert at(x, max(c / 1.5, 1.05)) < 50  # filled just below the count
         if c < 1000:
             assert at(x, max(c, 1.0) * 1.5) > 200  # empty above it
+
+
+def test_the_legend_goes_where_it_hides_the_least_data(tmp_path):
+    """A rising line fills the upper right: the legend's frame goes to the upper left and the
+    line's last marker stays visible (it was drawn over when the legend sat upper right)."""
+    x = np.linspace(0.05, 0.95, 10)
+    y = 40.0 * x**3
+    chart = Chart("t", "x", "y")
+    chart.line(x, y, BLUE, "a long legend label for the rising curve")
+    chart.save(tmp_path / "c.png")
+    img = np.asarray(Image.open(tmp_path / "c.png").convert("RGB")).astype(int)
+    frame = np.array([204, 204, 204])
+    is_frame = np.all(img == frame, axis=2)
+    ax_l, ax_t, ax_r, ax_b = _axes_box()
+    edges = np.flatnonzero(is_frame.sum(axis=1) > 100)  # the frame's horizontal edges
+    assert edges.size
+    cols = np.flatnonzero(is_frame[edges[0]])
+    assert cols.max() < (ax_l + ax_r) / 2 and edges[0] < (ax_t + ax_b) / 2  # upper left
+    # the last marker: blue pixels near its position in the upper right
+    x0, x1 = 0.05 - 0.045, 0.95 + 0.045
+    mx = ax_l + (0.95 - x0) * (ax_r - ax_l) / (x1 - x0)
+    near = img[int(ax_t) : int(ax_t) + 40, int(mx) - 6 : int(mx) + 7]
+    assert np.any(np.all(np.abs(near - np.array(BLUE)) < 30, axis=2))

@@ -193,7 +193,7 @@ class Chart:
         d = ImageDraw.Draw(img)
         self._draw_axes(img, d, (ax_l, ax_t, ax_r, ax_b), (x0, x1, y0, y1), px, py, xticks)
         if self._legend:
-            self._draw_legend(d, ax_r, ax_t)
+            self._draw_legend(d, (ax_l, ax_t, ax_r, ax_b), px, py)
         img.save(path, compress_level=1)
 
     @staticmethod
@@ -267,14 +267,41 @@ class Chart:
         d.text(((ax_l + ax_r) / 2, ax_t - 6), self.title, fill=BLACK, font=_font(14), anchor="md")
         _vertical_text(img, self.ylabel, f, (ax_l - 50, (ax_t + ax_b) / 2))
 
-    def _draw_legend(self, d, ax_r, ax_t) -> None:
-        """Upper right, in a framed box (the data of these plots sits at the left / bottom)."""
+    def _covered(self, rect, px, py) -> int:
+        """How much of the data a box (x0, y0, x1, y1 in pixels) would hide: the line vertices
+        inside it, and the histogram / bar columns that reach into it."""
+        bx0, by0, bx1, by1 = rect
+        n = 0
+        for kind, it in self._items:
+            if kind == "line":
+                x, y = px(it["x"]), py(it["y"])
+                n += int(np.sum((x >= bx0) & (x <= bx1) & (y >= by0) & (y <= by1)))
+            elif kind in ("stairs", "bars"):
+                if kind == "stairs":
+                    lo, hi = px(it["x"][:-1]), px(it["x"][1:])
+                else:
+                    lo, hi = px(it["x"] - it["width"] / 2), px(it["x"] + it["width"] / 2)
+                top = py(it["y"])
+                n += int(np.sum((hi >= bx0) & (lo <= bx1) & (top <= by1) & np.isfinite(top)))
+        return n
+
+    def _draw_legend(self, d, axes, px, py) -> None:
+        """In a framed box, at the corner of the axes where it hides the least data (upper
+        right on a tie, as matplotlib's "best")."""
+        ax_l, ax_t, ax_r, ax_b = axes
         f = _font(11)
         widths = [d.textbbox((0, 0), s, font=f)[2] for s, _, _ in self._legend]
         row, key = 17, 26
         w, h = max(widths) + key + 16, row * len(self._legend) + 8
-        bx1, by0 = ax_r - 8, ax_t + 8
-        bx0 = bx1 - w
+        corners = [  # (x0, y0) of the box: upper right, upper left, lower left, lower right
+            (ax_r - 8 - w, ax_t + 8),
+            (ax_l + 8, ax_t + 8),
+            (ax_l + 8, ax_b - 8 - h),
+            (ax_r - 8 - w, ax_b - 8 - h),
+        ]
+        bx0, by0 = min(corners, key=lambda c: self._covered((c[0], c[1], c[0] + w, c[1] + h),
+                                                              px, py))  # fmt: skip
+        bx1 = bx0 + w
         d.rectangle((bx0, by0, bx1, by0 + h), fill=(255, 255, 255), outline=(204, 204, 204))
         for k, (s, c, kind) in enumerate(self._legend):
             y = by0 + 4 + row * k + row / 2
