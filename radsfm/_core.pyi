@@ -519,6 +519,15 @@ class IpmOptions:
     @refinement_steps.setter
     def refinement_steps(self, arg: int, /) -> None: ...
 
+    @property
+    def schur(self) -> int:
+        """
+        Camera Schur complement: 0 auto (cheaper flop estimate), 1 dense, 2 sparse.
+        """
+
+    @schur.setter
+    def schur(self, arg: int, /) -> None: ...
+
 def known_rotation_lp_ipm(Rd: Annotated[NDArray[numpy.float64], dict(order='C', device='cpu', writable=False)], cam: Annotated[NDArray[numpy.int64], dict(order='C', device='cpu', writable=False)], pt: Annotated[NDArray[numpy.int64], dict(order='C', device='cpu', writable=False)], A: Annotated[NDArray[numpy.float64], dict(order='C', device='cpu', writable=False)], B: Annotated[NDArray[numpy.float64], dict(order='C', device='cpu', writable=False)], H: Annotated[NDArray[numpy.float64], dict(order='C', device='cpu', writable=False)], c: Annotated[NDArray[numpy.float64], dict(order='C', device='cpu', writable=False)], void_obs: Annotated[NDArray[numpy.bool_], dict(order='C', device='cpu', writable=False)], num_cameras: int, num_points: int, gauge: int, box: float, max_iterations: int | None = None, tolerance: float | None = None, verbose: bool | None = None, early_stop: bool | None = None, refinement_steps: int | None = None, *, options: IpmOptions | None = None, l1: bool = False, cheir_rhs: Annotated[NDArray[numpy.float64], dict(order='C', device='cpu', writable=False)] | None = None) -> dict:
     """
     Solve the known-rotation feasibility LP at one eps by the structured interior point method (Schur complement on the points); returns t, X, s, per-observation multipliers, convergence flag, iterations and final residuals. Settings: options (an IpmOptions, default IpmOptions()), overridden by the keywords that are given. l1: the L1 LP of outlier removal by duality instead (one slack s_o >= 0 per observation in all its rows, cheirality rows -h^T v - s_o <= -cheir_rhs_o, minimise sum s_o; s is that sum and slack_obs the s_o).

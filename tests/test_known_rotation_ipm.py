@@ -93,15 +93,6 @@ def test_bisection_same_optimum_as_highs():
     assert abs(a.eps - b.eps) <= 2 * tol
 
 
-def test_too_many_cameras_falls_back_to_highs(monkeypatch):
-    import radsfm.known_rotation.lp as kr
-
-    problem, _ = make_scene(8, 80, seed=6)
-    monkeypatch.setattr(kr, "STRUCTURED_MAX_CAMERA_UNKNOWNS", 5)
-    assert known_rotation_lp(problem, "auto").method == "ipm"
-    assert known_rotation_lp(problem, "structured").method == "ipm"
-
-
 def test_bad_arrays_raise():
     problem, _ = make_scene(6, 60, seed=7)
     lp = known_rotation_lp(problem, "structured")

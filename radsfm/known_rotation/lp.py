@@ -275,18 +275,11 @@ class _KnownRotationLP:
         h.setOptionValue("random_seed", int(options.seed))
         h.setOptionValue("time_limit", float(options.time_limit))
         method = options.lp_method
-        structured_fits = d * ni + 1 <= STRUCTURED_MAX_CAMERA_UNKNOWNS
-        if method == "structured" and not structured_fits:
-            method = "auto"  # too many cameras for its dense Schur complement: HiGHS
         if method == "auto":
-            if structured_fits:
-                method = "structured"
-            else:
-                method = (
-                    "ipm"
-                    if options.lp_form == "dual" or self.num_row > AUTO_IPM_ROWS
-                    else "simplex"
-                )
+            # The structured IPM at every size: its camera Schur complement is dense or sparse
+            # by the core's flop estimate (lp/sparse_camera_schur.h), so many cameras no longer
+            # route the LP to HiGHS.
+            method = "structured"
         self.method = method
         # HiGHS: the method itself, or the fallback of the structured solver.
         highs_method = "ipm" if method == "structured" else method
@@ -416,7 +409,8 @@ class _KnownRotationLP:
         X = np.asarray(r["X"])
         self.last_obs_weight = np.asarray(r["lam_obs"])
         how = {1: "optimal", 2: "infeasible certified"}.get(reason, "best iterate")
-        name = f"Optimal (structured IPM, {how}, {r['iterations']} it)"
+        schur = "sparse" if r["sparse_schur"] else "dense"
+        name = f"Optimal (structured IPM, {how}, {r['iterations']} it, {schur} Schur)"
         return t, X, s_val, name, dt
 
     def _structured_arrays(self) -> None:
@@ -759,14 +753,10 @@ class _KnownRotationLP:
         return pinhole_residuals(self.R, t, X, self.obs_cam, self.obs_point, self.x, self.focal)
 
 
-# 'auto': the interior point method (IPX, no crossover) on the dual form, always: measured on the
-# dual at 2.1k observations 0.1-0.16 s per LP against 0.56-0.77 s for dual simplex, at 19k
-# observations 1.9-2.6 s against 29-36 s. On the primal form simplex is only used below this size.
-AUTO_IPM_ROWS = 20000
-# The structured interior point method (C++ core) is 'auto' wherever its dense Schur complement
-# on the camera unknowns (d I + 1) stays small; measured on a synthetic 27.7k-observation scene
-# (40 cameras): 0.4-1.0 s per LP against 3-5.5 s for HiGHS's IPX on the dual form.
-STRUCTURED_MAX_CAMERA_UNKNOWNS = 4001
+# The structured interior point method (C++ core) is 'auto' at every size; measured on a synthetic
+# 27.7k-observation scene (40 cameras): 0.4-1.0 s per LP against 3-5.5 s for HiGHS's IPX on the
+# dual form; with the sparse camera Schur complement 500k observations / 5,000 cameras in minutes
+# (radsfm bench known-rotation, scaling), where HiGHS does not finish.
 # Above this many observations an undecided structured solve is not handed to HiGHS (which
 # took 5 s at 28k observations within 1e-4 of eps*, but hit its 300 s limit on BAL ladybug
 # (25k observations, points at the box) and at 104k).

@@ -29,7 +29,9 @@ void register_known_rotation(nb::module_& m) {
       .def_rw("mehrotra_start", &lp::IpmOptions::mehrotra_start,
               "Mehrotra's starting point (else: rows 1 inside, uniform multipliers).")
       .def_rw("refinement_steps", &lp::IpmOptions::refinement_steps,
-              "Iterative refinement steps of each normal-equations solve (at most).");
+              "Iterative refinement steps of each normal-equations solve (at most).")
+      .def_rw("schur", &lp::IpmOptions::schur,
+              "Camera Schur complement: 0 auto (cheaper flop estimate), 1 dense, 2 sparse.");
 
   m.def(
       "known_rotation_lp_ipm",
@@ -94,6 +96,7 @@ void register_known_rotation(nb::module_& m) {
         out["stop_reason"] = r.stop_reason;
         out["lower_bound"] = r.lower_bound;
         out["iterations"] = r.iterations;
+        out["sparse_schur"] = r.sparse_schur;
         out["primal_residual"] = r.primal_residual;
         out["dual_residual"] = r.dual_residual;
         out["gap"] = r.gap;

@@ -12,7 +12,10 @@
 #include <cmath>
 #include <cstdio>
 #include <limits>
+#include <memory>
 #include <stdexcept>
+
+#include "lp/sparse_camera_schur.h"
 
 namespace radsfm::lp {
 namespace {
@@ -24,6 +27,13 @@ using Eigen::VectorXd;
 
 // Largest stacked point-camera coupling (entries) eliminated by one dense rank update.
 constexpr double kMaxDenseCoupling = 2.5e7;
+// Auto choice of the camera Schur complement: sparse where its estimated flops, times this
+// penalty for the simplicial (unblocked) factorisation against the dense blocked one, are fewer
+// than the dense assembly and Cholesky; never dense above kMaxDenseCameraUnknowns (memory:
+// 8 n^2 bytes), never sparse below kMinSparseCameraUnknowns (nothing to gain).
+constexpr double kSparseFlopPenalty = 4.0;
+constexpr int kMaxDenseCameraUnknowns = 12000;
+constexpr int kMinSparseCameraUnknowns = 200;
 
 // Slack / multiplier pairs of the box rows (+y <= U and -y <= U per boxed variable).
 struct BoxPair {
@@ -86,6 +96,7 @@ class Solver {
     for (int o = 0; o < m_; ++o) pt_obs_[fill[data.pt[o]]++] = o;
     maskX_ = VectorXd::Ones(3 * nj_);
     maskX_.segment<3>(3 * data.gauge).setZero();
+    choose_schur();
   }
 
   IpmResult run() {
@@ -393,6 +404,7 @@ class Solver {
     for (int o = 0; o < m_; ++o)
       for (int r = obs_start_[o]; r < obs_start_[o + 1]; ++r) res.lam_obs[o] += lam[r];
     res.lower_bound = lower_bound;
+    res.sparse_schur = sparse_ != nullptr;
     res.primal_residual = rp_norm;
     res.dual_residual = rd_norm;
     res.gap = gap;
@@ -502,6 +514,41 @@ class Solver {
     return w.allFinite() && lam.allFinite() && wb.allFinite() && zb.allFinite();
   }
 
+  // Dense or sparse camera Schur complement (IpmOptions::schur). The sparse pattern: the camera
+  // pairs of the observation pairs of each track (the gauge point is eliminated exactly and
+  // couples nothing); pair_block_ holds their block ids in the order factorise() visits them.
+  void choose_schur() {
+    const int ncu = D * ni_;
+    if (opt_.schur == 1 || (opt_.schur == 0 && ncu < kMinSparseCameraUnknowns)) return;
+    std::vector<int64_t> keys;
+    for (int j = 0; j < nj_; ++j) {
+      if (j == data_.gauge) continue;
+      for (int p = pt_start_[j]; p < pt_start_[j + 1]; ++p)
+        for (int q = p + 1; q < pt_start_[j + 1]; ++q) {
+          const int64_t ia = data_.cam[pt_obs_[p]], ib = data_.cam[pt_obs_[q]];
+          keys.push_back(std::max(ia, ib) * ni_ + std::min(ia, ib));
+        }
+    }
+    auto schur = std::make_unique<SparseCameraSchur>(D, ni_, std::move(keys));
+    if (opt_.schur == 0 && ncu <= kMaxDenseCameraUnknowns) {
+      const double n = nu_;
+      const double dense =
+          n * n * n / 3.0 + (3.0 * nj_ * n <= kMaxDenseCoupling ? 3.0 * nj_ * n * n : 0.0);
+      if (kSparseFlopPenalty * schur->factor_flops() >= dense) return;
+    }
+    pair_block_.clear();
+    for (int j = 0; j < nj_; ++j) {
+      if (j == data_.gauge) continue;
+      for (int p = pt_start_[j]; p < pt_start_[j + 1]; ++p)
+        for (int q = p; q < pt_start_[j + 1]; ++q) {
+          const int ia = static_cast<int>(data_.cam[pt_obs_[p]]);
+          const int ib = static_cast<int>(data_.cam[pt_obs_[q]]);
+          pair_block_.push_back(schur->block_id(std::max(ia, ib), std::min(ia, ib)));
+        }
+    }
+    sparse_ = std::move(schur);
+  }
+
   static void step_bound(const VectorXd& x, const VectorXd& dx, double& alpha) {
     for (Eigen::Index k = 0; k < x.size(); ++k)
       if (dx[k] < 0) alpha = std::min(alpha, -x[k] / dx[k]);
@@ -575,7 +622,13 @@ class Solver {
     K_.resize(m_);
     Minv_.resize(nj_);
     kj_.resize(nj_);
-    S_.setZero(nu_, nu_);
+    const bool sparse = sparse_ != nullptr;
+    if (sparse) {
+      sparse_->set_zero();
+      border_.setZero(D * ni_);
+    } else {
+      S_.setZero(nu_, nu_);
+    }
     std::vector<VecD> e(m_);
     for (int o = 0; o < m_; ++o) {
       MatD Q = MatD::Zero();
@@ -596,21 +649,32 @@ class Solver {
         a1_[o] = ao;
       }
       const int i = static_cast<int>(data_.cam[o]);
-      S_.template block<D, D>(D * i, D * i) += Q;
-      S_.template block<D, 1>(D * i, nu_ - 1) += eo;
+      if (sparse) {
+        Eigen::Map<MatD>(sparse_->block(sparse_->diagonal_block(i))) += Q;
+        border_.template segment<D>(D * i) += eo;
+      } else {
+        S_.template block<D, D>(D * i, D * i) += Q;
+        S_.template block<D, 1>(D * i, nu_ - 1) += eo;
+      }
       P_[o] = R_[o].transpose() * Q;  // N_{X_j t_i} (3 x D)
       e[o] = eo;
     }
     double Nss = Ds;
     for (int r = 0; r < nr_; ++r) Nss += Dr[r] * sc_[r] * sc_[r];
     for (int i = 0; i < ni_; ++i)
-      for (int a = 0; a < D; ++a) S_(D * i + a, D * i + a) += boxt[D * i + a];
-    S_(nu_ - 1, nu_ - 1) = Nss;
+      for (int a = 0; a < D; ++a) {
+        if (sparse)
+          sparse_->block(sparse_->diagonal_block(i))[a * D + a] += boxt[D * i + a];
+        else
+          S_(D * i + a, D * i + a) += boxt[D * i + a];
+      }
+    if (!sparse) S_(nu_ - 1, nu_ - 1) = Nss;
     // Two ways to subtract sum_j C_j^T Minv_j C_j: with M_j = L_j L_j^T and
     // W_j = L_j^{-1} C_j (3 rows per point), it is W^T W for the stacked W (3J x (dI+1)),
     // one symmetric rank update (vectorised GEMM) where W fits in memory; otherwise a loop over
     // the pairs of observations of each track (sum of squared track lengths blocks).
-    const bool dense = 3.0 * nj_ * nu_ <= kMaxDenseCoupling;
+    const bool dense = !sparse && 3.0 * nj_ * nu_ <= kMaxDenseCoupling;
+    size_t pair = 0;
     if (dense) {
       for (int k = 0; k < nu_ - 1; ++k) S_(nu_ - 1, k) = S_(k, nu_ - 1);
       W_.setZero(3 * nj_, nu_);
@@ -645,6 +709,28 @@ class Solver {
         W_.template block<3, 1>(3 * j, nu_ - 1) = Lm.matrixL().solve(cj);
         continue;
       }
+      if (sparse) {
+        // The same subtraction into the blocks (hi, lo) of the sparse pattern and the border.
+        for (int p = pt_start_[j]; p < pt_start_[j + 1]; ++p) {
+          const int a = pt_obs_[p];
+          const int ia = static_cast<int>(data_.cam[a]);
+          border_.template segment<D>(D * ia) -= P_[a].transpose() * kj_[j];
+          for (int q = p; q < pt_start_[j + 1]; ++q) {
+            const int b = pt_obs_[q];
+            const int ib = static_cast<int>(data_.cam[b]);
+            const MatD blk = P_[a].transpose() * K_[b];  // its (ia, ib) block
+            Eigen::Map<MatD> out(sparse_->block(pair_block_[pair++]));
+            if (ia == ib)
+              out -= q == p ? blk : MatD(blk + blk.transpose());
+            else if (ia > ib)
+              out -= blk;
+            else
+              out -= blk.transpose();
+          }
+        }
+        Nss -= cj.dot(kj_[j]);
+        continue;
+      }
       // S -= C_j^T Minv_j C_j over the pairs of the track (and the s row / column).
       for (int p = pt_start_[j]; p < pt_start_[j + 1]; ++p) {
         const int a = pt_obs_[p];
@@ -660,6 +746,7 @@ class Solver {
       }
       S_(nu_ - 1, nu_ - 1) -= cj.dot(kj_[j]);
     }
+    if (sparse) return sparse_->factorise(border_, Nss);
     if (dense) {
       S_.template selfadjointView<Eigen::Lower>().rankUpdate(W_.transpose(), -1.0);
       S_.template triangularView<Eigen::StrictlyUpper>() = S_.transpose();
@@ -708,7 +795,13 @@ class Solver {
         ru.template segment<D>(D * data_.cam[o]) -= P_[o].transpose() * Mr[j];
       }
     }
-    const VectorXd du = llt_.solve(ru);
+    VectorXd du;
+    if (sparse_) {
+      du = ru;
+      sparse_->solve(du);
+    } else {
+      du = llt_.solve(ru);
+    }
     dt = du.head(D * ni_);
     ds = du[nu_ - 1];
     dX.resize(3 * nj_);
@@ -741,6 +834,10 @@ class Solver {
   std::vector<Vector3d> kj_;
   MatrixXd S_, W_;
   Eigen::LLT<MatrixXd> llt_;
+  // sparse camera Schur complement (null: dense), its block id per track pair, the s border
+  std::unique_ptr<SparseCameraSchur> sparse_;
+  std::vector<int> pair_block_;
+  VectorXd border_;
 };
 
 }  // namespace

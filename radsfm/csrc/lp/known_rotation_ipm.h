@@ -26,10 +26,13 @@
 //
 // Each Newton step solves N dy = r with N = G^T diag(lam / w) G. N is block-arrow: 3x3 blocks
 // per point, d x d per camera, point-camera blocks where a camera sees a point, a dense row for
-// s. The points are eliminated (Schur complement, as in bundle adjustment), leaving a dense
-// SPD system of d I + 1 unknowns factorised once per iteration (Cholesky) and used by both the
-// predictor and the corrector. Cost per iteration: O(sum over points of track length^2) plus
-// O((d I)^3); memory O(m + (d I)^2).
+// s. The points are eliminated (Schur complement, as in bundle adjustment), leaving an SPD
+// system of d I + 1 unknowns factorised once per iteration (Cholesky) and used by both the
+// predictor and the corrector. Dense: cost per iteration O(sum over points of track length^2)
+// plus O((d I)^3), memory O(m + (d I)^2). Sparse (lp/sparse_camera_schur.h): cameras couple only
+// through shared points, so the camera block is factorised by a sparse Cholesky (AMD ordering,
+// analysed once per LP) and s by a bordered solve; cost per iteration O(sum of track length^2)
+// plus the factor's flops. IpmOptions::schur picks one, by default the cheaper estimate.
 #pragma once
 
 #include <cstdint>
@@ -65,6 +68,9 @@ struct IpmOptions {
   // residual drift to 1e-4 and left levels near eps* undecided; three certified them on BAL,
   // eight more of them on hloc-sacre-coeur).
   int refinement_steps = 8;
+  // Camera Schur complement: 0 auto (the cheaper by a flop estimate from the symbolic
+  // analysis), 1 dense, 2 sparse.
+  int schur = 0;
 };
 
 struct IpmResult {
@@ -79,6 +85,7 @@ struct IpmResult {
   int stop_reason = 0;
   double lower_bound = 0.0;  // weak-duality bound on s* of the last iterate
   int iterations = 0;
+  bool sparse_schur = false;  // the camera Schur complement was factorised sparse
   double primal_residual = 0.0, dual_residual = 0.0, gap = 0.0;
 };
 
