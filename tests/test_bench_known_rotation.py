@@ -56,9 +56,15 @@ def test_scaling_rows_use_the_structured_solver_and_time_highs_on_the_same_lp():
     from radsfm.bench.known_rotation import scaling
 
     rows = scaling(quick=True, seed=0)
-    assert [r["cameras"] for r in rows] == [10, 20]
+    assert [(r["scene"], r["cameras"]) for r in rows] == [
+        ("cloud", 10),
+        ("cloud", 20),
+        ("ring", 60),
+    ]
     for r in rows:
         assert r["lp_method"] == "structured"
         assert r["observations"] > 0 and r["lps"] >= 2
         assert r["one_lp_structured_s"] > 0 and r["one_lp_highs_s"] > 0
         assert np.isclose(r["highs_ratio"], r["one_lp_highs_s"] / r["one_lp_structured_s"])
+    # the cloud scenes are below the size where the core tries the sparse Schur complement
+    assert [r["schur"] for r in rows[:2]] == ["dense", "dense"]

@@ -9,15 +9,15 @@ of the points after a robust similarity registration to the truth (open3d corres
 with scaling, threshold 0.1 x the truth cloud's standard deviation), over all solved points and
 over the registration's inliers. Data: synthetic scenes and, where ``../shared/data`` is present,
 the real geometry of libmv Tears of Steel and hloc Sacre Coeur (their rotations, points and
-tracks as ground truth). Scaling: wall and LP time of the radial solve against the number of
-observations. Outliers: BAL Ladybug's geometry with the same injection, then 2% of the
-observations moved to uniform random pixels; the whole command (LP with outlier removal by
-duality or by the witness rule, upgrade, bundle adjustment) against the truth: recall of the
-moved observations that are outliers of the true geometry (absent from the output model; removed
-by the LP's outlier rounds; removed or dropped with an under-determined point), good
-observations removed by the outlier rounds, L-infinity, points within
-the registration threshold, focal errors of the upgrade, final reprojection error, observations
-kept. Library code: returns figures; ``print_figures`` renders them.
+tracks as ground truth). Scaling (``known_rotation_scaling``): wall and LP time of the radial solve
+against the number of observations, and one LP by ours and by HiGHS. Outliers: BAL Ladybug's
+geometry with the same injection, then 2% of the observations moved to uniform random pixels; the
+whole command (LP with outlier removal by duality or by the witness rule, upgrade, bundle
+adjustment) against the truth: recall of the moved observations that are outliers of the true
+geometry (absent from the output model; removed by the LP's outlier rounds; removed or dropped with
+an under-determined point), good observations removed by the outlier rounds, L-infinity, points
+within the registration threshold, focal errors of the upgrade, final reprojection error,
+observations kept. Library code: returns figures; ``print_figures`` renders them.
 """
 
 from __future__ import annotations
@@ -28,6 +28,7 @@ from typing import Any
 
 import numpy as np
 
+from radsfm.bench.known_rotation_scaling import print_scaling, scaling
 from radsfm.config import KnownRotationConfig
 from radsfm.datasets.root import data_root
 from radsfm.io.colmap import Model, extract_arrays
@@ -37,7 +38,6 @@ from radsfm.known_rotation import (
     radial_residuals,
     solve_known_rotation,
 )
-from radsfm.known_rotation.lp import _KnownRotationLP
 from radsfm.known_rotation.problem import prune_views
 from radsfm.pointclouds import similarity_registration
 from radsfm.synthetic.known_rotation import K_DIRECTION, make_scene
@@ -144,45 +144,6 @@ def table1(
             rows.append({"dataset": rel, "model": model,
                          **evaluate(problem, X, model, options, seed)})  # fmt: skip
     return rows
-
-
-# Largest problem on which one LP is also handed to HiGHS for the side-by-side LP time (HiGHS
-# took > 300 s on one LP of the 104k-observation scene).
-HIGHS_COMPARE_MAX_OBS = 30_000
-
-
-def _same_lp_times(problem, eps: float) -> tuple[float, float]:
-    """Seconds for one LP at eps: the structured interior point method, then HiGHS's IPM on
-    the dual form, same LP, same process (their optima agree: see the tests)."""
-    times = []
-    for method in ("structured", "ipm"):
-        options = KnownRotationConfig(lp_method=method)
-        lp = _KnownRotationLP(problem.R, problem.obs_cam, problem.obs_point, problem.centred(),
-                              problem.num_points, options)  # fmt: skip
-        t0 = time.perf_counter()
-        lp.solve(eps)
-        times.append(time.perf_counter() - t0)
-    return times[0], times[1]
-
-
-def scaling(quick: bool, seed: int) -> list[dict[str, Any]]:
-    """Radial solve time against problem size (synthetic, 0.5 px noise, no outliers), and one
-    LP (at 1.1 x the optimum) by the structured solver and by HiGHS side by side."""
-    sizes = [(10, 100), (20, 400)] if quick else [(10, 100), (20, 400), (40, 1000), (60, 2500)]
-    out = []
-    for cams, pts in sizes:
-        problem, _ = make_scene(cams, pts, seed=seed)
-        t0 = time.perf_counter()
-        res = solve_known_rotation(problem, KnownRotationConfig(max_error=4.0, tolerance=1e-2))
-        row = {"cameras": cams, "points": pts, "observations": problem.num_observations,
-               "lps": res.num_lps, "lp_time_s": res.lp_time,
-               "lp_method": res.components[0].lp_method if res.components else "-",
-               "wall_s": time.perf_counter() - t0}  # fmt: skip
-        if problem.num_observations <= HIGHS_COMPARE_MAX_OBS:
-            ours, highs = _same_lp_times(problem, 1.1 * res.eps)
-            row.update(one_lp_structured_s=ours, one_lp_highs_s=highs, highs_ratio=highs / ours)
-        out.append(row)
-    return out
 
 
 LADYBUG = "bal/ladybug/problem-49-7776-pre.txt.xz"
@@ -427,20 +388,7 @@ def print_figures(figures: dict[str, Any], console) -> None:
         t.add_row("paper: Corner", m, f"{p['linf']}", p["inliers"], f"{p['rms_all']}",
                   str(p["rms_inliers"] or "-"), "", "")  # fmt: skip
     console.print(t)
-    s = Table(title="radial known-rotation: time against size")
-    for c in ("cameras", "points", "observations", "LPs", "LP s", "wall s", "method",
-              "1 LP ours s", "1 LP HiGHS s", "HiGHS / ours"):  # fmt: skip
-        s.add_column(c)
-    for r in figures["scaling"]:
-        cmp = (
-            (f"{r['one_lp_structured_s']:.3f}", f"{r['one_lp_highs_s']:.3f}",
-             f"{r['highs_ratio']:.1f}x")
-            if "highs_ratio" in r else ("-", "-", "-")
-        )  # fmt: skip
-        s.add_row(str(r["cameras"]), str(r["points"]), str(r["observations"]), str(r["lps"]),
-                  f"{r['lp_time_s']:.2f}", f"{r['wall_s']:.2f}", r.get("lp_method", "-"),
-                  *cmp)  # fmt: skip
-    console.print(s)
+    print_scaling(figures["scaling"], console)
     print_outliers(figures.get("outliers", []), console)
 
 
