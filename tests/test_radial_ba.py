@@ -99,3 +99,26 @@ def test_start_behind_a_camera_is_rejected():
         radial_bundle_adjust(
             problem.R, -truth["t"][:, :2], -truth["X"], problem.obs_cam, problem.obs_point, x
         )
+
+
+def test_stacked_and_pairwise_schur_complements_agree(monkeypatch):
+    """The camera Schur complement by one stacked product and by the pairs of each track (the
+    path above MAX_STACKED_COUPLING) take the same steps, duplicate observations included."""
+    import radsfm.known_rotation.radial_ba as rba
+
+    problem, truth = make_scene(8, 80, seed=5, noise=0.5)
+    u = _well_seen(problem)
+    cam = np.concatenate([problem.obs_cam[u], problem.obs_cam[u][:20]])
+    pt = np.concatenate([problem.obs_point[u], problem.obs_point[u][:20]])
+    x = problem.centred()[u]
+    x = np.concatenate([x, x[:20]])
+    rng = np.random.default_rng(5)
+    X0 = truth["X"] + rng.normal(size=truth["X"].shape) * 0.02
+    args = (problem.R, truth["t"][:, :2], X0, cam, pt, x)
+    stacked = radial_bundle_adjust(*args, max_iterations=5)
+    monkeypatch.setattr(rba, "MAX_STACKED_COUPLING", 0)
+    pairs = radial_bundle_adjust(*args, max_iterations=5)
+    assert stacked.iterations == pairs.iterations
+    assert np.allclose(stacked.X, pairs.X, rtol=1e-9, atol=1e-9)
+    assert np.allclose(stacked.t, pairs.t, rtol=1e-9, atol=1e-9)
+    assert stacked.final_cost < stacked.initial_cost

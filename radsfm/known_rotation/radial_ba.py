@@ -32,6 +32,12 @@ import numpy as np
 
 from radsfm.known_rotation.problem import KnownRotationProblem, radial_residuals
 
+# Largest stacked point-camera coupling (3 J x 2 I entries, two of them in memory) for which the
+# camera Schur complement is one dense product; above it the loop over the pairs of each track
+# (measured, 13 iterations on a synthetic 49-camera 24k-observation ring scene, one BLAS thread:
+# 6.0 s CPU with einsum over the pairs, 1.4 s with the product).
+MAX_STACKED_COUPLING = 2.5e7
+
 __all__ = [
     "RadialBAResult",
     "adjust_lp_solution",
@@ -108,7 +114,16 @@ def radial_bundle_adjust(
     nx = np.linalg.norm(x, axis=1)
     xh = x / np.maximum(nx, 1e-300)[:, None]
     scale0 = float(np.mean(np.einsum("ma,ma->m", xh, v)))
-    pm, pn = _pairs_by_point(obs_point, nj)
+    n2 = 2 * ni
+    # The camera Schur complement by one dense product where the stacked point-camera coupling
+    # fits (as the C++ IPM's dense path), else by the pairs of observations of each track.
+    stacked = 3 * nj * n2 <= MAX_STACKED_COUPLING
+    if stacked:
+        # entry (3 j + a, 2 i + b) of the stacked (3J, 2I) coupling, per observation (m, 3, 2)
+        flat = ((3 * obs_point[:, None, None] + np.arange(3)[None, :, None]) * n2
+                + 2 * obs_cam[:, None, None] + np.arange(2)[None, None, :]).ravel()  # fmt: skip
+    else:
+        pm, pn = _pairs_by_point(obs_point, nj)
     R2 = R[obs_cam, :2, :]  # (m, 2, 3)
     Jc = np.stack([x[:, 1], -x[:, 0]], axis=1)
     cost = cost0
@@ -131,6 +146,10 @@ def radial_bundle_adjust(
         bX = np.zeros((nj, 3))
         np.add.at(bX, obs_point, JX * r[:, None])
         W = Jt[:, :, None] * JX[:, None, :]  # (m, 2, 3) per observation
+        if stacked:
+            # Cw: the stacked coupling, block (j, i) = sum of W_m^T over the observations.
+            Cw = np.bincount(flat, W.transpose(0, 2, 1).ravel(), minlength=3 * nj * n2)
+            Cw = Cw.reshape(3 * nj, n2)
         while True:
             # LM damping on the diagonal (plus a floor: unobserved directions stay put).
             dU = np.einsum("iaa->ia", U)
@@ -146,21 +165,27 @@ def radial_bundle_adjust(
                 if lam > 1e12:
                     break
                 continue
-            Y = np.einsum("mab,mbc->mac", W, Vinv[obs_point])  # W_m V_j^-1 (m, 2, 3)
+            # Batched products by matmul: 1.6-2.5x faster than einsum on these small blocks
+            # (numpy's einsum does not dispatch them to BLAS).
+            Y = W @ Vinv[obs_point]  # W_m V_j^-1 (m, 2, 3)
             # S = blockdiag(Ud) - sum over pairs (m, n) of the same point of Y_m W_n^T.
-            P = np.einsum("pab,pcb->pac", Y[pm], W[pn])  # (pairs, 2, 2)
-            rows = 2 * obs_cam[pm][:, None, None] + np.arange(2)[None, :, None]
-            cols = 2 * obs_cam[pn][:, None, None] + np.arange(2)[None, None, :]
-            n2 = 2 * ni
-            S = -np.bincount((rows * n2 + cols).ravel(), P.ravel(), minlength=n2 * n2).reshape(
-                n2, n2
-            )
+            if stacked:
+                # = blockdiag(Ud) - Cy^T Cw, Cy stacked as Cw from Y_m^T = V_j^-1 W_m^T.
+                Cy = np.bincount(flat, Y.transpose(0, 2, 1).ravel(), minlength=3 * nj * n2)
+                S = -(Cy.reshape(3 * nj, n2).T @ Cw)
+            else:
+                P = Y[pm] @ W[pn].transpose(0, 2, 1)  # (pairs, 2, 2)
+                rows = 2 * obs_cam[pm][:, None, None] + np.arange(2)[None, :, None]
+                cols = 2 * obs_cam[pn][:, None, None] + np.arange(2)[None, None, :]
+                S = -np.bincount((rows * n2 + cols).ravel(), P.ravel(), minlength=n2 * n2).reshape(
+                    n2, n2
+                )
             for i in range(2):
                 for j in range(2):
                     S[2 * np.arange(ni) + i, 2 * np.arange(ni) + j] += Ud[:, i, j]
             rhs = -bt.ravel() + np.bincount(
                 (2 * obs_cam[:, None] + np.arange(2)).ravel(),
-                np.einsum("mab,mb->ma", Y, bX[obs_point]).ravel(),
+                (Y @ bX[obs_point][:, :, None]).ravel(),
                 minlength=n2,
             )
             try:
