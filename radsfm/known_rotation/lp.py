@@ -755,8 +755,9 @@ class _KnownRotationLP:
 
 # The structured interior point method (C++ core) is 'auto' at every size; measured on a synthetic
 # 27.7k-observation scene (40 cameras): 0.4-1.0 s per LP against 3-5.5 s for HiGHS's IPX on the
-# dual form; with the sparse camera Schur complement 500k observations / 5,000 cameras in minutes
-# (radsfm bench known-rotation, scaling), where HiGHS does not finish.
+# dual form. With the sparse camera Schur complement (lp/sparse_camera_schur.h) one LP of the
+# synthetic ring scene with 5,000 cameras / 485k observations took 23.6 s CPU (radsfm bench
+# known-rotation, scaling, has the whole solves).
 # Above this many observations an undecided structured solve is not handed to HiGHS (which
 # took 5 s at 28k observations within 1e-4 of eps*, but hit its 300 s limit on BAL ladybug
 # (25k observations, points at the box) and at 104k).
