@@ -2,6 +2,14 @@
 
 from __future__ import annotations
 
+# The system zlib, loaded before anything can load pycolmap. pycolmap's extension links its own
+# zlib statically and exports its symbols; a zlib user loaded after it (Pillow's PNG encoder, via
+# the system libz) then mixes the two implementations and corrupts the heap ("corrupted size vs.
+# prev_size" in ImagingZipEncode, found by the fresh-install CI run of `radsfm demo`: any PNG
+# saved after `import pycolmap, radsfm._core`). Python's zlib module links the system libz, so
+# importing it first makes every later user bind to that one.
+import zlib  # noqa: F401
+
 
 def _installed_version() -> str:
     """The version of the installed distribution (written once, in pyproject.toml). Every

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import hashlib
+import zlib  # noqa: F401  (before pycolmap: see radsfm/__init__.py)
 from pathlib import Path
 
 import pycolmap
