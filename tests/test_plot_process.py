@@ -66,15 +66,17 @@ def always_fails(path: Path) -> None:
 
 
 def _histograms(out: Path) -> None:
-    rng = np.random.default_rng(0)
-    plot_process.draw(
-        plots.plot_error_histograms,
-        out / "h.png",
-        rng.gamma(2, 1, 5000),
-        rng.gamma(2, 0.5, 4000),
-        4.0,
-    )
-    plot_process.draw(plots.plot_iteration_histogram, out / "i.png", {1: 5, 2: 30, 3: 4}, 10)
+    """Two of the matplotlib plots the commands draw through the plot process (refine's error
+    against radius, a lens curve)."""
+    rows = [
+        {"radius_from": r, "radius_to": r + 0.1, "median_before_px": 1.0 + 5 * r,
+         "median_after_px": 0.5, "mean_before_px": 1.5 + 5 * r, "mean_after_px": 0.7}
+        for r in np.arange(0.0, 1.0, 0.1)
+    ]  # fmt: skip
+    plot_process.draw(plots.plot_error_vs_radius, out / "h.png", rows)
+    r_u = np.linspace(0.0, 1.2, 50)
+    curves = {"r_u": r_u, "input": 420 * r_u, "output": 420 * np.arctan(r_u)}
+    plot_process.draw(plots.plot_distortion_curve, out / "i.png", curves, "camera 1")
 
 
 def slow_job(path: Path) -> None:

@@ -7,9 +7,6 @@ from typing import Any
 
 import numpy as np
 
-# histogram_summary lives in report.stats (computed by commands that need no matplotlib)
-from radsfm.report.stats import histogram_summary  # noqa: F401
-
 
 def _plt():
     import matplotlib
@@ -68,40 +65,6 @@ def _save_per_image(fig, path: Path) -> None:
     _savefig(fig, path)
 
 
-def plot_error_histograms(
-    path: Path, before: np.ndarray, after: np.ndarray, max_error: float
-) -> None:
-    plot_error_histogram_summaries(
-        path, histogram_summary(before, max_error), histogram_summary(after, max_error), max_error
-    )
-
-
-def plot_error_histogram_summaries(
-    path: Path, before: dict[str, Any], after: dict[str, Any], max_error: float
-) -> None:
-    """The error histograms before / after from their ``histogram_summary``."""
-    plt = _plt()
-    hi = 3.0 * max_error  # errors above are counted in the last bin (labelled as overflow)
-    bins = np.linspace(0.0, hi, 61)
-    fig, ax = plt.subplots(figsize=(7, 4), dpi=100)
-    # Histograms counted with numpy and drawn as steps (fast for millions of observations).
-    for h, name in ((before, "before"), (after, "after")):
-        label = (
-            f"{name}: median {h['median']:.3g} px, {h['over']} above {hi:g} px (last bin)"
-            if h["size"]
-            else name
-        )
-        ax.stairs(h["counts"], bins, fill=True, alpha=0.5, label=label)
-    _log_y(ax)
-    ax.axvline(max_error, color="k", ls="--", lw=1, label=f"max_error {max_error:g} px")
-    ax.set_xlabel("reprojection error in the distorted image (px)")
-    ax.set_ylabel("observations")
-    ax.set_title("Reprojection error before / after re-triangulation")
-    ax.legend(loc="upper right")
-    _save_per_image(fig, path)
-    plt.close(fig)
-
-
 def plot_error_vs_radius(path: Path, rows: list[dict[str, Any]]) -> None:
     plt = _plt()
     centers = [0.5 * (r["radius_from"] + r["radius_to"]) for r in rows]
@@ -119,24 +82,6 @@ def plot_error_vs_radius(path: Path, rows: list[dict[str, Any]]) -> None:
     ax.set_ylim(bottom=0)
     ax.set_title("Error against distance from the principal point")
     ax.legend(loc="upper right")
-    _save_per_image(fig, path)
-    plt.close(fig)
-
-
-def plot_iteration_histogram(path: Path, histogram: dict[int, int], max_iterations: int) -> None:
-    plt = _plt()
-    fig, ax = plt.subplots(figsize=(7, 4), dpi=100)
-    ks = sorted(int(k) for k in histogram)
-    ax.bar(
-        ks,
-        [histogram[k] for k in ks],
-        color=["tab:red" if k >= max_iterations else "tab:blue" for k in ks],
-    )
-    _log_y(ax)
-    ax.set_xticks(range(1, max_iterations + 1))
-    ax.set_xlabel(f"ITD iterations (Algorithm 1); red: reached max_iterations = {max_iterations}")
-    ax.set_ylabel("two-view solves")
-    ax.set_title("ITD iterations per two-view solve")
     _save_per_image(fig, path)
     plt.close(fig)
 

@@ -2,7 +2,7 @@
 a few milliseconds each, in the command's own process (see raster's docstring for why).
 
 The same three figures as before, with the same contents: the error histograms before / after
-(``plots.histogram_summary``'s counts, log y), the median / mean error against the distance from
+(``stats.histogram_summary``'s counts, log y), the median / mean error against the distance from
 the principal point, and the histogram of ITD's iteration counts (red: reached the limit).
 """
 
@@ -19,7 +19,7 @@ from radsfm.report.raster import BLUE, COLORS, RED, Chart
 def plot_error_histogram_summaries(
     path: Path, before: dict[str, Any], after: dict[str, Any], max_error: float
 ) -> None:
-    """The error histograms before / after from their ``plots.histogram_summary``."""
+    """The error histograms before / after from their ``stats.histogram_summary``."""
     hi = 3.0 * max_error  # errors above are counted in the last bin (labelled as overflow)
     bins = np.linspace(0.0, hi, len(before["counts"]) + 1)
     chart = Chart(
