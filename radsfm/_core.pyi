@@ -473,6 +473,27 @@ def ransac_required_iterations(inlier_ratio: float, sample_size: int, confidence
     Adaptive RANSAC iteration count ceil(log(1 - confidence) / log(1 - w^s)), clamped.
     """
 
+class ReducedCameraSystem:
+    """
+    Sparse reduced camera system of a bundle adjustment with the points eliminated (optim/reduced_camera_system.h): S = blockdiag(U) - sum over the pairs of observations (m, n) of each point of Y_m W_n^T, factorised by a sparse Cholesky on the pattern of cameras that share points, analysed once.
+    """
+
+    def __init__(self, dc: int, dp: int, num_cameras: int, num_points: int, obs_cam: Annotated[NDArray[numpy.int64], dict(order='C', device='cpu', writable=False)], obs_point: Annotated[NDArray[numpy.int64], dict(order='C', device='cpu', writable=False)]) -> None:
+        """
+        dc unknowns per camera, dp per point; obs_cam / obs_point (M,) per observation.
+        """
+
+    @property
+    def num_blocks(self) -> int: ...
+
+    @property
+    def num_pairs(self) -> int: ...
+
+    def solve(self, U: Annotated[NDArray[numpy.float64], dict(order='C', device='cpu', writable=False)], Y: Annotated[NDArray[numpy.float64], dict(order='C', device='cpu', writable=False)], W: Annotated[NDArray[numpy.float64], dict(order='C', device='cpu', writable=False)], rhs: Annotated[NDArray[numpy.float64], dict(order='C', device='cpu', writable=False)]) -> NDArray[numpy.float64] | None:
+        """
+        x = S^-1 rhs for U (num_cameras, dc, dc), Y = W V^-1 and W (M, dc, dp) per observation; None if S is not positive definite.
+        """
+
 class IpmOptions:
     """Settings of known_rotation_lp_ipm (lp/known_rotation_ipm.h)."""
 

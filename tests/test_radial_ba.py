@@ -8,7 +8,7 @@ import pytest
 from radsfm.config import KnownRotationConfig
 from radsfm.known_rotation import solve_known_rotation
 from radsfm.known_rotation.radial_ba import radial_bundle_adjust, radial_residuals_signed
-from radsfm.synthetic.known_rotation import make_scene
+from radsfm.synthetic.known_rotation import make_ring_scene, make_scene
 
 
 def _gauge_fit(X, X_true):
@@ -101,12 +101,18 @@ def test_start_behind_a_camera_is_rejected():
         )
 
 
-def test_stacked_and_pairwise_schur_complements_agree(monkeypatch):
-    """The camera Schur complement by one stacked product and by the pairs of each track (the
-    path above MAX_STACKED_COUPLING) take the same steps, duplicate observations included."""
+@pytest.mark.parametrize("scene", ["cloud", "ring"])
+def test_stacked_pairwise_and_sparse_schur_complements_agree(monkeypatch, scene):
+    """The camera Schur complement by one stacked product and dense solve, and by the sparse
+    system of the core (the path above MAX_STACKED_COUPLING) take the same steps, duplicate
+    observations included; the ring's cameras share points with their neighbours only, so its
+    sparse pattern has absent blocks."""
     import radsfm.known_rotation.radial_ba as rba
 
-    problem, truth = make_scene(8, 80, seed=5, noise=0.5)
+    if scene == "cloud":
+        problem, truth = make_scene(8, 80, seed=5, noise=0.5)
+    else:
+        problem, truth = make_ring_scene(40, 60, seed=5, noise=0.5)
     u = _well_seen(problem)
     cam = np.concatenate([problem.obs_cam[u], problem.obs_cam[u][:20]])
     pt = np.concatenate([problem.obs_point[u], problem.obs_point[u][:20]])
@@ -117,8 +123,46 @@ def test_stacked_and_pairwise_schur_complements_agree(monkeypatch):
     args = (problem.R, truth["t"][:, :2], X0, cam, pt, x)
     stacked = radial_bundle_adjust(*args, max_iterations=5)
     monkeypatch.setattr(rba, "MAX_STACKED_COUPLING", 0)
-    pairs = radial_bundle_adjust(*args, max_iterations=5)
-    assert stacked.iterations == pairs.iterations
-    assert np.allclose(stacked.X, pairs.X, rtol=1e-9, atol=1e-9)
-    assert np.allclose(stacked.t, pairs.t, rtol=1e-9, atol=1e-9)
+    sparse = radial_bundle_adjust(*args, max_iterations=5)
+    assert stacked.iterations == sparse.iterations
+    assert np.allclose(stacked.X, sparse.X, rtol=1e-9, atol=1e-9)
+    assert np.allclose(stacked.t, sparse.t, rtol=1e-9, atol=1e-9)
     assert stacked.final_cost < stacked.initial_cost
+
+
+def test_reduced_camera_system_is_the_dense_schur_complement():
+    """_core.ReducedCameraSystem against numpy: S = blockdiag(U) - sum over all pairs (m, n) of
+    observations of each point of Y_m W_n^T, with Y_m = W_m V_j^-1 (V_j SPD, so S is symmetric),
+    built densely on a chain of cameras with a point seen twice by one camera and an unobserved
+    camera, then S^-1 rhs; an indefinite S gives None; indices out of range are refused."""
+    from radsfm import _core
+
+    rng = np.random.default_rng(0)
+    ni, nj, dc, dp = 6, 5, 2, 3
+    obs_cam = np.array([0, 1, 1, 2, 2, 3, 3, 4, 4, 0, 2, 2], np.int64)
+    obs_point = np.array([0, 0, 1, 1, 2, 2, 3, 3, 4, 4, 4, 4], np.int64)
+    m = len(obs_cam)
+    W = rng.normal(size=(m, dc, dp))
+    A = rng.normal(size=(nj, dp, dp))
+    V = A @ A.transpose(0, 2, 1) + np.eye(dp)
+    Y = W @ np.linalg.inv(V)[obs_point]
+    U = rng.normal(size=(ni, dc, dc))
+    U = U @ U.transpose(0, 2, 1) + 20 * np.eye(dc)
+    S = np.zeros((dc * ni, dc * ni))
+    for i in range(ni):
+        S[dc * i : dc * i + dc, dc * i : dc * i + dc] = U[i]
+    for a in range(m):
+        for b in range(m):
+            if obs_point[a] == obs_point[b]:
+                i, k = obs_cam[a], obs_cam[b]
+                S[dc * i : dc * i + dc, dc * k : dc * k + dc] -= Y[a] @ W[b].T
+    assert np.allclose(S, S.T) and np.all(np.linalg.eigvalsh(S) > 0)
+    system = _core.ReducedCameraSystem(dc, dp, ni, nj, obs_cam, obs_point)
+    # the diagonal, the chain (1,0) (2,1) (3,2) (4,3), point 4 seen by 4, 0, 2: (4,0) (4,2) (2,0)
+    assert system.num_blocks == ni + 7
+    rhs = rng.normal(size=dc * ni)
+    x = system.solve(U, Y, W, rhs)
+    assert np.allclose(x, np.linalg.solve(S, rhs), rtol=1e-12, atol=1e-12)
+    assert system.solve(-U, Y, W, rhs) is None
+    with pytest.raises(ValueError, match="out of range"):
+        _core.ReducedCameraSystem(dc, dp, ni, nj, np.full(m, ni, np.int64), obs_point)

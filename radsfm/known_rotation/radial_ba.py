@@ -12,12 +12,16 @@ direction v. Its derivative with respect to v is ``(J_c - r v / |v|) / |v|`` wit
 ``J_c = (x_2, -x_1)``; v is linear in t_i (identity) and X_j (R_i[:2]).
 
 Levenberg-Marquardt with the Schur complement on the points (each point block is 3x3): the reduced
-camera system has 2 unknowns per camera and is solved densely. Its off-diagonal blocks are summed
-over the pairs of observations of each point, so an image that observes a point twice is handled
-like any other pair. The problem has a 4-dimensional gauge (a global translation of the points,
-absorbed by t_i = t_i - R_i[:2] d, and a global scale: r is invariant to scaling t and X together):
-the damping keeps the steps finite and the gradient has no gauge component; the result is rescaled
-so that the mean of ``xh^T v`` (xh = x / |x|) is that of the start (the LP's scale).
+camera system has 2 unknowns per camera. It is formed by one dense product and solved densely
+where the stacked point-camera coupling fits (small scenes), else assembled on the pattern of camera
+pairs that share a point and solved by a sparse Cholesky in the core
+(``_core.ReducedCameraSystem``, on the LP's sparse camera Schur complement). Its off-diagonal
+blocks are summed over the pairs of observations of each point, so an image that observes a point
+twice is handled like any other pair. The problem has a 4-dimensional gauge (a global
+translation of the points, absorbed by t_i = t_i - R_i[:2] d, and a global scale: r is invariant
+to scaling t and X together): the damping keeps the steps finite and the gradient has no gauge
+component; the result is rescaled so that the mean of ``xh^T v`` (xh = x / |x|) is that of the
+start (the LP's scale).
 
 Cheirality (``x^T v > 0`` for every observation, the radial camera's "in front") is kept: a step
 that breaks it is rejected like a step that increases the cost.
@@ -30,12 +34,14 @@ from typing import Any
 
 import numpy as np
 
+from radsfm import _core
 from radsfm.known_rotation.problem import KnownRotationProblem, radial_residuals
 
 # Largest stacked point-camera coupling (3 J x 2 I entries, two of them in memory) for which the
-# camera Schur complement is one dense product; above it the loop over the pairs of each track
-# (measured, 13 iterations on a synthetic 49-camera 24k-observation ring scene, one BLAS thread:
-# 6.0 s CPU with einsum over the pairs, 1.4 s with the product).
+# camera Schur complement is one dense product and a dense solve (measured, 13 iterations on a
+# synthetic 49-camera 24k-observation ring scene, one BLAS thread: 6.0 s CPU with einsum over the
+# pairs of each track, 1.4 s with the product); above it, the sparse system of the core (5,000
+# cameras / 476k observations: 10,000 camera unknowns, 65k non-zero blocks).
 MAX_STACKED_COUPLING = 2.5e7
 
 __all__ = [
@@ -68,18 +74,13 @@ def radial_residuals_signed(R, t, X, obs_cam, obs_point, x) -> tuple[np.ndarray,
     return r, v
 
 
-def _pairs_by_point(obs_point: np.ndarray, num_points: int) -> tuple[np.ndarray, np.ndarray]:
-    """All ordered pairs (m, n) of observations of the same point (m == n included)."""
-    order = np.argsort(obs_point, kind="stable")
-    counts = np.bincount(obs_point, minlength=num_points)
-    start = np.concatenate([[0], np.cumsum(counts)[:-1]])
-    L = counts[obs_point[order]]  # track length of each sorted observation
-    m_sorted = np.repeat(np.arange(len(order)), L)
-    first = start[obs_point[order]][m_sorted]
-    # position of each pair inside its block of L entries
-    block_start = np.concatenate([[0], np.cumsum(L)[:-1]])
-    k = np.arange(len(m_sorted)) - np.repeat(block_start, L)
-    return order[m_sorted], order[first + k]
+def _scatter_sum(index: np.ndarray, values: np.ndarray, n: int) -> np.ndarray:
+    """out[k] = sum of values[m] over index[m] == k, for values (M, ...): np.add.at by one
+    bincount (np.add.at is ~10x slower on these sizes)."""
+    k = int(np.prod(values.shape[1:], dtype=np.int64))
+    flat = (index[:, None] * k + np.arange(k)).ravel()
+    out = np.bincount(flat, values.reshape(-1), minlength=n * k)
+    return out.reshape((n, *values.shape[1:]))
 
 
 def radial_bundle_adjust(
@@ -116,14 +117,16 @@ def radial_bundle_adjust(
     scale0 = float(np.mean(np.einsum("ma,ma->m", xh, v)))
     n2 = 2 * ni
     # The camera Schur complement by one dense product where the stacked point-camera coupling
-    # fits (as the C++ IPM's dense path), else by the pairs of observations of each track.
+    # fits (as the C++ IPM's dense path), else sparse, from the pairs of observations of each track.
     stacked = 3 * nj * n2 <= MAX_STACKED_COUPLING
     if stacked:
         # entry (3 j + a, 2 i + b) of the stacked (3J, 2I) coupling, per observation (m, 3, 2)
         flat = ((3 * obs_point[:, None, None] + np.arange(3)[None, :, None]) * n2
                 + 2 * obs_cam[:, None, None] + np.arange(2)[None, None, :]).ravel()  # fmt: skip
     else:
-        pm, pn = _pairs_by_point(obs_point, nj)
+        # Sparse: the blocks of camera pairs that share a point, assembled and factorised in the
+        # core (pairs of observations of each point set up once).
+        system = _core.ReducedCameraSystem(2, 3, ni, nj, obs_cam, obs_point)
     R2 = R[obs_cam, :2, :]  # (m, 2, 3)
     Jc = np.stack([x[:, 1], -x[:, 0]], axis=1)
     cost = cost0
@@ -137,14 +140,10 @@ def radial_bundle_adjust(
         gv = (Jc - r[:, None] * v / nv[:, None]) / nv[:, None]  # dr/dv (m, 2)
         Jt = gv
         JX = np.einsum("ma,mab->mb", gv, R2)  # (m, 3)
-        U = np.zeros((ni, 2, 2))
-        np.add.at(U, obs_cam, Jt[:, :, None] * Jt[:, None, :])
-        V = np.zeros((nj, 3, 3))
-        np.add.at(V, obs_point, JX[:, :, None] * JX[:, None, :])
-        bt = np.zeros((ni, 2))
-        np.add.at(bt, obs_cam, Jt * r[:, None])
-        bX = np.zeros((nj, 3))
-        np.add.at(bX, obs_point, JX * r[:, None])
+        U = _scatter_sum(obs_cam, Jt[:, :, None] * Jt[:, None, :], ni)
+        V = _scatter_sum(obs_point, JX[:, :, None] * JX[:, None, :], nj)
+        bt = _scatter_sum(obs_cam, Jt * r[:, None], ni)
+        bX = _scatter_sum(obs_point, JX * r[:, None], nj)
         W = Jt[:, :, None] * JX[:, None, :]  # (m, 2, 3) per observation
         if stacked:
             # Cw: the stacked coupling, block (j, i) = sum of W_m^T over the observations.
@@ -169,34 +168,34 @@ def radial_bundle_adjust(
             # (numpy's einsum does not dispatch them to BLAS).
             Y = W @ Vinv[obs_point]  # W_m V_j^-1 (m, 2, 3)
             # S = blockdiag(Ud) - sum over pairs (m, n) of the same point of Y_m W_n^T.
-            if stacked:
-                # = blockdiag(Ud) - Cy^T Cw, Cy stacked as Cw from Y_m^T = V_j^-1 W_m^T.
-                Cy = np.bincount(flat, Y.transpose(0, 2, 1).ravel(), minlength=3 * nj * n2)
-                S = -(Cy.reshape(3 * nj, n2).T @ Cw)
-            else:
-                P = Y[pm] @ W[pn].transpose(0, 2, 1)  # (pairs, 2, 2)
-                rows = 2 * obs_cam[pm][:, None, None] + np.arange(2)[None, :, None]
-                cols = 2 * obs_cam[pn][:, None, None] + np.arange(2)[None, None, :]
-                S = -np.bincount((rows * n2 + cols).ravel(), P.ravel(), minlength=n2 * n2).reshape(
-                    n2, n2
-                )
-            for i in range(2):
-                for j in range(2):
-                    S[2 * np.arange(ni) + i, 2 * np.arange(ni) + j] += Ud[:, i, j]
             rhs = -bt.ravel() + np.bincount(
                 (2 * obs_cam[:, None] + np.arange(2)).ravel(),
                 (Y @ bX[obs_point][:, :, None]).ravel(),
                 minlength=n2,
             )
-            try:
-                dt = np.linalg.solve(S, rhs).reshape(ni, 2)
-            except np.linalg.LinAlgError:
-                lam *= 10
-                if lam > 1e12:
-                    break
-                continue
-            gX = -bX.copy()
-            np.add.at(gX, obs_point, -np.einsum("mab,ma->mb", W, dt[obs_cam]))
+            if not stacked:
+                sol = system.solve(Ud, Y, W, np.asarray(rhs, float))
+                if sol is None:
+                    lam *= 10
+                    if lam > 1e12:
+                        break
+                    continue
+                dt = sol.reshape(ni, 2)
+            else:
+                # = blockdiag(Ud) - Cy^T Cw, Cy stacked as Cw from Y_m^T = V_j^-1 W_m^T.
+                Cy = np.bincount(flat, Y.transpose(0, 2, 1).ravel(), minlength=3 * nj * n2)
+                S = -(Cy.reshape(3 * nj, n2).T @ Cw)
+                for i in range(2):
+                    for j in range(2):
+                        S[2 * np.arange(ni) + i, 2 * np.arange(ni) + j] += Ud[:, i, j]
+                try:
+                    dt = np.linalg.solve(S, rhs).reshape(ni, 2)
+                except np.linalg.LinAlgError:
+                    lam *= 10
+                    if lam > 1e12:
+                        break
+                    continue
+            gX = -bX - _scatter_sum(obs_point, np.einsum("mab,ma->mb", W, dt[obs_cam]), nj)
             dX = np.einsum("jab,jb->ja", Vinv, gX)
             t_new, X_new = t + dt, X + dX
             r_new, v_new = radial_residuals_signed(R, t_new, X_new, obs_cam, obs_point, x)

@@ -6,6 +6,7 @@
 
 #include "bindings/common.h"
 #include "lp/known_rotation_ipm.h"
+#include "optim/reduced_camera_system.h"
 
 namespace radsfm::bindings {
 namespace {
@@ -18,6 +19,48 @@ std::vector<T> copy_array(const CArray<T>& a) {
 }  // namespace
 
 void register_known_rotation(nb::module_& m) {
+  nb::class_<ReducedCameraSystem>(
+      m, "ReducedCameraSystem",
+      "Sparse reduced camera system of a bundle adjustment with the points eliminated "
+      "(optim/reduced_camera_system.h): S = blockdiag(U) - sum over the pairs of observations "
+      "(m, n) of each point of Y_m W_n^T, factorised by a sparse Cholesky on the pattern of "
+      "cameras that share points, analysed once.")
+      .def(
+          "__init__",
+          [](ReducedCameraSystem* self, int dc, int dp, int num_cameras, int64_t num_points,
+             const CArray<int64_t>& obs_cam, const CArray<int64_t>& obs_point) {
+            check_shape(obs_point, {static_cast<long>(obs_cam.size())}, "obs_point");
+            new (self) ReducedCameraSystem(dc, dp, num_cameras, num_points, obs_cam.data(),
+                                           obs_point.data(), static_cast<int64_t>(obs_cam.size()));
+          },
+          nb::arg("dc"), nb::arg("dp"), nb::arg("num_cameras"), nb::arg("num_points"),
+          nb::arg("obs_cam"), nb::arg("obs_point"),
+          "dc unknowns per camera, dp per point; obs_cam / obs_point (M,) per observation.")
+      .def_prop_ro("num_blocks", &ReducedCameraSystem::num_blocks)
+      .def_prop_ro("num_pairs", &ReducedCameraSystem::num_pairs)
+      .def(
+          "solve",
+          [](ReducedCameraSystem& self, const CArray<double>& U, const CArray<double>& Y,
+             const CArray<double>& W, const CArray<double>& rhs) -> std::optional<NpArray<double>> {
+            const long ni = self.num_cameras(), mo = static_cast<long>(self.num_observations());
+            const long dc = self.camera_unknowns(), dp = self.point_unknowns();
+            check_shape(U, {ni, dc, dc}, "U");
+            check_shape(Y, {mo, dc, dp}, "Y");
+            check_shape(W, {mo, dc, dp}, "W");
+            check_shape(rhs, {ni * dc}, "rhs");
+            std::vector<double> x(static_cast<size_t>(ni * dc));
+            bool ok;
+            {
+              nb::gil_scoped_release release;
+              ok = self.solve(U.data(), Y.data(), W.data(), rhs.data(), x.data());
+            }
+            if (!ok) return std::nullopt;
+            return to_numpy(std::move(x), {static_cast<size_t>(ni * dc)});
+          },
+          nb::arg("U"), nb::arg("Y"), nb::arg("W"), nb::arg("rhs"),
+          "x = S^-1 rhs for U (num_cameras, dc, dc), Y = W V^-1 and W (M, dc, dp) per "
+          "observation; None if S is not positive definite.");
+
   nb::class_<lp::IpmOptions>(m, "IpmOptions",
                              "Settings of known_rotation_lp_ipm (lp/known_rotation_ipm.h).")
       .def(nb::init<>())
