@@ -64,6 +64,7 @@ def test_scaling_rows_use_the_structured_solver_and_time_highs_on_the_same_lp():
     for r in rows:
         assert r["lp_method"] == "structured"
         assert r["observations"] > 0 and r["lps"] >= 2
+        assert r["radial_ba_iterations"] >= 1 and r["radial_ba_s"] > 0
         assert r["one_lp_structured_s"] > 0 and r["one_lp_highs_s"] > 0
         assert np.isclose(r["highs_ratio"], r["one_lp_highs_s"] / r["one_lp_structured_s"])
     # the cloud scenes are below the size where the core tries the sparse Schur complement

@@ -5,9 +5,11 @@ Two kinds of synthetic scene (0.5 px noise, distortion (18), no outliers):
 points and the camera Schur complement of the LP is dense) and ``ring`` (``make_ring_scene``:
 cameras around a ring facade, each sharing points with its neighbours only, as in large real
 scenes: the Schur complement is sparse). Per scene: the whole bisection (``solve_known_rotation``,
-wall and process time, LPs, LP time per LP), then one LP at 1.1 x the optimum by the structured
-interior point method and by HiGHS's IPM on the dual form, same LP, same process, HiGHS capped at
-``HIGHS_CAP_S`` (reported as not finished; larger scenes then skip HiGHS).
+wall and process time, LPs, LP time per LP), the L2 radial bundle adjustment of its solution that
+``known_rotation_sfm`` runs next (``adjust_lp_solution``, wall time and iterations), then one LP
+at 1.1 x the optimum by the structured interior point method and by HiGHS's IPM on the dual form,
+same LP, same process, HiGHS capped at ``HIGHS_CAP_S`` (reported as not finished; larger scenes
+then skip HiGHS).
 """
 
 from __future__ import annotations
@@ -15,9 +17,12 @@ from __future__ import annotations
 import time
 from typing import Any
 
+import numpy as np
+
 from radsfm.config import KnownRotationConfig
 from radsfm.known_rotation import KnownRotationError, solve_known_rotation
 from radsfm.known_rotation.lp import _KnownRotationLP
+from radsfm.known_rotation.radial_ba import adjust_lp_solution
 from radsfm.synthetic.known_rotation import make_ring_scene, make_scene
 
 # HiGHS's time limit on the side-by-side LP (s).
@@ -80,6 +85,13 @@ def scaling(quick: bool, seed: int, highs_cap: float = HIGHS_CAP_S) -> list[dict
                "lp_method": res.components[0].lp_method if res.components else "-",
                "wall_s": time.perf_counter() - t0, "cpu_s": time.process_time() - c0,
                "eps": res.eps}  # fmt: skip
+        cfg = KnownRotationConfig()
+        t0 = time.perf_counter()
+        *_, rba = adjust_lp_solution(problem, res.point_solved, res.camera_solved, res.obs_used,
+                                     np.where(res.camera_solved[:, None], res.t, 0.0),
+                                     np.where(res.point_solved[:, None], res.X, 0.0),
+                                     cfg.radial_ba_max_iterations)  # fmt: skip
+        row.update(radial_ba_s=time.perf_counter() - t0, radial_ba_iterations=rba["iterations"])
         row.update(same_lp(problem, 1.1 * res.eps, highs_finished, highs_cap))
         highs_finished = "highs_dnf_s" not in row and highs_finished
         out.append(row)
@@ -100,6 +112,7 @@ def print_scaling(rows: list[dict[str, Any]], console) -> None:
         "s / LP",
         "wall s",
         "CPU s",
+        "radial BA s (it)",
         "method",
         "Schur",
         "1 LP ours s",
@@ -117,6 +130,8 @@ def print_scaling(rows: list[dict[str, Any]], console) -> None:
             cmp = ("not run", "-")
         s.add_row(r["scene"], str(r["cameras"]), str(r["points"]), str(r["observations"]),
                   str(r["lps"]), f"{r['lp_time_s']:.2f}", f"{r['lp_per_s']:.2f}",
-                  f"{r['wall_s']:.2f}", f"{r['cpu_s']:.2f}", r["lp_method"], r["schur"],
+                  f"{r['wall_s']:.2f}", f"{r['cpu_s']:.2f}",
+                  f"{r['radial_ba_s']:.2f} ({r['radial_ba_iterations']})", r["lp_method"],
+                  r["schur"],
                   f"{r['one_lp_structured_s']:.3f}", *cmp)  # fmt: skip
     console.print(s)
