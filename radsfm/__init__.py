@@ -2,13 +2,35 @@
 
 from __future__ import annotations
 
+import sys as _sys
+
 # The system zlib, loaded before anything can load pycolmap. pycolmap's extension links its own
-# zlib statically and exports its symbols; a zlib user loaded after it (Pillow's PNG encoder, via
-# the system libz) then mixes the two implementations and corrupts the heap ("corrupted size vs.
-# prev_size" in ImagingZipEncode, found by the fresh-install CI run of `radsfm demo`: any PNG
-# saved after `import pycolmap, radsfm._core`). Python's zlib module links the system libz, so
-# importing it first makes every later user bind to that one.
-import zlib  # noqa: F401
+# zlib statically and exports part of its symbols; a system libz loaded after it binds its
+# internal calls to that copy, and every later compression (Python's zlib, Pillow's PNG encoder)
+# mixes the two and corrupts the heap ("corrupted size vs. prev_size" in ImagingZipEncode, found by
+# the fresh-install CI run of `radsfm demo`; `import pycolmap; zlib.compress(...)` aborts in a
+# fresh venv). The system libz binds its symbols when it is loaded, so importing Python's zlib
+# module first protects the whole process. A script that imported pycolmap before zlib (the
+# order of sys.modules is the import order) is past help: ZLIB_INTERPOSED says so, radsfm then
+# writes its PNGs without zlib (report.png) and warns once.
+_loaded = list(_sys.modules)
+ZLIB_INTERPOSED = "pycolmap._core" in _sys.modules and (
+    "zlib" not in _sys.modules or _loaded.index("zlib") > _loaded.index("pycolmap._core")
+)
+del _loaded
+import zlib  # noqa: E402, F401
+
+if ZLIB_INTERPOSED:
+    import warnings as _warnings
+
+    _warnings.warn(
+        "pycolmap was imported before radsfm (and before Python's zlib): pycolmap's extension "
+        "exports its static zlib, which breaks zlib compression in this process (gzip, PNG "
+        "encoders may corrupt memory). radsfm writes its PNGs uncompressed; import radsfm, or "
+        "zlib, before pycolmap to avoid this.",
+        RuntimeWarning,
+        stacklevel=2,
+    )
 
 
 def _installed_version() -> str:

@@ -41,7 +41,16 @@ def _log_y(ax) -> None:
 
 
 def _savefig(fig, path: Path) -> None:
-    """PNG at a low zlib level: the files are a little larger, the encoding ~4x faster."""
+    """PNG at a low zlib level: the files are a little larger, the encoding ~4x faster; without
+    zlib where pycolmap's is interposed (report.png)."""
+    import radsfm
+
+    if radsfm.ZLIB_INTERPOSED:
+        from radsfm.report.png import write_png_uncompressed
+
+        fig.canvas.draw()
+        write_png_uncompressed(path, np.asarray(fig.canvas.buffer_rgba()))
+        return
     fig.savefig(path, pil_kwargs={"compress_level": 1})
 
 

@@ -23,6 +23,8 @@ from typing import Any
 
 import numpy as np
 
+from radsfm.report.png import save_png
+
 # matplotlib's default colour cycle ("tab10"): tab:blue, tab:orange, tab:green, tab:red, ...
 COLORS = ((31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189))
 RED, BLUE, BLACK, GREY = COLORS[3], COLORS[0], (0, 0, 0), (80, 80, 80)
@@ -194,7 +196,7 @@ class Chart:
         self._draw_axes(img, d, (ax_l, ax_t, ax_r, ax_b), (x0, x1, y0, y1), px, py, xticks)
         if self._legend:
             self._draw_legend(d, (ax_l, ax_t, ax_r, ax_b), px, py)
-        img.save(path, compress_level=1)
+        save_png(img, path)
 
     @staticmethod
     def _draw_stairs(d, it, px, py, _box) -> None:
