@@ -335,11 +335,13 @@ def _refit(cams, poses, xy, X, iterations=15):
     return X, np.linalg.norm(residuals(X).reshape(-1, 2), axis=1)
 
 
-def test_a_single_near_miss_is_never_a_consistent_inlier():
+def test_a_single_near_miss_never_makes_a_better_consistent_set():
     """Bistable inlier sets: on a clean model (1 px noise, true distortion) the final inlier set of
-    a point is not one observation short of a larger consistent set. For every point with exactly
-    one detached observation just above max_error (< 2 max_error), refitting independently on
-    its inliers plus that observation leaves some error of that set at or above max_error."""
+    a point is not one observation short of a larger consistent set that is also the better robust
+    fit. For every point with exactly one detached observation just above max_error
+    (< 2 max_error), refitting independently on its inliers plus that observation either leaves
+    some error of that set at or above max_error, or does not lower the truncated (MSAC) cost
+    sum min(e^2, max_error^2) over the whole track."""
     synth = make_synthetic_model(
         SyntheticOptions(num_images=10, num_points=3000, noise_px=1.0, outlier_ratio=0.0,
                          distortion_error=0.0, point_init_noise=0.05, seed=0)
@@ -349,7 +351,7 @@ def test_a_single_near_miss_is_never_a_consistent_inlier():
     thr = RetriangulateConfig().max_error
     tr, views = res.tracks, res.views
     cams = [rec.cameras[int(views.camera_ids[c])] for c in views.image_camera]
-    checked = 0
+    checked = consistent = 0
     for k in np.flatnonzero(res.status == 0):
         o = np.arange(tr.offsets[k], tr.offsets[k + 1])
         img = tr.obs_image_index[o]
@@ -361,8 +363,15 @@ def test_a_single_near_miss_is_never_a_consistent_inlier():
         if near.sum() != 1:
             continue
         use = res.keep_obs[o] | near
-        _, e2 = _refit([c[j] for j in np.flatnonzero(use)], [poses[j] for j in np.flatnonzero(use)],
-                       xy[use], res.xyz[k])  # fmt: skip
-        assert e2.max() >= thr - 1e-6, (int(tr.point3D_ids[k]), e2)
+        sel = np.flatnonzero(use)
+        X2, e2 = _refit([c[j] for j in sel], [poses[j] for j in sel], xy[use], res.xyz[k])
         checked += 1
+        if e2.max() >= thr - 1e-6:
+            continue
+        consistent += 1
+        _, e_all = _refit(c, poses, xy, X2, iterations=0)
+        msac = np.minimum(e**2, thr**2).sum()
+        msac2 = np.minimum(e_all**2, thr**2).sum()
+        assert msac2 >= msac * (1 - 1e-6), (int(tr.point3D_ids[k]), msac, msac2)
     assert checked >= 3  # the case occurs on this model (radsfm kept the smaller set before)
+    assert consistent >= 1  # and a consistent larger set that is the worse robust fit too

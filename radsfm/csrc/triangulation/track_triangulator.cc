@@ -274,11 +274,14 @@ struct Worker {
   // point moves towards o). Which of the two LO-RANSAC ends on depends on the pairs drawn; COLMAP's
   // exhaustive sampling of short tracks finds the larger one. So a final point with a single near
   // miss (max_error <= e < 2 max_error) is also refined on its inliers plus that observation,
-  // inliers re-selected until stable, and replaced if better by the search's criterion (more
-  // inliers, then lower MSAC; or lower MSAC). Several near misses are the signature of a camera
-  // whose model is off towards the border (5% distortion error: a dozen per long track), not of
-  // one observation on the fence; refining with all of them cost a third more LM work there and
-  // hardly ever gained, so those tracks are left as they are.
+  // inliers re-selected until stable, and replaced only if better by both measures: more inliers
+  // and a lower MSAC (truncated) cost, or, without prefer_inliers, a lower MSAC cost. A larger
+  // set whose extra observation, pulled inside the threshold, costs the others more than it gains
+  // is not a better robust fit: on a real model with noisy matches (BAL Trafalgar) accepting it on
+  // the inlier count alone kept 0.8% more observations and raised the median error by 3%. Several
+  // near misses are the signature of a camera whose model is off towards the border (5% distortion
+  // error: a dozen per long track), not of one observation on the fence; refining with all of them
+  // cost a third more LM work there and hardly ever gained, so those tracks are left as they are.
   void grow_inlier_set(const int32_t* img, const Eigen::Vector2d* xy, int n, Eigen::Vector3d* X,
                        std::vector<double>* e) {
     const double thr = opt.max_error_px;
@@ -296,7 +299,7 @@ struct Worker {
       sc += std::min(grown_err[k] * grown_err[k], thr * thr);
       sc0 += std::min((*e)[k] * (*e)[k], thr * thr);
     }
-    const bool better = opt.prefer_inliers ? (inl > inl0 || (inl == inl0 && sc < sc0)) : sc < sc0;
+    const bool better = sc < sc0 && (!opt.prefer_inliers || inl > inl0);
     if (!better) return;
     *X = Xg;
     e->swap(grown_err);

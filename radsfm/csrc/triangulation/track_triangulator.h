@@ -22,7 +22,8 @@
 //     beat it), at most max_pairs valid hypotheses; the winner is refined once more, to
 //     convergence (unless its local optimisation already converged on a stable inlier set), and
 //     a winner with one near miss (max_error <= e < 2 max_error) once more with it among its
-//     inliers, kept if that gains inliers (bistable inlier sets, see grow_inlier_set);
+//     inliers, kept if that gains inliers and lowers the MSAC cost (bistable inlier sets, see
+//     grow_inlier_set);
 //  5. a track is kept when >= 2 inliers remain with a triangulation angle >= min_tri_angle_deg
 //  among
 //     them; the other observations are outliers (to detach). Failed tracks carry a status.
