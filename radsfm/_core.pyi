@@ -543,7 +543,7 @@ class IpmOptions:
     @property
     def schur(self) -> int:
         """
-        Camera Schur complement: 0 auto (cheaper flop estimate), 1 dense, 2 sparse.
+        Schur complement: 0 auto (cheapest flop estimate), 1 dense on the cameras, 2 sparse on the cameras, 3 dense on the points (cameras eliminated first).
         """
 
     @schur.setter

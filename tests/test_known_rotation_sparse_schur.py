@@ -1,6 +1,7 @@
-"""The sparse camera Schur complement of the structured IPM (``lp/sparse_camera_schur.h``): the
-same LPs solved with the dense and the sparse factorisation, against HiGHS, and the automatic
-choice (many cameras stay with the structured solver)."""
+"""The Schur complements of the structured IPM: on the cameras, dense or sparse
+(``lp/sparse_camera_schur.h``), and on the points (cameras eliminated first): the same LPs solved
+by each, against HiGHS, and the automatic choice (many cameras stay with the structured solver; a
+video-like scene of many cameras and few points eliminates the cameras)."""
 
 from __future__ import annotations
 
@@ -12,7 +13,7 @@ from radsfm.synthetic.known_rotation import make_ring_scene, make_scene
 
 from .helpers import known_rotation_lp
 
-DENSE, SPARSE = 1, 2
+DENSE, SPARSE, POINT = 1, 2, 3
 
 
 def _ipm(lp, eps, schur, **kwargs):
@@ -32,19 +33,21 @@ def test_sparse_and_dense_schur_solve_the_same_lp(model, levels):
     signs = set()
     for eps in levels:
         _, _, s_ref, _, _ = lp.solve(eps)
-        dense, sparse = _ipm(lp, eps, DENSE), _ipm(lp, eps, SPARSE)
-        assert not dense["sparse_schur"] and sparse["sparse_schur"]
-        assert dense["converged"] and sparse["converged"], (eps, dense, sparse)
-        for r in (dense, sparse):
+        dense, sparse, point = _ipm(lp, eps, DENSE), _ipm(lp, eps, SPARSE), _ipm(lp, eps, POINT)
+        assert not dense["sparse_schur"] and sparse["sparse_schur"] and point["point_schur"]
+        assert not dense["point_schur"] and not sparse["point_schur"]
+        for r in (dense, sparse, point):
+            assert r["converged"], (eps, r)
             assert abs(r["s"] - s_ref) <= 1e-6 * (1 + abs(s_ref)), (eps, r["s"], s_ref)
         res_d = lp.residuals(dense["t"], dense["X"])
-        res_s = lp.residuals(sparse["t"], sparse["X"])
-        # The same L-infinity error; where the level is feasible the same (central) solution.
-        # (At an infeasible level the optimal face need not be a point: the two may stop at
-        # different points of it.)
-        assert abs(res_d.max() - res_s.max()) <= 1e-6 * (1 + res_d.max()), eps
-        if s_ref < 0:
-            assert np.max(np.abs(res_d - res_s)) <= 1e-6 * (1 + eps), eps
+        for other in (sparse, point):
+            res_o = lp.residuals(other["t"], other["X"])
+            # The same L-infinity error; where the level is feasible the same (central)
+            # solution. (At an infeasible level the optimal face need not be a point: the
+            # solvers may stop at different points of it.)
+            assert abs(res_d.max() - res_o.max()) <= 1e-6 * (1 + res_d.max()), eps
+            if s_ref < 0:
+                assert np.max(np.abs(res_d - res_o)) <= 1e-6 * (1 + eps), eps
         signs.add(np.sign(s_ref))
     assert signs == {-1.0, 1.0}
 
@@ -58,11 +61,13 @@ def test_sparse_and_dense_schur_same_l1_lp():
     problem.obs_xy[bad] = rng.uniform([0, 0], [1600, 1200], (len(bad), 2))
     lp = known_rotation_lp(problem, "structured")
     kw = dict(l1=True, cheir_rhs=np.ascontiguousarray(lp.cheir_rhs, float))
-    dense, sparse = _ipm(lp, 2.0, DENSE, **kw), _ipm(lp, 2.0, SPARSE, **kw)
-    assert dense["converged"] and sparse["converged"]
+    dense = _ipm(lp, 2.0, DENSE, **kw)
+    assert dense["converged"]
     assert dense["s"] > 1e-3  # the outliers need slack
-    assert abs(dense["s"] - sparse["s"]) <= 1e-6 * (1 + dense["s"])
-    assert np.max(np.abs(dense["slack_obs"] - sparse["slack_obs"])) <= 1e-5 * (1 + dense["s"])
+    for other in (_ipm(lp, 2.0, SPARSE, **kw), _ipm(lp, 2.0, POINT, **kw)):
+        assert other["converged"]
+        assert abs(dense["s"] - other["s"]) <= 1e-6 * (1 + dense["s"])
+        assert np.max(np.abs(dense["slack_obs"] - other["slack_obs"])) <= 1e-5 * (1 + dense["s"])
 
 
 def test_auto_schur_follows_the_camera_graph():
@@ -73,7 +78,11 @@ def test_auto_schur_follows_the_camera_graph():
     assert r["converged"] and r["sparse_schur"]
     cloud, _ = make_scene(12, 150, seed=3)
     r = known_rotation_lp(cloud, "structured")._run_ipm(3.0)
-    assert r["converged"] and not r["sparse_schur"]
+    assert r["converged"] and not r["sparse_schur"] and not r["point_schur"]
+    # Video-like: 150 cameras (301 camera unknowns) tracking 40 points (121 point unknowns).
+    video, _ = make_scene(150, 40, seed=4)
+    r = known_rotation_lp(video, "structured")._run_ipm(3.0)
+    assert r["converged"] and r["point_schur"]
 
 
 def test_many_cameras_stay_with_the_structured_solver():

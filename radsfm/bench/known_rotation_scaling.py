@@ -54,7 +54,8 @@ def same_lp(problem, eps: float, highs: bool, highs_cap: float = HIGHS_CAP_S) ->
     t0 = time.perf_counter()
     _, _, _, status, _ = lp.solve(eps)
     out: dict[str, Any] = {"one_lp_structured_s": time.perf_counter() - t0,
-                           "schur": "sparse" if "sparse Schur" in status else "dense"}  # fmt: skip
+                           "schur": next(k for k in ("point", "sparse", "dense")
+                                         if f"{k} Schur" in status)}  # fmt: skip
     if not highs:
         return out
     lp = _lp(problem, "ipm", highs_cap)

@@ -409,7 +409,7 @@ class _KnownRotationLP:
         X = np.asarray(r["X"])
         self.last_obs_weight = np.asarray(r["lam_obs"])
         how = {1: "optimal", 2: "infeasible certified"}.get(reason, "best iterate")
-        schur = "sparse" if r["sparse_schur"] else "dense"
+        schur = "point" if r["point_schur"] else "sparse" if r["sparse_schur"] else "dense"
         name = f"Optimal (structured IPM, {how}, {r['iterations']} it, {schur} Schur)"
         return t, X, s_val, name, dt
 

@@ -74,7 +74,8 @@ void register_known_rotation(nb::module_& m) {
       .def_rw("refinement_steps", &lp::IpmOptions::refinement_steps,
               "Iterative refinement steps of each normal-equations solve (at most).")
       .def_rw("schur", &lp::IpmOptions::schur,
-              "Camera Schur complement: 0 auto (cheaper flop estimate), 1 dense, 2 sparse.");
+              "Schur complement: 0 auto (cheapest flop estimate), 1 dense on the cameras, 2 "
+              "sparse on the cameras, 3 dense on the points (cameras eliminated first).");
 
   m.def(
       "known_rotation_lp_ipm",
@@ -140,6 +141,7 @@ void register_known_rotation(nb::module_& m) {
         out["lower_bound"] = r.lower_bound;
         out["iterations"] = r.iterations;
         out["sparse_schur"] = r.sparse_schur;
+        out["point_schur"] = r.point_schur;
         out["primal_residual"] = r.primal_residual;
         out["dual_residual"] = r.dual_residual;
         out["gap"] = r.gap;

@@ -405,6 +405,7 @@ class Solver {
       for (int r = obs_start_[o]; r < obs_start_[o + 1]; ++r) res.lam_obs[o] += lam[r];
     res.lower_bound = lower_bound;
     res.sparse_schur = sparse_ != nullptr;
+    res.point_schur = point_schur_;
     res.primal_residual = rp_norm;
     res.dual_residual = rd_norm;
     res.gap = gap;
@@ -514,11 +515,27 @@ class Solver {
     return w.allFinite() && lam.allFinite() && wb.allFinite() && zb.allFinite();
   }
 
+  // The dense Schur complement on the points (cameras eliminated) against the dense one on the
+  // cameras, by the flops of their rank update and Cholesky: cheaper where there are fewer point
+  // unknowns than camera unknowns (video: hundreds of frames tracking tens of points), if its
+  // stacked coupling fits.
+  bool point_schur_cheaper() const {
+    const double np = 3.0 * nj_ + 1, nc = static_cast<double>(nu_);
+    if (np * D * ni_ > kMaxDenseCoupling) return false;
+    const double on_points = np * np * np / 3.0 + D * ni_ * np * np;
+    const double on_cameras = nc * nc * nc / 3.0 + 3.0 * nj_ * nc * nc;
+    return on_points < on_cameras;
+  }
+
   // Dense or sparse camera Schur complement (IpmOptions::schur). The sparse pattern: the camera
   // pairs of the observation pairs of each track (the gauge point is eliminated exactly and
   // couples nothing); pair_block_ holds their block ids in the order factorise() visits them.
   void choose_schur() {
     const int ncu = D * ni_;
+    if (opt_.schur == 3 || (opt_.schur == 0 && point_schur_cheaper())) {
+      point_schur_ = true;
+      return;
+    }
     if (opt_.schur == 1 || (opt_.schur == 0 && ncu < kMinSparseCameraUnknowns)) return;
     std::vector<int64_t> keys;
     for (int j = 0; j < nj_; ++j) {
@@ -607,6 +624,120 @@ class Solver {
     ot += boxt.cwiseProduct(dt);
   }
 
+  // The Newton system of observation o in v_o (Q_o = sum_r D_r g_r g_r^T, the L1 mode's s_o
+  // eliminated, see factorise) and its coupling e_o = sum_r D_r sc_r g_r with the common s.
+  void observation_block(int o, const VectorXd& Dr, const VectorXd& Db, MatD& Q, VecD& eo) {
+    Q.setZero();
+    eo.setZero();
+    for (int r = obs_start_[o]; r < obs_start_[o + 1]; ++r) {
+      Q.noalias() += Dr[r] * g_[r] * g_[r].transpose();
+      eo += (Dr[r] * sc_[r]) * g_[r];
+    }
+    if (l1_) {
+      VecD el = VecD::Zero();
+      double ao = Db[o];
+      for (int r = obs_start_[o]; r < obs_start_[o + 1]; ++r) {
+        el += Dr[r] * g_[r];
+        ao += Dr[r];
+      }
+      Q.noalias() -= el * (el.transpose() / ao);
+      e1_[o] = el;
+      a1_[o] = ao;
+    }
+  }
+
+  // The other elimination order, for scenes with more camera than point unknowns: the cameras'
+  // D x D blocks T_i (no camera-camera coupling: each row involves one camera) are eliminated,
+  // leaving the dense system on (X, s) of 3J + 1 unknowns,
+  //   S_P = [N_XX N_Xs; N_sX N_ss] - sum_i C_i^T T_i^{-1} C_i,   C_i = [N_{t_i X}, N_{t_i s}],
+  // one symmetric rank update of the stacked L_i^{-1} C_i (T_i = L_i L_i^T). The gauge point's
+  // rows are decoupled (R_o = 0 on its observations) and kept as identity (dX = 0 there).
+  bool factorise_points(const VectorXd& Dr, const VectorXd& boxX, const VectorXd& boxt, double Ds,
+                        const VectorXd& Db) {
+    const int np = 3 * nj_ + 1;
+    P_.resize(m_);
+    Tinv_.resize(ni_);
+    ci_.resize(ni_);
+    std::vector<MatD> T(ni_, MatD::Zero());
+    std::fill(ci_.begin(), ci_.end(), VecD::Zero());
+    S_.setZero(np, np);
+    double Nss = Ds;
+    for (int r = 0; r < nr_; ++r) Nss += Dr[r] * sc_[r] * sc_[r];
+    for (int o = 0; o < m_; ++o) {
+      MatD Q;
+      VecD eo;
+      observation_block(o, Dr, Db, Q, eo);
+      const int i = static_cast<int>(data_.cam[o]), j = static_cast<int>(data_.pt[o]);
+      T[i] += Q;
+      ci_[i] += eo;
+      P_[o] = R_[o].transpose() * Q;  // N_{X_j t_i}
+      S_.template block<3, 3>(3 * j, 3 * j) += P_[o] * R_[o];
+      S_.template block<1, 3>(np - 1, 3 * j) += (R_[o].transpose() * eo).transpose();  // lower
+    }
+    for (int j = 0; j < nj_; ++j)
+      S_.template block<3, 3>(3 * j, 3 * j).diagonal() += boxX.segment<3>(3 * j);
+    S_.template block<3, 3>(3 * data_.gauge, 3 * data_.gauge).setIdentity();
+    S_(np - 1, np - 1) = Nss;
+    W_.setZero(D * ni_, np);
+    std::vector<Eigen::LLT<MatD>> Lt(ni_);
+    for (int i = 0; i < ni_; ++i) {
+      T[i].diagonal() += boxt.template segment<D>(D * i);
+      Lt[i].compute(T[i]);
+      if (Lt[i].info() != Eigen::Success) return false;
+      Tinv_[i] = Lt[i].solve(MatD::Identity());
+      W_.template block<D, 1>(D * i, np - 1) = Lt[i].matrixL().solve(ci_[i]);
+    }
+    for (int o = 0; o < m_; ++o) {
+      const int i = static_cast<int>(data_.cam[o]), j = static_cast<int>(data_.pt[o]);
+      W_.template block<D, 3>(D * i, 3 * j) += Lt[i].matrixL().solve(P_[o].transpose());
+    }
+    S_.template selfadjointView<Eigen::Lower>().rankUpdate(W_.transpose(), -1.0);
+    S_.template triangularView<Eigen::StrictlyUpper>() = S_.transpose();
+    return factorise_dense();
+  }
+
+  // Cholesky of the dense S_, with the diagonal regularisation retry.
+  bool factorise_dense() {
+    // Near the optimum D spans many orders of magnitude and S can lose definiteness in
+    // floating point: retry with a growing diagonal regularisation (relative to diag(S)).
+    llt_.compute(S_);
+    const double scale = std::max(S_.diagonal().cwiseAbs().maxCoeff(), 1e-300);
+    for (double delta = 1e-14; llt_.info() != Eigen::Success && delta <= 1e-6; delta *= 100) {
+      MatrixXd Sr = S_;
+      Sr.diagonal().array() += delta * scale;
+      llt_.compute(Sr);
+    }
+    return llt_.info() == Eigen::Success;
+  }
+
+  // solve_normal on the point Schur complement: y_i = T_i^{-1} rt_i, then
+  // S_P (dX, ds) = (rX - sum_o P_o y_i(o), rs - sum_i c_i^T y_i), dt_i = y_i - T_i^{-1} (sum over
+  // its observations of P_o^T dX_j + c_i ds).
+  void solve_points(const VectorXd& rX, const VectorXd& rt, double rs, VectorXd& dX, VectorXd& dt,
+                    double& ds) const {
+    const int np = 3 * nj_ + 1;
+    std::vector<VecD> y(ni_);
+    VectorXd ru(np);
+    ru.head(3 * nj_) = rX;
+    ru[np - 1] = rs;
+    for (int i = 0; i < ni_; ++i) {
+      y[i] = Tinv_[i] * rt.template segment<D>(D * i);
+      ru[np - 1] -= ci_[i].dot(y[i]);
+    }
+    for (int o = 0; o < m_; ++o) ru.template segment<3>(3 * data_.pt[o]) -= P_[o] * y[data_.cam[o]];
+    ru.template segment<3>(3 * data_.gauge).setZero();
+    const VectorXd du = llt_.solve(ru);
+    dX = du.head(3 * nj_);
+    dX.segment<3>(3 * data_.gauge).setZero();
+    ds = du[np - 1];
+    std::vector<VecD> acc(ni_);
+    for (int i = 0; i < ni_; ++i) acc[i] = ci_[i] * ds;
+    for (int o = 0; o < m_; ++o)
+      acc[data_.cam[o]] += P_[o].transpose() * dX.segment<3>(3 * data_.pt[o]);
+    dt.resize(D * ni_);
+    for (int i = 0; i < ni_; ++i) dt.template segment<D>(D * i) = y[i] - Tinv_[i] * acc[i];
+  }
+
   // Builds the Schur complement of the points and factorises it.
   // L1 mode: Db holds the weights of the bound rows -s_o <= 0. The Newton system in (v_o, s_o)
   // of one observation is [[Q_o, -e_o], [-e_o^T, a_o]] (e_o = sum_r D_r g_r, a_o = sum_r D_r +
@@ -618,6 +749,7 @@ class Solver {
       e1_.resize(m_);
       a1_.resize(m_);
     }
+    if (point_schur_) return factorise_points(Dr, boxX, boxt, Ds, Db);
     P_.resize(m_);
     K_.resize(m_);
     Minv_.resize(nj_);
@@ -631,23 +763,9 @@ class Solver {
     }
     std::vector<VecD> e(m_);
     for (int o = 0; o < m_; ++o) {
-      MatD Q = MatD::Zero();
-      VecD eo = VecD::Zero();
-      for (int r = obs_start_[o]; r < obs_start_[o + 1]; ++r) {
-        Q.noalias() += Dr[r] * g_[r] * g_[r].transpose();
-        eo += (Dr[r] * sc_[r]) * g_[r];
-      }
-      if (l1_) {
-        VecD el = VecD::Zero();
-        double ao = Db[o];
-        for (int r = obs_start_[o]; r < obs_start_[o + 1]; ++r) {
-          el += Dr[r] * g_[r];
-          ao += Dr[r];
-        }
-        Q.noalias() -= el * (el.transpose() / ao);
-        e1_[o] = el;
-        a1_[o] = ao;
-      }
+      MatD Q;
+      VecD eo;
+      observation_block(o, Dr, Db, Q, eo);
       const int i = static_cast<int>(data_.cam[o]);
       if (sparse) {
         Eigen::Map<MatD>(sparse_->block(sparse_->diagonal_block(i))) += Q;
@@ -754,16 +872,7 @@ class Solver {
       // Mirror the s column into the s row.
       for (int k = 0; k < nu_ - 1; ++k) S_(nu_ - 1, k) = S_(k, nu_ - 1);
     }
-    // Near the optimum D spans many orders of magnitude and S can lose definiteness in
-    // floating point: retry with a growing diagonal regularisation (relative to diag(S)).
-    llt_.compute(S_);
-    const double scale = std::max(S_.diagonal().cwiseAbs().maxCoeff(), 1e-300);
-    for (double delta = 1e-14; llt_.info() != Eigen::Success && delta <= 1e-6; delta *= 100) {
-      MatrixXd Sr = S_;
-      Sr.diagonal().array() += delta * scale;
-      llt_.compute(Sr);
-    }
-    return llt_.info() == Eigen::Success;
+    return factorise_dense();
   }
 
   // L1 mode: right-hand sides rso of the s_o folded into those of X and t (+ e_o rso_o / a_o on
@@ -783,6 +892,7 @@ class Solver {
 
   void solve_normal(const VectorXd& rX, const VectorXd& rt, double rs, VectorXd& dX, VectorXd& dt,
                     double& ds) const {
+    if (point_schur_) return solve_points(rX, rt, rs, dX, dt, ds);
     VectorXd ru(nu_);
     ru.head(D * ni_) = rt;
     ru[nu_ - 1] = rs;
@@ -838,6 +948,10 @@ class Solver {
   std::unique_ptr<SparseCameraSchur> sparse_;
   std::vector<int> pair_block_;
   VectorXd border_;
+  // point Schur complement (cameras eliminated): T_i^{-1} and N_{t_i s} per camera
+  bool point_schur_ = false;
+  std::vector<MatD> Tinv_;
+  std::vector<VecD> ci_;
 };
 
 }  // namespace

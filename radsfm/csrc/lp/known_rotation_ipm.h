@@ -32,7 +32,10 @@
 // plus O((d I)^3), memory O(m + (d I)^2). Sparse (lp/sparse_camera_schur.h): cameras couple only
 // through shared points, so the camera block is factorised by a sparse Cholesky (AMD ordering,
 // analysed once per LP) and s by a bordered solve; cost per iteration O(sum of track length^2)
-// plus the factor's flops. IpmOptions::schur picks one, by default the cheaper estimate.
+// plus the factor's flops. Scenes with more camera than point unknowns (video) are cheaper the
+// other way round: the cameras' blocks are eliminated (no camera-camera coupling either) and the
+// dense system of 3J + 1 unknowns is factorised. IpmOptions::schur picks one, by default the
+// cheapest estimate.
 #pragma once
 
 #include <cstdint>
@@ -68,8 +71,9 @@ struct IpmOptions {
   // residual drift to 1e-4 and left levels near eps* undecided; three certified them on BAL,
   // eight more of them on hloc-sacre-coeur).
   int refinement_steps = 8;
-  // Camera Schur complement: 0 auto (the cheaper by a flop estimate from the symbolic
-  // analysis), 1 dense, 2 sparse.
+  // Schur complement: 0 auto (the cheapest by a flop estimate, from the symbolic analysis for
+  // the sparse one), 1 dense on the cameras, 2 sparse on the cameras, 3 dense on the points
+  // (cameras eliminated first).
   int schur = 0;
 };
 
@@ -86,6 +90,7 @@ struct IpmResult {
   double lower_bound = 0.0;  // weak-duality bound on s* of the last iterate
   int iterations = 0;
   bool sparse_schur = false;  // the camera Schur complement was factorised sparse
+  bool point_schur = false;   // the cameras were eliminated (dense Schur complement on the points)
   double primal_residual = 0.0, dual_residual = 0.0, gap = 0.0;
 };
 
