@@ -330,7 +330,9 @@ def outliers_section(quick: bool, seed: int, data_root: Path = DATA_ROOT) -> lis
     """Ladybug (BAL, as converted by ``radsfm.datasets.bal``) + paper 002's distortion
     injection + 2% random outliers: duality against witness (duality only with quick), and the
     same scene without outliers as the reference of what the radial solution and the upgrade
-    reach on this geometry at all."""
+    reach on this geometry at all; without quick also Ladybug as shipped, a synthetic 16k-
+    observation scene and a video (Tears of Steel problem_02: 440 frames tracking 71 points)
+    with the same injection and outliers."""
     from radsfm.datasets.bal import bal_model
 
     path = Path(data_root) / LADYBUG
@@ -355,6 +357,15 @@ def outliers_section(quick: bool, seed: int, data_root: Path = DATA_ROOT) -> lis
         s_model, s_truth = outlier_model(syn.reconstruction, seed)
         rows.append({"dataset": f"synthetic {s_truth['observations']} obs + (18) + 2% random",
                      **evaluate_outliers(s_model, s_truth, "duality", seed)})  # fmt: skip
+        video = Path(data_root) / REAL_MODELS[1]
+        if video.exists():
+            import pycolmap
+
+            v_model, v_truth = outlier_model(pycolmap.Reconstruction(str(video)), seed)
+            rows.append({"dataset": "Tears of Steel problem_02 (video) + (18) + 2% random",
+                         **evaluate_outliers(v_model, v_truth, "duality", seed)})  # fmt: skip
+        else:
+            rows.append({"dataset": REAL_MODELS[1], "skipped": f"{video} is absent"})
     return rows
 
 
