@@ -22,6 +22,13 @@ chart = Chart("title", "x", "y")
 chart.line([0, 1, 2, 3], [1, 3, 2, 4], (31, 119, 180), label="a")
 chart.stairs([3, 5, 2], [0, 1, 2, 3], (214, 39, 40), label="b")
 chart.save(OUT)
+import matplotlib
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+from radsfm.report.plots import _savefig
+fig = plt.figure(figsize=(4, 3), dpi=50)
+plt.plot([0, 1, 2], [1, 0, 2])
+_savefig(fig, OUT + ".mpl.png")
 """
 
 
@@ -83,11 +90,16 @@ def test_pycolmap_imported_first_gives_a_warning_and_uncompressed_pngs(tmp_path)
     assert "pycolmap was imported before radsfm" in proc.stderr
     assert not radsfm.ZLIB_INTERPOSED  # the tests' conftest imports zlib first
     here = tmp_path / "here.png"
-    exec(CHART, {"OUT": here})
+    exec(CHART, {"OUT": str(here)})
     with Image.open(out) as a, Image.open(here) as b:
         assert a.size == b.size
         assert np.array_equal(np.asarray(a.convert("RGB")), np.asarray(b.convert("RGB")))
     assert out.stat().st_size > 3 * a.size[0] * a.size[1] > here.stat().st_size
+    # the matplotlib figure (report.plots): the same size as savefig's, uncompressed
+    mpl_out, mpl_here = Path(f"{out}.mpl.png"), Path(f"{here}.mpl.png")
+    with Image.open(mpl_out) as a, Image.open(mpl_here) as b:
+        assert a.size == b.size == (200, 150)
+    assert mpl_out.stat().st_size > 3 * 200 * 150 > mpl_here.stat().st_size
 
 
 def test_radsfm_imported_first_is_not_flagged():

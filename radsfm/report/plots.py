@@ -43,15 +43,9 @@ def _log_y(ax) -> None:
 def _savefig(fig, path: Path) -> None:
     """PNG at a low zlib level: the files are a little larger, the encoding ~4x faster; without
     zlib where pycolmap's is interposed (report.png)."""
-    import radsfm
+    from radsfm.report.png import save_figure_png
 
-    if radsfm.ZLIB_INTERPOSED:
-        from radsfm.report.png import write_png_uncompressed
-
-        fig.canvas.draw()
-        write_png_uncompressed(path, np.asarray(fig.canvas.buffer_rgba()))
-        return
-    fig.savefig(path, pil_kwargs={"compress_level": 1})
+    save_figure_png(fig, path)
 
 
 def preload_in_background():

@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["save_png", "write_png_uncompressed"]
+__all__ = ["save_figure_png", "save_png", "write_png_uncompressed"]
 
 _SIGNATURE = b"\x89PNG\r\n\x1a\n"
 _MAX_STORED = 65535  # bytes per stored deflate block (RFC 1951, 3.2.4)
@@ -70,13 +70,26 @@ def write_png_uncompressed(path: Path, pixels: np.ndarray) -> None:
     Path(path).write_bytes(out)
 
 
+def _interposed() -> bool:
+    import radsfm
+
+    return bool(getattr(radsfm, "ZLIB_INTERPOSED", False))
+
+
 def save_png(image: Any, path: Path) -> None:
     """Saves a Pillow image as PNG: by Pillow at zlib level 1 (fast, a little larger than the
     default), or uncompressed when pycolmap's zlib is interposed (module docstring)."""
-    import radsfm
-
-    if getattr(radsfm, "ZLIB_INTERPOSED", False):
+    if _interposed():
         mode = "RGBA" if "A" in image.mode else "RGB"
         write_png_uncompressed(path, np.asarray(image.convert(mode)))
     else:
         image.save(path, compress_level=1)
+
+
+def save_figure_png(fig: Any, path: Path) -> None:
+    """The same for a matplotlib figure (its Agg canvas), at the figure's own dpi."""
+    if _interposed():
+        fig.canvas.draw()
+        write_png_uncompressed(path, np.asarray(fig.canvas.buffer_rgba()))
+    else:
+        fig.savefig(path, pil_kwargs={"compress_level": 1})
