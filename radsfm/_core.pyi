@@ -1,5 +1,5 @@
 """
-radsfm C++ core. COLMAP camera models (projection, unprojection, Jacobians); two-view triangulation (ITD for division and generic models, Lindstrom's niter2, DLT/midpoint) and the multi-view track triangulator; COLMAP binary model I/O; the radial-distortion absolute pose solvers (1D radial P5P, the D/U rational-model upgrade solvers, Sturm and polynomial eigenvalue root finders); per-image localisation with unknown focal length and rational distortion (LO-RANSAC, localize_radial) and the rational-model projection; the structured interior point solver of the known-rotation L-infinity SfM feasibility LP.
+radsfm C++ core. COLMAP camera models (projection, unprojection, Jacobians); two-view triangulation (ITD for division and generic models, Lindstrom's niter2, DLT/midpoint) and the multi-view track triangulator; COLMAP binary model I/O; the radial-distortion absolute pose solvers (1D radial P5P, the D/U rational-model upgrade solvers, Sturm and polynomial eigenvalue root finders); per-image localisation with unknown focal length and rational distortion (LO-RANSAC, localize_radial) and the rational-model projection; the structured interior point solver of the known-rotation L-infinity SfM feasibility LP; the reports' error statistics.
 """
 
 from collections.abc import Sequence
@@ -248,6 +248,21 @@ def gather_observations(file_image_ids: Annotated[NDArray[numpy.uint32], dict(or
 
 def read_points3D_bin(path: str) -> dict:
     """Read COLMAP points3D.bin into flat arrays (tracks in CSR form)."""
+
+def write_images_bin(path: str, image_ids: Annotated[NDArray[numpy.uint32], dict(order='C', device='cpu', writable=False)], qvec: Annotated[NDArray[numpy.float64], dict(order='C', device='cpu', writable=False)], tvec: Annotated[NDArray[numpy.float64], dict(order='C', device='cpu', writable=False)], camera_ids: Annotated[NDArray[numpy.uint32], dict(order='C', device='cpu', writable=False)], names: Sequence[str], points2D_offsets: Annotated[NDArray[numpy.int64], dict(order='C', device='cpu', writable=False)] | None, xy: Annotated[NDArray[numpy.float64], dict(order='C', device='cpu', writable=False)], point3D_ids: Annotated[NDArray[numpy.int64], dict(order='C', device='cpu', writable=False)]) -> int:
+    """
+    Write COLMAP images.bin from flat arrays (read_images_bin's; point3D_ids -1: none). points2D_offsets None: every image without points2D (xy, point3D_ids ignored). Returns the number of images.
+    """
+
+def write_points3D_bin(path: str, point3D_ids: Annotated[NDArray[numpy.int64], dict(order='C', device='cpu', writable=False)], xyz: Annotated[NDArray[numpy.float64], dict(order='C', device='cpu', writable=False)], rgb: Annotated[NDArray[numpy.uint8], dict(order='C', device='cpu', writable=False)], error: Annotated[NDArray[numpy.float64], dict(order='C', device='cpu', writable=False)], track_offsets: Annotated[NDArray[numpy.int64], dict(order='C', device='cpu', writable=False)], track_image_ids: Annotated[NDArray[numpy.uint32], dict(order='C', device='cpu', writable=False)], track_point2D_idxs: Annotated[NDArray[numpy.uint32], dict(order='C', device='cpu', writable=False)], keep_point: Annotated[NDArray[numpy.bool_], dict(order='C', device='cpu', writable=False)] | None = None, keep_obs: Annotated[NDArray[numpy.bool_], dict(order='C', device='cpu', writable=False)] | None = None) -> int:
+    """
+    Write COLMAP points3D.bin from flat arrays (read_points3D_bin's, tracks in CSR form): only the points with keep_point and, of their tracks, the elements with keep_obs (None: all). Returns the number of points written.
+    """
+
+def check_tracks(image_ids: Annotated[NDArray[numpy.uint32], dict(order='C', device='cpu', writable=False)], points2D_offsets: Annotated[NDArray[numpy.int64], dict(order='C', device='cpu', writable=False)], links: Annotated[NDArray[numpy.int64], dict(order='C', device='cpu', writable=False)], point3D_ids: Annotated[NDArray[numpy.int64], dict(order='C', device='cpu', writable=False)], xyz: Annotated[NDArray[numpy.float64], dict(order='C', device='cpu', writable=False)], track_offsets: Annotated[NDArray[numpy.int64], dict(order='C', device='cpu', writable=False)], track_image_ids: Annotated[NDArray[numpy.uint32], dict(order='C', device='cpu', writable=False)], track_point2D_idxs: Annotated[NDArray[numpy.uint32], dict(order='C', device='cpu', writable=False)]) -> tuple:
+    """
+    Consistency of the tracks (points3D.bin's arrays) with images.bin's (links: each point2D's point3D id, -1 none), kind by kind; returns (code, index, other): 0 consistent, 1 non-finite point (index: the point, other: how many), 2 track element in an unknown image, 3 point2D index out of range, 4 observation listed twice (index, other: the two track elements), 5 point2D linking another point3D (index: the track element).
+    """
 
 def sturm_real_roots(coeffs: Annotated[NDArray[numpy.float64], dict(order='C', device='cpu', writable=False)], lo: float = float('-inf'), hi: float = float('inf')) -> NDArray[numpy.float64]:
     """
@@ -552,4 +567,19 @@ class IpmOptions:
 def known_rotation_lp_ipm(Rd: Annotated[NDArray[numpy.float64], dict(order='C', device='cpu', writable=False)], cam: Annotated[NDArray[numpy.int64], dict(order='C', device='cpu', writable=False)], pt: Annotated[NDArray[numpy.int64], dict(order='C', device='cpu', writable=False)], A: Annotated[NDArray[numpy.float64], dict(order='C', device='cpu', writable=False)], B: Annotated[NDArray[numpy.float64], dict(order='C', device='cpu', writable=False)], H: Annotated[NDArray[numpy.float64], dict(order='C', device='cpu', writable=False)], c: Annotated[NDArray[numpy.float64], dict(order='C', device='cpu', writable=False)], void_obs: Annotated[NDArray[numpy.bool_], dict(order='C', device='cpu', writable=False)], num_cameras: int, num_points: int, gauge: int, box: float, max_iterations: int | None = None, tolerance: float | None = None, verbose: bool | None = None, early_stop: bool | None = None, refinement_steps: int | None = None, *, options: IpmOptions | None = None, l1: bool = False, cheir_rhs: Annotated[NDArray[numpy.float64], dict(order='C', device='cpu', writable=False)] | None = None) -> dict:
     """
     Solve the known-rotation feasibility LP at one eps by the structured interior point method (Schur complement on the points); returns t, X, s, per-observation multipliers, convergence flag, iterations and final residuals. Settings: options (an IpmOptions, default IpmOptions()), overridden by the keywords that are given. l1: the L1 LP of outlier removal by duality instead (one slack s_o >= 0 per observation in all its rows, cheirality rows -h^T v - s_o <= -cheir_rhs_o, minimise sum s_o; s is that sum and slack_obs the s_o).
+    """
+
+def summarize_errors(x: Annotated[NDArray[numpy.float64], dict(order='C', device='cpu', writable=False)], mask: Annotated[NDArray[numpy.bool_], dict(order='C', device='cpu', writable=False)] | None, percents: Sequence[float], hist_max: float = 0.0, hist_bins: int = 0) -> dict:
+    """
+    Of the finite x[mask]: count, non_finite (selected but not finite), mean, max, rms, percentiles (numpy.percentile's linear method, the same floats) and, with hist_max > 0, histogram: hist_bins counts of bin floor(x hist_bins / hist_max) clamped to the range, and over: how many exceed hist_max.
+    """
+
+def errors_by_radius(radius: Annotated[NDArray[numpy.float64], dict(order='C', device='cpu', writable=False)], before: Annotated[NDArray[numpy.float64], dict(order='C', device='cpu', writable=False)], after: Annotated[NDArray[numpy.float64], dict(order='C', device='cpu', writable=False)], keep: Annotated[NDArray[numpy.bool_], dict(order='C', device='cpu', writable=False)], bins: int = 10) -> tuple:
+    """
+    (edges, rows): per bin of the radius over [0, max(1, max finite radius)] (numpy.linspace edges; [lo, hi), the last [lo, hi]) the observations, those kept, and of the kept finite errors before / after their count, median and mean (0 where the count is 0).
+    """
+
+def radius_from_principal_point(obs_image: Annotated[NDArray[numpy.int32], dict(order='C', device='cpu', writable=False)], obs_xy: Annotated[NDArray[numpy.float64], dict(order='C', device='cpu', writable=False)], cx: Annotated[NDArray[numpy.float64], dict(order='C', device='cpu', writable=False)], cy: Annotated[NDArray[numpy.float64], dict(order='C', device='cpu', writable=False)], inv_half_diag: Annotated[NDArray[numpy.float64], dict(order='C', device='cpu', writable=False)]) -> NDArray[numpy.float64]:
+    """
+    |xy - (cx, cy)| * inv_half_diag of each observation, per its image row obs_image.
     """

@@ -107,7 +107,7 @@ def observation_radius(
     views: ViewArrays, tracks: TrackArrays, rec: pycolmap.Reconstruction
 ) -> np.ndarray:
     """Distance of each observation from its camera's principal point, over the half diagonal."""
-    # per image (a handful), then one gather per observation: (x - cx, y - cy) / half diagonal
+    # per image (a handful), then one pass in the core: |(x - cx, y - cy)| / half diagonal
     n = len(views.image_camera)
     cx, cy, inv_half_diag = np.zeros(n), np.zeros(n), np.zeros(n)
     for k, c in enumerate(views.camera_ids):
@@ -115,9 +115,13 @@ def observation_radius(
         on = views.image_camera == k
         cx[on], cy[on] = cam.principal_point_x, cam.principal_point_y
         inv_half_diag[on] = 1.0 / (0.5 * np.hypot(cam.width, cam.height))
-    img = tracks.obs_image_index
-    xy = tracks.obs_xy
-    return np.hypot(xy[:, 0] - cx[img], xy[:, 1] - cy[img]) * inv_half_diag[img]
+    return _core.radius_from_principal_point(
+        np.ascontiguousarray(tracks.obs_image_index, dtype=np.int32),
+        np.ascontiguousarray(tracks.obs_xy, dtype=np.float64),
+        cx,
+        cy,
+        inv_half_diag,
+    )
 
 
 def triangulate_chunk(
@@ -296,8 +300,8 @@ def retriangulate(
             int(c): model.cameras_and_poses.cameras[int(c)].model_name for c in views.camera_ids
         },
         "reprojection_error_before_px": error_stats(errors_before),
-        "reprojection_error_before_kept_px": error_stats(errors_before[keep_obs]),
-        "reprojection_error_after_px": error_stats(errors_after[keep_obs]),
+        "reprojection_error_before_kept_px": error_stats(errors_before, keep_obs),
+        "reprojection_error_after_px": error_stats(errors_after, keep_obs),
         "error_vs_radius": error_vs_radius(radius, errors_before, errors_after, keep_obs),
         "itd": {
             "iteration_histogram": {int(k): int(v) for k, v in enumerate(hist) if v},
@@ -340,37 +344,48 @@ def write_outputs(
     model_format: str,
     config: RetriangulateConfig,
 ) -> None:
-    """Model files + plots/*.png + points.ply into ``out_dir`` (report.json: ``run_command``)."""
+    """Model files + plots/*.png + points.ply into ``out_dir`` (report.json: ``run_command``).
+    (Writing the files on a second thread while this one draws the plots gained ~10% of the
+    two: the drawing holds the GIL, and the writer's numpy steps wait for it.)"""
     out_dir = Path(out_dir)
     if config.plots:
-        # Pillow-drawn (report.raster): a few ms each, here, with nothing to wait for
-        from radsfm.report import retriangulation_plots as rplots
+        _draw_plots(out_dir, result, config)
+    _write_model_and_ply(out_dir, result, model_format, config)
 
-        t = time.perf_counter()
-        (out_dir / "plots").mkdir(exist_ok=True)
-        st = result.stats
-        rplots.plot_error_histogram_summaries(
-            out_dir / "plots" / "error_histogram.png",
-            histogram_summary(
-                result.errors_before, config.max_error, st["reprojection_error_before_px"]["median"]
-            ),
-            histogram_summary(
-                result.errors_after[result.keep_obs],
-                config.max_error,
-                st["reprojection_error_after_px"]["median"],
-            ),
+
+def _draw_plots(out_dir: Path, result: RetriangulationResult, config: RetriangulateConfig) -> None:
+    """plots/*.png, Pillow-drawn (report.raster): a few ms each, from the errors' summaries."""
+    from radsfm.report import retriangulation_plots as rplots
+
+    t = time.perf_counter()
+    (out_dir / "plots").mkdir(exist_ok=True)
+    st = result.stats
+    rplots.plot_error_histogram_summaries(
+        out_dir / "plots" / "error_histogram.png",
+        histogram_summary(
+            result.errors_before, config.max_error, st["reprojection_error_before_px"]["median"]
+        ),
+        histogram_summary(
+            result.errors_after,
             config.max_error,
+            st["reprojection_error_after_px"]["median"],
+            mask=result.keep_obs,
+        ),
+        config.max_error,
+    )
+    rplots.plot_error_vs_radius(out_dir / "plots" / "error_vs_radius.png", st["error_vs_radius"])
+    if st["itd"]["iteration_histogram"]:
+        rplots.plot_iteration_histogram(
+            out_dir / "plots" / "itd_iterations.png",
+            st["itd"]["iteration_histogram"],
+            config.itd.max_iterations,
         )
-        rplots.plot_error_vs_radius(
-            out_dir / "plots" / "error_vs_radius.png", st["error_vs_radius"]
-        )
-        if st["itd"]["iteration_histogram"]:
-            rplots.plot_iteration_histogram(
-                out_dir / "plots" / "itd_iterations.png",
-                st["itd"]["iteration_histogram"],
-                config.itd.max_iterations,
-            )
-        result.timings["plots_s"] = time.perf_counter() - t
+    result.timings["plots_s"] = time.perf_counter() - t
+
+
+def _write_model_and_ply(
+    out_dir: Path, result: RetriangulationResult, model_format: str, config: RetriangulateConfig
+) -> None:
     t = time.perf_counter()
     src = result.source
     mean_err = result.point_errors()  # the points' errors, for points3D.bin and the PLY

@@ -61,12 +61,22 @@ def test_error_vs_radius_matches_masks_per_bin(n):
 
 
 @pytest.mark.parametrize("n", [1, 2, 3, 4, 10, 11, 1000, 1001])
-def test_median_is_numpys(n):
-    from radsfm.report.stats import median
+def test_medians_and_percentiles_are_numpys_with_ties_and_masks(n):
+    """The core's selection (odd and even counts, repeated values, a mask) against np.median /
+    np.percentile on the selected values, in error_stats and in one error_vs_radius bin."""
+    from radsfm.report.stats import error_stats, error_vs_radius
 
     rng = np.random.default_rng(100 + n)
     for x in (rng.gamma(2.0, 1.0, n), rng.integers(0, 3, n).astype(float), np.full(n, 0.1)):
-        assert median(x) == float(np.median(x))
+        mask = rng.random(n) < 0.7
+        mask[0] = True
+        s = error_stats(x, mask)
+        v = x[mask]
+        assert s["median"] == float(np.median(v)) and s["count"] == v.size
+        assert s["p90"] == float(np.percentile(v, 90)) and s["p99"] == float(np.percentile(v, 99))
+        assert s["max"] == float(v.max()) and s["mean"] == pytest.approx(float(v.mean()), rel=1e-12)
+        (row,) = error_vs_radius(np.zeros(n), x, x, mask, bins=1)
+        assert row["median_before_px"] == float(np.median(v)) == row["median_after_px"]
 
 
 def test_histogram_summary_counts_as_numpy_histogram_with_the_overflow_in_the_last_bin():

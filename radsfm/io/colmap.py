@@ -247,13 +247,13 @@ def _read_pycolmap(path: Path, fmt: str, shown: Path | None = None) -> pycolmap.
 def _read_skeleton(path: Path, images: dict) -> pycolmap.Reconstruction:
     """pycolmap's read of the model's cameras, rigs and frames with its images' poses, cameras
     and names (images.bin re-emitted without points2D, an empty points3D.bin)."""
-    from radsfm.io.bulk_write import images_bin_bytes
+    from radsfm.io.bulk_write import write_images_bin
 
     with tempfile.TemporaryDirectory(prefix="radsfm-skeleton-") as d:
         for name in ("cameras.bin", "rigs.bin", "frames.bin"):
             if (path / name).is_file():
                 shutil.copyfile(path / name, Path(d) / name)
-        (Path(d) / "images.bin").write_bytes(images_bin_bytes(images, None))
+        write_images_bin(Path(d) / "images.bin", images, None)
         (Path(d) / "points3D.bin").write_bytes(struct.pack("<Q", 0))
         return _read_pycolmap(Path(d), "bin", shown=path)
 

@@ -22,6 +22,7 @@ from __future__ import annotations
 import numpy as np
 import pycolmap
 
+from radsfm import _core
 from radsfm.cameras import check_camera
 from radsfm.errors import InvalidCameraError, ModelError, UnsupportedCameraModelError
 
@@ -98,71 +99,68 @@ def image_rows(image_ids: np.ndarray, obs_image_ids: np.ndarray) -> tuple[np.nda
 
 
 def validate_tracks(images: dict, points: dict, path=None, rec=None) -> None:
-    """The track checks of the module docstring on the core's bulk arrays."""
+    """The track checks of the module docstring on the core's bulk arrays: one pass per kind in
+    the core (``_core.check_tracks``), which returns the first offence of the first kind found;
+    the message is made here."""
     where = _file(path, "points3D")
-    xyz = np.asarray(points["xyz"], dtype=np.float64).reshape(-1, 3)
-    pids = np.asarray(points["point3D_ids"], dtype=np.int64)
-    bad = np.flatnonzero(~np.all(np.isfinite(xyz), axis=1))
-    if bad.size:
-        raise ModelError(
-            f"{where}point3D {int(pids[bad[0]])} has non-finite coordinates "
-            f"{xyz[bad[0]].tolist()} ({bad.size} point(s) in all)"
-        )
-    offsets = np.asarray(points["track_offsets"], dtype=np.int64)
-    obs_img = np.asarray(points["track_image_ids"], dtype=np.int64)
-    obs_p2d = np.asarray(points["track_point2D_idxs"], dtype=np.int64)
-    if obs_img.size == 0:
+    xyz = np.ascontiguousarray(points["xyz"], dtype=np.float64).reshape(-1, 3)
+    pids = np.ascontiguousarray(points["point3D_ids"], dtype=np.int64)
+    offsets = np.ascontiguousarray(points["track_offsets"], dtype=np.int64)
+    obs_img = np.ascontiguousarray(points["track_image_ids"], dtype=np.uint32)
+    obs_p2d = np.ascontiguousarray(points["track_point2D_idxs"], dtype=np.uint32)
+    p2d_offsets = np.ascontiguousarray(images["points2D_offsets"], dtype=np.int64)
+    code, k, other = _core.check_tracks(
+        np.ascontiguousarray(images["image_ids"], dtype=np.uint32),
+        p2d_offsets,
+        np.ascontiguousarray(images["point3D_ids"], dtype=np.int64),
+        pids,
+        xyz,
+        offsets,
+        obs_img,
+        obs_p2d,
+    )
+    if code == 0:
         return
-    owner = np.repeat(np.arange(len(pids)), np.diff(offsets))
-    # The image's point2D exists and links back to the point whose track lists it.
-    image_ids = np.asarray(images["image_ids"], dtype=np.int64)
-    p2d_offsets = np.asarray(images["points2D_offsets"], dtype=np.int64)
-    links = np.asarray(images["point3D_ids"], dtype=np.int64)
-    row, known = image_rows(image_ids, obs_img)
-    if not known.all():
-        k = int(np.flatnonzero(~known)[0])
-        iid = int(obs_img[k])
-        if rec is not None and iid in rec.images and not rec.images[iid].has_pose:
+    if code == 1:
+        raise ModelError(
+            f"{where}point3D {int(pids[k])} has non-finite coordinates "
+            f"{xyz[k].tolist()} ({other} point(s) in all)"
+        )
+
+    def owner(o: int) -> int:  # the point whose track holds element o
+        return int(pids[int(np.searchsorted(offsets, o, side="right")) - 1])
+
+    img, p2d = int(obs_img[k]), int(obs_p2d[k])
+    if code == 2:
+        if rec is not None and img in rec.images and not rec.images[img].has_pose:
             # in memory only: pycolmap does not write images without a pose
             raise ModelError(
-                f"3D points are observed in image {iid} ({rec.images[iid].name}), which has no pose"
+                f"3D points are observed in image {img} ({rec.images[img].name}), which has no pose"
             )
         raise ModelError(
-            f"{where}point3D {int(pids[owner[k]])} is observed in image {int(obs_img[k])}, "
-            "which is not in the model"
+            f"{where}point3D {owner(k)} is observed in image {img}, which is not in the model"
         )
-    count = p2d_offsets[row + 1] - p2d_offsets[row]
-    inside = (obs_p2d >= 0) & (obs_p2d < count)
-    if not inside.all():
-        k = int(np.flatnonzero(~inside)[0])
+    row = int(np.flatnonzero(np.asarray(images["image_ids"]) == img)[0])
+    if code == 3:
+        count = int(p2d_offsets[row + 1] - p2d_offsets[row])
         raise ModelError(
-            f"{where}point3D {int(pids[owner[k]])} refers to point2D {int(obs_p2d[k])} of image "
-            f"{int(obs_img[k])}, which has only {int(count[k])} points2D"
+            f"{where}point3D {owner(k)} refers to point2D {p2d} of image {img}, which has only "
+            f"{count} points2D"
         )
-    # Each (image, point2D) once over all tracks: a count per point2D slot (no sort).
-    pos = p2d_offsets[row] + obs_p2d
-    uses = np.bincount(pos, minlength=len(links))
-    if uses.max(initial=0) > 1:
-        a, b = np.flatnonzero(pos == int(np.argmax(uses > 1)))[:2]
-        img, p2d = int(obs_img[a]), int(obs_p2d[a])
-        pa, pb = int(pids[owner[a]]), int(pids[owner[b]])
+    if code == 4:
+        pa, pb = owner(k), owner(other)
         what = (
             f"point3D {pa} lists the observation (image {img}, point2D {p2d}) twice"
             if pa == pb
             else f"points3D {pa} and {pb} both list the observation (image {img}, point2D {p2d})"
         )
         raise ModelError(f"{where}{what} (an observation belongs to one track, once)")
-    linked = links[pos]
-    wrong = np.flatnonzero(linked != pids[owner])
-    if wrong.size:
-        k = int(wrong[0])
-        back = int(linked[k])
-        raise ModelError(
-            f"{where}point3D {int(pids[owner[k]])} lists (image {int(obs_img[k])}, point2D "
-            f"{int(obs_p2d[k])}), but that point2D links "
-            + ("no 3D point" if back < 0 else f"point3D {back}")
-            + " (the model's images and points3D disagree)"
-        )
+    back = int(np.asarray(images["point3D_ids"])[p2d_offsets[row] + p2d])
+    raise ModelError(
+        f"{where}point3D {owner(k)} lists (image {img}, point2D {p2d}), but that point2D links "
+        + ("no 3D point" if back < 0 else f"point3D {back}")
+        + " (the model's images and points3D disagree)"
+    )
 
 
 def validate_model(

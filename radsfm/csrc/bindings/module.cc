@@ -16,6 +16,7 @@ void register_model_io(nb::module_& m);
 void register_solvers(nb::module_& m);
 void register_localize(nb::module_& m);
 void register_known_rotation(nb::module_& m);
+void register_report(nb::module_& m);
 }  // namespace radsfm::bindings
 
 NB_MODULE(_core, m) {
@@ -26,7 +27,9 @@ NB_MODULE(_core, m) {
       "pose solvers (1D radial P5P, the D/U rational-model upgrade solvers, Sturm and polynomial "
       "eigenvalue root finders); per-image localisation with unknown focal length and rational "
       "distortion (LO-RANSAC, localize_radial) and the rational-model projection; the structured "
-      "interior point solver of the known-rotation L-infinity SfM feasibility LP.";
+      "interior point solver of the known-rotation L-infinity SfM feasibility LP; the reports' "
+      "error "
+      "statistics.";
   m.attr("__version__") = RADSFM_VERSION;
   radsfm::bindings::register_cameras(m);
   radsfm::bindings::register_triangulation(m);
@@ -34,4 +37,5 @@ NB_MODULE(_core, m) {
   radsfm::bindings::register_solvers(m);
   radsfm::bindings::register_localize(m);
   radsfm::bindings::register_known_rotation(m);
+  radsfm::bindings::register_report(m);
 }
