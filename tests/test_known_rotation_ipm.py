@@ -35,6 +35,7 @@ def _structured(lp, eps, early_stop=False, cam=None):
         lp.gauge_point,
         lp.options.box,
         early_stop=early_stop,
+        cheir_rhs=np.ascontiguousarray(lp.feas_rhs),  # the LP's cheirality right-hand sides
     )
 
 
@@ -100,3 +101,42 @@ def test_bad_arrays_raise():
     cam[0] = 99
     with pytest.raises(ValueError, match="out of range"):
         _structured(lp, 1.0, cam=cam)
+
+
+def test_the_point_nearest_the_principal_point_does_not_set_the_lp_scale():
+    """Cheirality rows h^T v >= b_o with b_o = |x_o| / median |x| (radial): the scale the truth
+    needs to satisfy them is set by the points' depths, not by the observation closest to the
+    principal point. In a box twice the truth's need, a level above the truth's L-infinity error
+    is feasible; with b_o = 1 (the former rows) the same box is too small for the truth (it needs
+    a scale over 4x larger) and the solver refuses the level."""
+    from radsfm.known_rotation.lp import _KnownRotationLP
+
+    problem, truth = make_scene(12, 150, seed=3)
+    x = problem.centred()
+    R, m = problem.R, len(x)
+
+    def lp_with_box(box):
+        return _KnownRotationLP(
+            R, problem.obs_cam, problem.obs_point, x, problem.num_points,
+            KnownRotationConfig(lp_method="structured", box=box), "radial",
+        )  # fmt: skip
+
+    probe = lp_with_box(1e3)
+    g = probe.gauge_point  # the truth in the LP's gauge: that point at the origin
+    X = truth["X"] - truth["X"][g]
+    t = truth["t"][:, :2] + R[:, :2, :] @ truth["X"][g]
+    v = np.einsum("mab,mb->ma", R[problem.obs_cam, :2, :], X[problem.obs_point])
+    v += t[problem.obs_cam]
+    depth_along_x = np.sum(v * x, axis=1) / np.linalg.norm(x, axis=1)  # h^T v of the truth
+    assert np.all(depth_along_x > 0)
+    extent = max(np.abs(X).max(), np.abs(t).max())
+    scale_new = np.max(probe.feas_rhs / depth_along_x)
+    scale_old = np.max(1.0 / depth_along_x)
+    box = 2.0 * scale_new * extent
+    assert scale_old * extent > 4.0 * box  # the former rows: the truth does not fit in the box
+    lp = lp_with_box(box)
+    eps = 1.1 * float(radial_residuals(R, t, X, problem.obs_cam, problem.obs_point, x).max())
+    t_s, X_s, s, _, _ = lp.solve(eps)
+    assert s < 0 and lp.residuals(t_s, X_s).max() <= eps
+    old = lp._run_ipm(eps, cheir_rhs=np.ones(m))
+    assert old["s"] > 0 or old["stop_reason"] == 2

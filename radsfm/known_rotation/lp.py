@@ -22,12 +22,12 @@ points near the principal point than for points at the border and makes the LP f
 
 The feasibility test at eps is one LP over t_i, X_j and a slack s:
 
-    minimise s  s.t.  +-xp^T v - c xh^T v - s <= 0,   xh^T v >= 1,   X_gauge = 0,   |t|, |X| <= U.
+    minimise s  s.t.  +-xp^T v - c xh^T v - s <= 0,   xh^T v >= b_o,   X_gauge = 0,   |t|, |X| <= U.
 
-``xh^T v >= 1`` is cheirality and also fixes the scale (the problem is otherwise homogeneous:
-scaling
-all t and X by lambda > 0 scales every v); X of one point fixed at 0 fixes the translation gauge
-(the
+``xh^T v >= b_o`` is cheirality and also fixes the scale (the problem is otherwise homogeneous:
+scaling all t and X by lambda > 0 scales every v); b_o = |x_o| / median |x| for the radial model
+(at least FEAS_MIN_RHS), so that every point is asked for about the same depth, and 1 for the
+pinhole model, whose h^T v is the depth. X of one point fixed at 0 fixes the translation gauge (the
 rotation is known, so a translation and a scale are the whole gauge). The box U keeps the LP bounded
 (without it a strictly feasible eps lets s -> -inf by scaling up). The sublevel set is non-empty iff
 s* <= 0; every LP solution also certifies its own max residual as an upper bound, which is what the
@@ -127,6 +127,14 @@ HYBRID_MAX_OBS = 8000
 # Smallest cheirality right-hand side b_o of the L1 LP (relative to the median |x|): observations
 # next to the principal point keep a cheirality bound that still fixes their side.
 L1_MIN_RHS = 0.05
+# The same for the feasibility LP of the bisection. There b_o = |x_o| / median |x| (radial) asks
+# every point for about the same depth, xh^T v = |v_xy| ~ depth |x| / f >= b_o <=> depth >~ f /
+# median |x|, where b_o = 1 asked the point nearest the principal point for a depth f / |x| times
+# its pixel radius: with thousands of cameras some observation is within a pixel of it, the scale
+# that satisfies it leaves the box |t|, |X| <= U, and feasible levels were certified infeasible
+# (5000-camera ring: every level, against a true L-infinity error of 2.2 px). Feasibility itself
+# does not depend on b_o > 0 (the constraints are homogeneous but for it); only the scale does.
+FEAS_MIN_RHS = 1e-3
 
 
 @dataclass
@@ -268,7 +276,16 @@ class _KnownRotationLP:
         self.col_upper[self.col_s] = INF
         self.cost = np.zeros(self.num_col)
         self.cost[self.col_s] = 1.0
-        self.row_lower = np.concatenate([np.full(nc * m, -INF), np.ones(m)])
+        # Right-hand sides of the cheirality rows: b_o of the feasibility LP (FEAS_MIN_RHS) and
+        # of the L1 LP (``solve_l1``, L1_MIN_RHS); 1 for the pinhole model (h^T v: the depth).
+        if model == "radial":
+            rel = self.norm_x / np.median(self.norm_x)
+            self.feas_rhs = np.maximum(rel, FEAS_MIN_RHS)
+            self.cheir_rhs = np.maximum(rel, L1_MIN_RHS)
+        else:
+            self.feas_rhs = np.ones(m)
+            self.cheir_rhs = np.ones(m)
+        self.row_lower = np.concatenate([np.full(nc * m, -INF), self.feas_rhs])
 
         self.highs = new_highs()
         h = self.highs
@@ -293,11 +310,6 @@ class _KnownRotationLP:
         self.lp_times: list[float] = []
         self.fallbacks = 0
         self.last_obs_weight: np.ndarray | None = None
-        # Right-hand sides b_o of the cheirality rows of the L1 LP (``solve_l1``).
-        if model == "radial":
-            self.cheir_rhs = np.maximum(self.norm_x / np.median(self.norm_x), L1_MIN_RHS)
-        else:
-            self.cheir_rhs = np.ones(m)
 
     def cone_constants(self, eps: float) -> tuple[np.ndarray, np.ndarray]:
         """Per observation: the constant c of its cone rows at eps (15) and whether the rows
@@ -529,12 +541,12 @@ class _KnownRotationLP:
         2-3 columns per camera and 3 per point; its dual has one row per primal column, so the
         interior point normal equations are tiny and the simplex basis too).
 
-        Primal:  min s  s.t.  -g_r^T x + s >= 0 (cone rows),  h^T x >= 1 (cheirality),
+        Primal:  min s  s.t.  -g_r^T x + s >= 0 (cone rows),  h^T x >= b (cheirality),
             s >= -1,  -U <= x <= U.  The slack bound -1 stops s at "margin 1" once eps is
             strictly feasible, so the optimal face is the (boxed) set of points with margin >= 1
             and the interior point method returns a central point of it: its max residual is
             well below eps, which tightens the upper bound (a vertex is much worse).
-        Dual:  min  -sum(z) + w + U sum(mu)  s.t.  sum_r lam_r a_r + mu+ - mu- = c  (one
+        Dual:  min  -b^T z + w + U sum(mu)  s.t.  sum_r lam_r a_r + mu+ - mu- = c  (one
             equality per primal column, c = e_s; gauge rows free), lam, mu >= 0 (void cone rows
             fixed at 0), w >= 0 for s >= -1.
         The primal point is minus HiGHS's row duals of this LP; s* = -(dual optimum).
@@ -551,7 +563,7 @@ class _KnownRotationLP:
         cost = np.concatenate(
             [
                 np.zeros(self.num_cone_rows),
-                -np.ones(self.m),
+                -self.feas_rhs,
                 [1.0],
                 np.full(2 * self.col_s, self.options.box),
             ]
@@ -649,9 +661,11 @@ class _KnownRotationLP:
 
     def _run_ipm(self, eps: float, **kwargs):
         """The structured IPM (``_core.known_rotation_lp_ipm``) on this LP at ``eps``; ``kwargs``
-        select its mode (``early_stop``, or ``l1`` with ``cheir_rhs``)."""
+        select its mode (``early_stop``, or ``l1`` with ``cheir_rhs``); the cheirality right-hand
+        sides are the feasibility LP's (``feas_rhs``) unless given."""
         c, void = self.cone_constants(eps)
         self._structured_arrays()
+        kwargs.setdefault("cheir_rhs", np.ascontiguousarray(self.feas_rhs, float))
         return _core.known_rotation_lp_ipm(
             self._Rd_obs,
             self._cam64,

@@ -156,9 +156,10 @@ void register_known_rotation(nb::module_& m) {
       "Solve the known-rotation feasibility LP at one eps by the structured interior point "
       "method (Schur complement on the points); returns t, X, s, per-observation multipliers, "
       "convergence flag, iterations and final residuals. Settings: options (an IpmOptions, "
-      "default IpmOptions()), overridden by the keywords that are given. l1: the L1 LP of "
-      "outlier removal by duality instead (one slack s_o >= 0 per observation in all its rows, "
-      "cheirality rows -h^T v - s_o <= -cheir_rhs_o, minimise sum s_o; s is that sum and "
+      "default IpmOptions()), overridden by the keywords that are given. cheir_rhs: the "
+      "right-hand sides b_o > 0 of the cheirality rows h^T v >= b_o (None: 1). l1: the L1 LP "
+      "of outlier removal by duality instead (one slack s_o >= 0 per observation in all its "
+      "rows, cheirality rows -h^T v - s_o <= -cheir_rhs_o, minimise sum s_o; s is that sum and "
       "slack_obs the s_o).");
 }
 

@@ -83,7 +83,7 @@ class Solver {
       for (int a = 0; a < D; ++a) hv[a] = -data.H[o * D + a];
       g_.push_back(hv);
       sc_.push_back(0.0);
-      h_.push_back(l1_ && !data.cheir_rhs.empty() ? -data.cheir_rhs[o] : -1.0);
+      h_.push_back(data.cheir_rhs.empty() ? -1.0 : -data.cheir_rhs[o]);
       obs_start_[o + 1] = static_cast<int>(g_.size());
     }
     nr_ = static_cast<int>(g_.size());
@@ -156,12 +156,16 @@ class Solver {
       // A rigorous lower bound on s* from the row multipliers alone (weak duality): for any
       // kappa lam >= 0 with kappa sum lam_r |sc_r| <= 1, minimising the Lagrangian over the box
       // and s gives  kappa sum_cheirality lam_r - (1 - kappa sum lam_r |sc_r|)
-      //              - U kappa |G^T lam|_1   (G^T lam restricted to the boxed X, t).
+      //              - U kappa |G^T lam|_1   (G^T lam restricted to the boxed X, t), where
+      // the cheirality multipliers are weighted by their right-hand sides b_o (-h of the row).
       if (!l1_) {
         const double sum_sc = -gs;
         const double kappa = sum_sc > 1.0 ? 1.0 / sum_sc : 1.0;
         double cheir = 0.0;
-        for (int o = 0; o < m_; ++o) cheir += lam[obs_start_[o + 1] - 1];
+        for (int o = 0; o < m_; ++o) {
+          const int r = obs_start_[o + 1] - 1;
+          cheir += -h_[r] * lam[r];
+        }
         lower_bound = kappa * cheir - (1.0 - kappa * sum_sc) -
                       U_ * kappa * (rdX.cwiseProduct(maskX_).lpNorm<1>() + rdt.lpNorm<1>());
       }

@@ -8,7 +8,8 @@
 //                                                  s_ok = 1 / |a_ok - c_o b_ok|  (row scaled to
 //                                                  unit norm in v: same feasible set, same sign
 //                                                  of the optimal s, better conditioned)
-//   cheirality       -h_o^T v_o <= -1
+//   cheirality       -h_o^T v_o <= -b_o              (b_o > 0 per observation, cheir_rhs; 1 if
+//                                                  not given)
 //   slack bound      -s <= 1                       (the "margin 1" face: central solutions)
 //   box              +-X, +-t <= U                  (X of the gauge point fixed at 0)
 // minimise s. The eps-sublevel set is non-empty iff s* <= 0.
@@ -51,11 +52,11 @@ struct KnownRotationLPData {
   std::vector<int64_t> cam, pt;  // (m)
   std::vector<double> Rd;        // (m, d, 3): R_i[:d] of the observation's camera
   std::vector<double> A, B;      // (m, nc, d): cone row k is (A_ok - c_o B_ok)^T v_o
-  std::vector<double> H;         // (m, d): cheirality H_o^T v_o >= 1
+  std::vector<double> H;         // (m, d): cheirality H_o^T v_o >= b_o
   int gauge = 0;                 // point whose X is fixed at 0
   double box = 1e3;
   bool l1 = false;                // L1 mode (see above)
-  std::vector<double> cheir_rhs;  // (m) b_o of the L1 mode (empty: 1)
+  std::vector<double> cheir_rhs;  // (m) b_o of the cheirality rows (empty: 1)
   int num_observations() const { return static_cast<int>(cam.size()); }
 };
 
