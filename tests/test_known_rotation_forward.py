@@ -212,3 +212,45 @@ def test_no_upgrade_says_the_points_are_not_determined(scene):
                                      threshold_factor=0.1 * np.std(X[solved], 0).mean()
                                      / np.std(X[un], 0).mean())  # fmt: skip
     assert reg_un.num_inliers < 0.7 * un.sum()
+
+
+def test_final_bundle_adjustment_stops_at_its_function_tolerance(monkeypatch):
+    """The final BA stops once an iteration lowers the cost by less than BA_FUNCTION_TOLERANCE
+    (COLMAP's options, function tolerance 0, run every one of the 100 iterations): on a model
+    with perturbed translations and points it converges in fewer iterations, to the cost of the
+    100-iteration run (within 1e-4)."""
+    import re
+
+    import pycolmap
+
+    from radsfm.known_rotation import bundle_adjust as kba
+    from radsfm.synthetic import SyntheticOptions, make_synthetic_model
+
+    synth = make_synthetic_model(
+        SyntheticOptions(num_images=8, num_points=400, camera_model="RADIAL", noise_px=0.5,
+                         shared_camera=False, seed=5)
+    )  # fmt: skip
+    rec = synth.reconstruction
+    rng = np.random.default_rng(5)
+    for frame in rec.frames.values():
+        pose = frame.rig_from_world
+        pose.translation = pose.translation + rng.normal(0, 0.02, 3)
+        frame.rig_from_world = pose
+    for p in rec.points3D.values():
+        p.xyz = p.xyz + rng.normal(0, 0.02, 3)
+    ids = sorted(rec.images)
+    R = np.array([rec.images[i].cam_from_world().rotation.matrix() for i in ids])
+    cfg = KnownRotationConfig()
+
+    def run(tolerance):
+        monkeypatch.setattr(kba, "BA_FUNCTION_TOLERANCE", tolerance)
+        r = pycolmap.Reconstruction(rec)
+        out = kba.bundle_adjust(r, ids, cfg, R, np.array(ids))
+        its = int(re.search(r"Iterations: (\d+)", out["brief_report"]).group(1))
+        return out, its
+
+    tolerance = kba.BA_FUNCTION_TOLERANCE
+    ref, ref_its = run(0.0)
+    got, its = run(tolerance)
+    assert "CONVERGENCE" in got["termination_type"] and its < ref_its
+    assert got["final_cost"] <= ref["final_cost"] * (1 + 1e-4)

@@ -16,6 +16,8 @@ import pycolmap
 from radsfm.config import KnownRotationConfig
 from radsfm.geometry import rotation_angle_deg
 
+BA_FUNCTION_TOLERANCE = 1e-6
+
 
 def final_cost(summary) -> float:
     """Ceres' final cost of a pycolmap BA summary (inf if unavailable)."""
@@ -45,6 +47,9 @@ def bundle_adjust(
     opts.refine_points3D = True
     opts.print_summary = False
     opts.ceres.solver_options.max_num_iterations = int(config.ba_max_iterations)
+    # Stop when an iteration lowers the cost by less than this fraction (Ceres' own default;
+    # COLMAP's BA options set 0, so every adjustment ran its 100 iterations)
+    opts.ceres.solver_options.function_tolerance = BA_FUNCTION_TOLERANCE
     # Robust loss at the outlier threshold: the LP removed radial outliers, but an observation
     # can be consistent with its radial line and still far off along it (depth is not observed).
     opts.ceres.loss_function_type = pycolmap.LossFunctionType.CAUCHY
