@@ -34,6 +34,12 @@ constexpr double kMaxDenseCoupling = 2.5e7;
 constexpr double kSparseFlopPenalty = 4.0;
 constexpr int kMaxDenseCameraUnknowns = 12000;
 constexpr int kMinSparseCameraUnknowns = 200;
+// The dense camera Schur complement's rank update is one GEMM over the stacked 3J x n coupling
+// (vectorised, but 3J n^2 flops however short the tracks) or a loop over the observation pairs
+// of each track (sum_j len_j^2 small blocks). The stacked product is taken where its flops are
+// below this factor times the loop's: BAL Ladybug (49 cameras, 7776 points of ~4 views, 31k
+// observations) is 2.3e8 against ~3e6 flops, and the loop made its iterations 3x faster.
+constexpr double kStackedFlopAdvantage = 8.0;
 
 // Slack / multiplier pairs of the box rows (+y <= U and -y <= U per boxed variable).
 struct BoxPair {
@@ -527,8 +533,25 @@ class Solver {
     const double np = 3.0 * nj_ + 1, nc = static_cast<double>(nu_);
     if (np * D * ni_ > kMaxDenseCoupling) return false;
     const double on_points = np * np * np / 3.0 + D * ni_ * np * np;
-    const double on_cameras = nc * nc * nc / 3.0 + 3.0 * nj_ * nc * nc;
-    return on_points < on_cameras;
+    const double update = std::min(3.0 * nj_ * nc * nc, kStackedFlopAdvantage * pair_loop_flops());
+    return on_points < nc * nc * nc / 3.0 + update;
+  }
+
+  // Flops of the pair loop of the dense camera Schur complement: a (D x 3)(3 x D) block per pair
+  // of observations of each track (see factorise).
+  double pair_loop_flops() const {
+    double pairs = 0.0;
+    for (int j = 0; j < nj_; ++j) {
+      const double len = pt_start_[j + 1] - pt_start_[j];
+      pairs += len * (len + 1.0) / 2.0;
+    }
+    return pairs * 6.0 * D * D;
+  }
+
+  // The stacked rank update where it fits and beats the pair loop (kStackedFlopAdvantage).
+  bool stacked_update_cheaper() const {
+    if (3.0 * nj_ * nu_ > kMaxDenseCoupling) return false;
+    return 3.0 * nj_ * nu_ * nu_ < kStackedFlopAdvantage * pair_loop_flops();
   }
 
   // Dense or sparse camera Schur complement (IpmOptions::schur). The sparse pattern: the camera
@@ -536,6 +559,7 @@ class Solver {
   // couples nothing); pair_block_ holds their block ids in the order factorise() visits them.
   void choose_schur() {
     const int ncu = D * ni_;
+    stacked_ = stacked_update_cheaper();
     if (opt_.schur == 3 || (opt_.schur == 0 && point_schur_cheaper())) {
       point_schur_ = true;
       return;
@@ -793,9 +817,10 @@ class Solver {
     if (!sparse) S_(nu_ - 1, nu_ - 1) = Nss;
     // Two ways to subtract sum_j C_j^T Minv_j C_j: with M_j = L_j L_j^T and
     // W_j = L_j^{-1} C_j (3 rows per point), it is W^T W for the stacked W (3J x (dI+1)),
-    // one symmetric rank update (vectorised GEMM) where W fits in memory; otherwise a loop over
-    // the pairs of observations of each track (sum of squared track lengths blocks).
-    const bool dense = !sparse && 3.0 * nj_ * nu_ <= kMaxDenseCoupling;
+    // one symmetric rank update (vectorised GEMM) where W fits in memory and its flops beat the
+    // other way (stacked_update_cheaper); otherwise a loop over the pairs of observations of
+    // each track (sum of squared track lengths blocks).
+    const bool dense = !sparse && stacked_;
     size_t pair = 0;
     if (dense) {
       for (int k = 0; k < nu_ - 1; ++k) S_(nu_ - 1, k) = S_(k, nu_ - 1);
@@ -951,6 +976,7 @@ class Solver {
   // sparse camera Schur complement (null: dense), its block id per track pair, the s border
   std::unique_ptr<SparseCameraSchur> sparse_;
   std::vector<int> pair_block_;
+  bool stacked_ = false;  // dense camera Schur complement: stacked rank update (else pair loop)
   VectorXd border_;
   // point Schur complement (cameras eliminated): T_i^{-1} and N_{t_i s} per camera
   bool point_schur_ = false;
