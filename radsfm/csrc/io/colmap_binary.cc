@@ -292,6 +292,34 @@ int64_t write_points3D_bin(const std::string& path, const Points3DBinView& v) {
   return static_cast<int64_t>(points);
 }
 
+namespace {
+
+// Row in images.bin of each of the n image ids (-1: not there). u32 ids: a table when they are
+// small, as they are in practice, else a hash map. check_tracks and gather_observations share it.
+std::vector<int64_t> image_rows(const ImagesBinView& images, const uint32_t* ids, int64_t n) {
+  uint32_t max_id = 0;
+  for (int64_t r = 0; r < images.num_images; ++r) max_id = std::max(max_id, images.image_ids[r]);
+  std::vector<int64_t> row(static_cast<size_t>(n));
+  constexpr uint32_t kMaxTable = 1u << 24;
+  if (max_id < kMaxTable) {
+    std::vector<int32_t> table(static_cast<size_t>(max_id) + 1, -1);
+    for (int64_t r = 0; r < images.num_images; ++r)
+      table[images.image_ids[r]] = static_cast<int32_t>(r);
+    for (int64_t o = 0; o < n; ++o) row[o] = ids[o] <= max_id ? table[ids[o]] : -1;
+  } else {
+    std::unordered_map<uint32_t, int64_t> table;
+    table.reserve(2 * static_cast<size_t>(images.num_images));
+    for (int64_t r = 0; r < images.num_images; ++r) table[images.image_ids[r]] = r;
+    for (int64_t o = 0; o < n; ++o) {
+      auto it = table.find(ids[o]);
+      row[o] = it == table.end() ? -1 : it->second;
+    }
+  }
+  return row;
+}
+
+}  // namespace
+
 TrackCheck check_tracks(const ImagesBinView& images, const Points3DBinView& points) {
   TrackCheck c;
   const int64_t np = points.num_points;
@@ -306,28 +334,7 @@ TrackCheck check_tracks(const ImagesBinView& images, const Points3DBinView& poin
     return c;
   }
   const int64_t m = points.track_offsets[np];
-  // image id -> row of images.bin (u32 ids; a table when they are small, as they are in practice)
-  uint32_t max_id = 0;
-  for (int64_t r = 0; r < images.num_images; ++r) max_id = std::max(max_id, images.image_ids[r]);
-  std::vector<int64_t> row(static_cast<size_t>(m));
-  constexpr uint32_t kMaxTable = 1u << 24;
-  if (max_id < kMaxTable) {
-    std::vector<int32_t> table(static_cast<size_t>(max_id) + 1, -1);
-    for (int64_t r = 0; r < images.num_images; ++r)
-      table[images.image_ids[r]] = static_cast<int32_t>(r);
-    for (int64_t o = 0; o < m; ++o) {
-      const uint32_t id = points.track_image_ids[o];
-      row[o] = id <= max_id ? table[id] : -1;
-    }
-  } else {
-    std::unordered_map<uint32_t, int64_t> table;
-    table.reserve(2 * images.num_images);
-    for (int64_t r = 0; r < images.num_images; ++r) table[images.image_ids[r]] = r;
-    for (int64_t o = 0; o < m; ++o) {
-      auto it = table.find(points.track_image_ids[o]);
-      row[o] = it == table.end() ? -1 : it->second;
-    }
-  }
+  const std::vector<int64_t> row = image_rows(images, points.track_image_ids, m);
   for (int64_t o = 0; o < m; ++o)
     if (row[o] < 0) return TrackCheck{2, o, -1};
   const int64_t* off = images.points2D_offsets;
@@ -366,35 +373,27 @@ TrackCheck check_tracks(const ImagesBinView& images, const Points3DBinView& poin
 int gather_observations(const ImagesBinView& images, const std::vector<int64_t>& registered_ids,
                         const uint32_t* track_image_ids, const uint32_t* track_point2D_idxs,
                         int64_t num_obs, int32_t* obs_image_index, double* obs_xy, int64_t* bad) {
-  // image id -> (row in images.bin, dense index or -1); ids are u32 so a hash map is enough.
-  std::unordered_map<uint32_t, std::pair<int64_t, int32_t>> rows;
-  rows.reserve(static_cast<size_t>(images.num_images) * 2);
-  for (int64_t r = 0; r < images.num_images; ++r) rows[images.image_ids[r]] = {r, -1};
-  for (size_t d = 0; d < registered_ids.size(); ++d) {
-    auto it = rows.find(static_cast<uint32_t>(registered_ids[d]));
-    if (it != rows.end()) it->second.second = static_cast<int32_t>(d);
-  }
-  uint32_t last_id = 0;
-  std::pair<int64_t, int32_t> last{-1, -1};
-  bool have_last = false;
+  const std::vector<int64_t> row = image_rows(images, track_image_ids, num_obs);
+  // dense index of each row of images.bin (-1: no pose)
+  std::vector<uint32_t> reg(registered_ids.begin(), registered_ids.end());
+  const std::vector<int64_t> reg_row =
+      image_rows(images, reg.data(), static_cast<int64_t>(reg.size()));
+  std::vector<int32_t> dense(static_cast<size_t>(images.num_images), -1);
+  for (size_t d = 0; d < reg.size(); ++d)
+    if (reg_row[d] >= 0) dense[reg_row[d]] = static_cast<int32_t>(d);
   for (int64_t o = 0; o < num_obs; ++o) {
-    const uint32_t id = track_image_ids[o];
-    if (!have_last || id != last_id) {
-      auto it = rows.find(id);
-      if (it == rows.end()) {
-        *bad = o;
-        return 1;
-      }
-      last = it->second, last_id = id, have_last = true;
+    if (row[o] < 0) {
+      *bad = o;
+      return 1;
     }
-    const int64_t row = last.first;
-    const int64_t begin = images.points2D_offsets[row], end = images.points2D_offsets[row + 1];
+    const int64_t begin = images.points2D_offsets[row[o]],
+                  end = images.points2D_offsets[row[o] + 1];
     const int64_t k = begin + track_point2D_idxs[o];
     if (k >= end) {
       *bad = o;
       return 2;
     }
-    if (last.second < 0) {
+    if (dense[row[o]] < 0) {
       *bad = o;
       return 3;
     }
@@ -403,7 +402,7 @@ int gather_observations(const ImagesBinView& images, const std::vector<int64_t>&
       *bad = o;
       return 4;
     }
-    obs_image_index[o] = last.second;
+    obs_image_index[o] = dense[row[o]];
     obs_xy[2 * o] = x;
     obs_xy[2 * o + 1] = y;
   }
