@@ -345,3 +345,41 @@ def test_dropped_points_are_triangulated_against_fixed_cameras():
                          p2.centred()[back])  # fmt: skip
     assert np.all(r <= 4.0) and np.all(np.isin(p2.obs_point[back], got))
     assert np.all(np.bincount(p2.obs_point[back], minlength=problem.num_points)[got] >= 3)
+
+
+def test_l1_lp_with_a_small_optimum_is_decided_on_a_real_model(shared_data):
+    """BAL Ladybug as shipped: a few gross outliers among points most of which the radial views
+    do not determine (held by the box). The L1 optimum is small (~1.3 at a scale of ~17), the
+    IPM's gap falls slowly and stalls at ~3e-5 above its own tolerance; such an iterate is taken
+    (lp.L1_MAX_GAP) rather than falling back to the witness rule. Its positive slacks stand
+    apart from the rest, and without them the LP at max_error is feasible."""
+    from radsfm.datasets.bal import bal_model
+    from radsfm.io.colmap import Model
+    from radsfm.known_rotation.bisection import _component_lp
+    from radsfm.known_rotation.outliers import positive_slacks
+    from radsfm.known_rotation.problem import problem_from_model, prune_views
+
+    path = shared_data / "bal" / "ladybug" / "problem-49-7776-pre.txt.xz"
+    if not path.exists():
+        pytest.skip(f"{path} is absent")
+    rec, _ = bal_model(path)
+    problem = problem_from_model(Model.from_reconstruction(rec))
+    options = KnownRotationConfig(max_error=4.0)
+    obs = prune_views(np.arange(problem.num_observations), problem.obs_cam, problem.obs_point,
+                      options.min_views)  # fmt: skip
+    lp = _component_lp(problem, options, "radial", obs, problem.centred())
+    sol = lp.solve_l1(options.max_error)  # raised KnownRotationError (undecided) before
+    bad, scale = positive_slacks(lp, sol, options.duality_tol)
+    assert 1 <= len(bad) <= 20
+    # The slacks are positive or zero, not smeared over the inliers as in an early iterate: a
+    # few above 1e-6 x scale, every other one 1e4 times below the smallest of those.
+    pos = sol.slack > 1e-6 * scale
+    assert set(bad) <= set(np.flatnonzero(pos)) and pos.sum() <= 20
+    assert sol.slack[pos].min() > 1e4 * sol.slack[~pos].max()
+    assert sol.objective == pytest.approx(sol.slack[pos].sum(), rel=1e-3)
+    rest = np.setdiff1d(np.arange(len(obs)), bad)
+    keep = prune_views(obs[rest], problem.obs_cam, problem.obs_point, options.min_views)
+    lp2 = _component_lp(problem, options, "radial", keep, problem.centred())
+    t, X, s, status, _ = lp2.solve(options.max_error)
+    assert t is not None and s <= 0, status
+    assert np.max(lp2.residuals(t, X)) <= options.max_error * (1 + 1e-6)

@@ -135,6 +135,19 @@ L1_MIN_RHS = 0.05
 # (5000-camera ring: every level, against a true L-infinity error of 2.2 px). Feasibility itself
 # does not depend on b_o > 0 (the constraints are homogeneous but for it); only the scale does.
 FEAS_MIN_RHS = 1e-3
+# The L1 LP of outlier removal by the structured IPM: its iteration budget, and the accuracy at
+# which an iterate that did not meet the IPM's own tolerance (1e-9) is still taken (primal and
+# dual residuals <= L1_MAX_RESIDUAL, relative gap <= L1_MAX_GAP). Where the L1 optimum is small
+# (a few outliers among many points the box holds, BAL Ladybug as shipped: 1.3 against a scale
+# of 17) the gap falls slowly; measured there: 2.1 after 100 iterations, 2.7e-5 from 140 on
+# (where it stalls, primal residual 6e-13, dual residual 1.6e-6 against a cost of 1 per slack),
+# the same 4 observations above the slack threshold from 120 on; 6 slacks >= 5e-4 x scale, every
+# other one <= 2e-10 x scale. The slacks only need to be told apart, so
+# the gap asked is 1e-4: the objective is then within 1e-4 (1 + opt) of the optimum, far below
+# the threshold duality_tol x scale a removed slack must exceed.
+L1_MAX_ITERATIONS = 150
+L1_MAX_GAP = 1e-4
+L1_MAX_RESIDUAL = 1e-5
 
 
 @dataclass
@@ -683,8 +696,12 @@ class _KnownRotationLP:
         )
 
     def _solve_l1_structured(self, eps: float) -> L1Solution | None:
-        r = self._run_ipm(eps, l1=True, cheir_rhs=np.ascontiguousarray(self.cheir_rhs, float))
-        ok = bool(r["converged"]) or (r["primal_residual"] <= 1e-6 and r["gap"] <= 1e-6)
+        r = self._run_ipm(eps, l1=True, cheir_rhs=np.ascontiguousarray(self.cheir_rhs, float),
+                          max_iterations=L1_MAX_ITERATIONS)  # fmt: skip
+        ok = bool(r["converged"]) or (
+            max(r["primal_residual"], r["dual_residual"]) <= L1_MAX_RESIDUAL
+            and r["gap"] <= L1_MAX_GAP
+        )
         if not ok:
             self.structured_fallbacks += 1
             return None
