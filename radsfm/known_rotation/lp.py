@@ -142,9 +142,9 @@ FEAS_MIN_RHS = 1e-3
 # of 17) the gap falls slowly; measured there: 2.1 after 100 iterations, 2.7e-5 from 140 on
 # (where it stalls, primal residual 6e-13, dual residual 1.6e-6 against a cost of 1 per slack),
 # the same 4 observations above the slack threshold from 120 on; 6 slacks >= 5e-4 x scale, every
-# other one <= 2e-10 x scale. The slacks only need to be told apart, so
-# the gap asked is 1e-4: the objective is then within 1e-4 (1 + opt) of the optimum, far below
-# the threshold duality_tol x scale a removed slack must exceed.
+# other one <= 2e-10 x scale. The slacks only need to be told apart, so the gap asked is 1e-4:
+# the objective is then within 1e-4 (1 + opt) of the optimum, far below the threshold
+# duality_tol x scale that a removed slack must exceed.
 L1_MAX_ITERATIONS = 150
 L1_MAX_GAP = 1e-4
 L1_MAX_RESIDUAL = 1e-5
