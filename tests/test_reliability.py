@@ -294,17 +294,39 @@ def test_write_error_leaves_nothing(tmp_path, monkeypatch):
 
 @pytest.fixture(scope="module")
 def signal_model(tmp_path_factory):
-    """A model whose retriangulation runs for several seconds after the imports (512k
-    observations, one thread), so that a signal at 2.5 s lands inside the run."""
+    """A model whose retriangulation runs for a second or more after the imports (512k
+    observations, one thread)."""
     return _write_model(
         _small_reconstruction(num_points=60000, num_images=10), tmp_path_factory.mktemp("sig") / "m"
     )
 
 
+def _retriangulate_args(model: Path, out: Path) -> list[str]:
+    return [sys.executable, "-m", "radsfm.cli", "retriangulate", str(model), str(out),
+            "--threads", "1"]  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def signal_delay(signal_model, tmp_path_factory) -> float:
+    """When to signal: 40% of the way from the CLI's imports (its handlers are installed then)
+    to the end of the run, from one timed run of each on this machine. (A fixed 2.5 s came
+    after the end of the run on a fast machine.)"""
+    t0 = time.perf_counter()
+    subprocess.run([sys.executable, "-c", "import radsfm.cli, pycolmap"], check=True)
+    t_import = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    out = tmp_path_factory.mktemp("sig_timing") / "out"
+    subprocess.run(_retriangulate_args(signal_model, out), check=True, capture_output=True)
+    t_run = time.perf_counter() - t0
+    return t_import + 0.4 * max(t_run - t_import, 0.0)
+
+
 @pytest.mark.parametrize("sig, code, word", [(signal.SIGTERM, 143, "Terminated"),
                                              (signal.SIGINT, 130, "Interrupted")])  # fmt: skip
 @pytest.mark.parametrize("overwrite", [False, True])
-def test_signal_during_a_run_exits_cleanly(tmp_path, signal_model, sig, code, word, overwrite):
+def test_signal_during_a_run_exits_cleanly(
+    tmp_path, signal_model, signal_delay, sig, code, word, overwrite
+):
     """A real process interrupted while it solves: one line, exit 130 / 143, OUTPUT untouched
     (absent, or the old one with --overwrite), nothing beside it; no glog stack dump. Should the
     signal come after OUTPUT was renamed into place, the line says it was written, and it is the
@@ -313,23 +335,14 @@ def test_signal_during_a_run_exits_cleanly(tmp_path, signal_model, sig, code, wo
     old = None
     if overwrite:
         out, old = _old_output(tmp_path)
-    args = [
-        sys.executable,
-        "-m",
-        "radsfm.cli",
-        "retriangulate",
-        str(signal_model),
-        str(out),
-        "--threads",
-        "1",
-    ]
+    args = _retriangulate_args(signal_model, out)
     if overwrite:
         args.append("--overwrite")
     proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(2.5)  # past the imports, inside the read / solve
+    time.sleep(signal_delay)  # past the imports, inside the read / solve
     proc.send_signal(sig)
     stdout, stderr = proc.communicate(timeout=120)
-    if proc.returncode == 0:
+    if proc.returncode == 0:  # it ended first: its teardown ignores signals (cli.entry)
         pytest.skip("the run finished before the signal (a very fast machine)")
     assert proc.returncode == code, stderr
     lines = [line for line in stderr.splitlines() if line.strip()]
@@ -631,3 +644,23 @@ def test_a_path_that_is_not_utf8_is_one_line(tmp_path, command):
     one_line_error(invoke(command, good, Path(os.fsdecode(bytes(tmp_path) + b"/o\xff")), "-q"),
                    "OUTPUT path", "utf-8")  # fmt: skip
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(["m", os.fsdecode(b"bad\xffdir")])
+
+
+@pytest.mark.skipif(os.name != "posix", reason="signals")
+def test_a_signal_after_the_command_leaves_its_exit_code(tmp_path):
+    """The console script's teardown ignores SIGTERM and SIGINT (``cli.entry``): a signal that
+    arrives after the command ended (here: sent by an exit hook, as one arriving while the
+    interpreter frees a large model) neither kills the process nor prints a traceback."""
+    code = (
+        "import atexit, os, signal, sys\n"
+        "atexit.register(lambda: (os.kill(os.getpid(), signal.SIGTERM),"
+        " os.kill(os.getpid(), signal.SIGINT)))\n"
+        "sys.argv = ['radsfm', '--version']\n"
+        "from radsfm.cli.entry import main\n"
+        "main()\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=120)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    assert "Traceback" not in proc.stderr and "Terminated" not in proc.stderr, proc.stderr
+    assert proc.stdout.strip()

@@ -24,6 +24,20 @@ def will_plot(argv: list[str]) -> bool:
     return not any(a in ("-h", "--help") or a.endswith("plots=false") for a in argv[1:])
 
 
+def ignore_late_signals() -> None:
+    """Once ``radsfm.cli.main`` has ended (the outputs complete, or cleaned up), SIGTERM and
+    SIGINT are ignored for the interpreter's teardown, which can take a moment after a large
+    model. Python restores the default disposition of the signals it handles while it finalises,
+    so a signal then killed the process with no line (exit -15; seen in the signal test on a fast
+    machine, after "wrote OUTPUT"); it leaves an ignored one alone. The exit code stays the
+    command's. Here, not in ``radsfm.cli.main``: that one is also called in process (tests), and
+    an ignored SIGINT would be inherited by every child process started afterwards."""
+    import signal
+
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, signal.SIG_IGN)
+
+
 def main() -> None:
     if will_plot(sys.argv[1:]):
         from radsfm.report import plot_process
@@ -31,4 +45,7 @@ def main() -> None:
         plot_process.prestart()
     from radsfm.cli import main as cli_main
 
-    cli_main()
+    try:
+        cli_main()
+    finally:
+        ignore_late_signals()
